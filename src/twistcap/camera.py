@@ -1,0 +1,264 @@
+"""Pinhole cameras in OpenCV conventions, camera rigs, and the synthetic studio ring.
+
+Conventions: a camera frame has x right, y down, z forward. ``x_cam = R @ X_world + t`` (so ``R``
+is ``R_cam_world``), the normalised point ``(x, y) = x_cam[:2] / x_cam[2]`` is distorted with the
+OpenCV model ``(k1, k2, p1, p2, k3)`` and mapped to pixels by ``K``. Pixel (0, 0) is the centre of
+the top-left pixel, as in OpenCV.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from twistcap import lie
+
+Array = NDArray[np.float64]
+
+UNDISTORT_ITERATIONS = 20  # Newton steps; converges to ~1e-15 for lab-grade distortion
+UNDISTORT_TOLERANCE = 1e-15
+
+
+def _distort(xy: Array, dist: Array) -> Array:
+    """Apply OpenCV's radial-tangential model to normalised points ``(N, 2)``."""
+    k1, k2, p1, p2, k3 = dist
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([xd, yd], axis=-1)
+
+
+def _undistort(xy_d: Array, dist: Array) -> Array:
+    """Invert :func:`_distort` by Newton's method with the analytic Jacobian, ``(N, 2)``."""
+    if not np.any(dist):
+        return xy_d.copy()
+    k1, k2, p1, p2, k3 = dist
+    xy = xy_d.copy()
+    for _ in range(UNDISTORT_ITERATIONS):
+        x, y = xy[:, 0], xy[:, 1]
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dradial = 2.0 * k1 + r2 * (4.0 * k2 + 6.0 * k3 * r2)  # d radial / d(x) = dradial * x
+        err = _distort(xy, dist) - xy_d
+        j00 = radial + dradial * x * x + 2.0 * p1 * y + 6.0 * p2 * x
+        j01 = dradial * x * y + 2.0 * p1 * x + 2.0 * p2 * y
+        j10 = j01
+        j11 = radial + dradial * y * y + 6.0 * p1 * y + 2.0 * p2 * x
+        det = j00 * j11 - j01 * j10
+        dx = (j11 * err[:, 0] - j01 * err[:, 1]) / det
+        dy = (-j10 * err[:, 0] + j00 * err[:, 1]) / det
+        xy[:, 0] -= dx
+        xy[:, 1] -= dy
+        if np.all(np.abs(err) < UNDISTORT_TOLERANCE):
+            break
+    return xy
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A calibrated pinhole camera (OpenCV conventions).
+
+    Attributes:
+        name: identifier, unique within a rig.
+        K: ``(3, 3)`` intrinsic matrix.
+        dist: ``(5,)`` distortion ``(k1, k2, p1, p2, k3)``; 4 values are padded with ``k3 = 0``.
+        R_cam_world: ``(3, 3)`` world-to-camera rotation.
+        t_cam_world: ``(3,)`` world-to-camera translation (``x_cam = R X + t``).
+        width, height: image size in pixels.
+    """
+
+    name: str
+    K: Array
+    dist: Array
+    R_cam_world: Array
+    t_cam_world: Array
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        K = np.asarray(self.K, dtype=np.float64)
+        dist = np.asarray(self.dist, dtype=np.float64).ravel()
+        R = np.asarray(self.R_cam_world, dtype=np.float64)
+        t = np.asarray(self.t_cam_world, dtype=np.float64).ravel()
+        where = f"camera {self.name!r}"
+        if K.shape != (3, 3) or not np.all(np.isfinite(K)):
+            raise ValueError(f"{where}: K must be a finite 3x3 matrix, got shape {K.shape}")
+        if K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise ValueError(f"{where}: focal lengths must be positive, got {K[0, 0]}, {K[1, 1]}")
+        if dist.size == 4:
+            dist = np.append(dist, 0.0)
+        if dist.shape != (5,) or not np.all(np.isfinite(dist)):
+            raise ValueError(f"{where}: dist must hold 4 or 5 finite values (k1 k2 p1 p2 [k3])")
+        if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+            raise ValueError(f"{where}: R_cam_world must be a finite 3x3 matrix")
+        if np.max(np.abs(R @ R.T - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0:
+            raise ValueError(f"{where}: R_cam_world is not a rotation (orthonormal, det +1)")
+        if t.shape != (3,) or not np.all(np.isfinite(t)):
+            raise ValueError(f"{where}: t_cam_world must hold 3 finite values")
+        if int(self.width) <= 0 or int(self.height) <= 0:
+            raise ValueError(
+                f"{where}: image size must be positive, got {self.width}x{self.height}"
+            )
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "dist", dist)
+        object.__setattr__(self, "R_cam_world", R)
+        object.__setattr__(self, "t_cam_world", t)
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
+
+    @property
+    def centre_world(self) -> Array:
+        """Camera centre ``(3,)`` in world coordinates, ``-R^T t``."""
+        return -self.R_cam_world.T @ self.t_cam_world
+
+    @property
+    def T_cam_world(self) -> Array:
+        """``(4, 4)`` world-to-camera rigid motion."""
+        return lie.se3_from_rt(self.R_cam_world, self.t_cam_world)
+
+    def world_to_camera(self, points_world: ArrayLike) -> Array:
+        """Points ``(..., 3)`` from world to camera coordinates."""
+        X = np.asarray(points_world, dtype=np.float64)
+        return X @ self.R_cam_world.T + self.t_cam_world
+
+    def project(self, points_world: ArrayLike) -> tuple[Array, Array]:
+        """Project world points ``(..., 3)`` to pixels.
+
+        Returns ``(pixels (..., 2), depth (...))``; ``depth`` is the camera-frame z, so points with
+        ``depth <= 0`` are behind the camera and their pixels are meaningless.
+        """
+        X = np.asarray(points_world, dtype=np.float64)
+        if X.shape[-1] != 3:
+            raise ValueError(f"points_world must have shape (..., 3), got {X.shape}")
+        batch = X.shape[:-1]
+        Xc = self.world_to_camera(X.reshape(-1, 3))
+        z = Xc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = Xc[:, :2] / z[:, None]
+        xy = _distort(xy, self.dist)
+        K = self.K
+        u = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
+        v = K[1, 1] * xy[:, 1] + K[1, 2]
+        return np.stack([u, v], axis=-1).reshape(*batch, 2), z.reshape(batch)
+
+    def pixels_to_normalised(self, pixels: ArrayLike) -> Array:
+        """Undistorted normalised image points ``(..., 2)`` (z = 1 plane) of pixels ``(..., 2)``."""
+        px = np.asarray(pixels, dtype=np.float64)
+        if px.shape[-1] != 2:
+            raise ValueError(f"pixels must have shape (..., 2), got {px.shape}")
+        batch = px.shape[:-1]
+        flat = px.reshape(-1, 2)
+        K = self.K
+        y_d = (flat[:, 1] - K[1, 2]) / K[1, 1]
+        x_d = (flat[:, 0] - K[0, 2] - K[0, 1] * y_d) / K[0, 0]
+        xy = _undistort(np.stack([x_d, y_d], axis=-1), self.dist)
+        return xy.reshape(*batch, 2)
+
+    def backproject(self, pixels: ArrayLike) -> tuple[Array, Array]:
+        """Plücker lines ``(n, m)`` in world coordinates of the rays through pixels ``(..., 2)``.
+
+        ``n`` (unit, pointing away from the camera) and ``m = c x n`` with ``c`` the camera
+        centre; each ``(..., 3)``.
+        """
+        xy = self.pixels_to_normalised(pixels)
+        rays_cam = np.concatenate([xy, np.ones((*xy.shape[:-1], 1))], axis=-1)
+        dirs_world = rays_cam @ self.R_cam_world  # R^T @ ray, batched
+        return lie.plucker_from_point_direction(self.centre_world, dirs_world)
+
+    def in_image(self, pixels: ArrayLike, depth: ArrayLike) -> NDArray[np.bool_]:
+        """True where a projected point is in front of the camera and inside the image."""
+        px = np.asarray(pixels, dtype=np.float64)
+        z = np.asarray(depth, dtype=np.float64)
+        return (
+            (z > 0)
+            & (px[..., 0] >= -0.5)
+            & (px[..., 0] < self.width - 0.5)
+            & (px[..., 1] >= -0.5)
+            & (px[..., 1] < self.height - 0.5)
+        )
+
+
+@dataclass(frozen=True)
+class CameraRig:
+    """An ordered, named set of cameras. Camera index ``c`` in correspondences means
+    ``rig.cameras[c]``."""
+
+    cameras: tuple[Camera, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        cams = tuple(self.cameras)
+        names = [c.name for c in cams]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"camera names must be unique; repeated: {', '.join(dupes)}")
+        object.__setattr__(self, "cameras", cams)
+
+    def __len__(self) -> int:
+        return len(self.cameras)
+
+    def __iter__(self) -> Iterator[Camera]:
+        return iter(self.cameras)
+
+    def __getitem__(self, key: int | str) -> Camera:
+        if isinstance(key, str):
+            for cam in self.cameras:
+                if cam.name == key:
+                    return cam
+            raise KeyError(f"no camera named {key!r}; the rig has {list(self.names)}")
+        return self.cameras[key]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.cameras)
+
+
+def look_at(
+    centre_world: ArrayLike, target_world: ArrayLike, up_world: ArrayLike = (0.0, 0.0, 1.0)
+) -> tuple[Array, Array]:
+    """``(R_cam_world, t_cam_world)`` of a camera at ``centre_world`` looking at ``target_world``
+    with image-up along ``up_world`` (OpenCV axes: z forward, y down, x right)."""
+    c = np.asarray(centre_world, dtype=np.float64)
+    z = np.asarray(target_world, dtype=np.float64) - c
+    z /= np.linalg.norm(z)
+    up = np.asarray(up_world, dtype=np.float64)
+    x = np.cross(-up, z)
+    nx = np.linalg.norm(x)
+    if nx < 1e-9:
+        raise ValueError("look_at: the viewing direction is parallel to the up vector")
+    x /= nx
+    y = np.cross(z, x)
+    R = np.stack([x, y, z])
+    return R, -R @ c
+
+
+def studio_ring(
+    n_cameras: int = 8,
+    radius: float = 4.5,
+    heights: Sequence[float] = (1.0, 2.2),
+    target: ArrayLike = (0.0, 0.0, 0.9),
+    image_size: tuple[int, int] = (1000, 1000),
+    focal_px: float = 1400.0,
+    dist: ArrayLike = (0.0, 0.0, 0.0, 0.0, 0.0),
+) -> CameraRig:
+    """The synthetic studio: ``n_cameras`` on a horizontal ring of ``radius`` metres around the
+    world z axis, alternating between the two ``heights``, all looking at ``target`` (the body's
+    centre). Defaults match the paper's lab: 8 cameras of 1000 x 1000 px. Camera 0 stands in front
+    of the subject (who faces -y), the others follow counter-clockwise seen from above."""
+    if n_cameras < 1:
+        raise ValueError(f"n_cameras must be at least 1, got {n_cameras}")
+    width, height = image_size
+    K = np.array([[focal_px, 0.0, (width - 1) / 2], [0.0, focal_px, (height - 1) / 2], [0, 0, 1]])
+    cams = []
+    for i in range(n_cameras):
+        angle = -np.pi / 2 + 2 * np.pi * i / n_cameras
+        centre = np.array(
+            [radius * np.cos(angle), radius * np.sin(angle), heights[i % len(heights)]]
+        )
+        R, t = look_at(centre, target)
+        cams.append(Camera(f"cam{i:02d}", K, np.asarray(dist), R, t, width, height))
+    return CameraRig(tuple(cams))

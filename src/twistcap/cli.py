@@ -1,0 +1,193 @@
+"""The ``twistcap`` command: thin subcommands that parse options and call the library."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from twistcap import __version__
+
+
+def _load_model(path: str | None, mesh: str):
+    from twistcap.body import load_default_human, load_model
+
+    return load_default_human(mesh) if path is None else load_model(path, mesh=mesh)
+
+
+def cmd_model_info(args: argparse.Namespace) -> int:
+    from twistcap.body import JointKind
+
+    model = _load_model(args.model, args.mesh)
+    sk = model.skeleton
+    print(
+        f"model {model.name!r}: {sk.n_joints} joints, {sk.n_dof} DoF, "
+        f"{model.mesh.n_vertices} vertices, {model.mesh.faces.shape[0]} triangles, "
+        f"height {model.height:.3f} m"
+    )
+    for j, name in enumerate(sk.names):
+        parent = sk.names[sk.parents[j]] if sk.parents[j] >= 0 else "-"
+        kind = JointKind(sk.kinds[j]).name.lower()
+        c = ", ".join(f"{v:+.3f}" for v in sk.centres_rest[j])
+        print(f"  {name:14s} {kind:9s} parent {parent:12s} centre ({c})")
+    return 0
+
+
+def cmd_model_show(args: argparse.Namespace) -> int:
+    import cv2
+
+    from twistcap.body import three_revolute_variant
+    from twistcap.body.poses import EXAMPLE_POSES
+    from twistcap.camera import studio_ring
+    from twistcap.render import draw_skeleton, render_shaded, segment_palette
+
+    model = _load_model(args.model, args.mesh)
+    poses = [p.strip() for p in args.poses.split(",") if p.strip()]
+    unknown = [p for p in poses if p not in EXAMPLE_POSES]
+    if unknown:
+        print(
+            f"error: unknown pose(s) {unknown}; choose from {sorted(EXAMPLE_POSES)}",
+            file=sys.stderr,
+        )
+        return 2
+    rig = studio_ring(args.n_cameras)
+    try:
+        cam_ids = [int(c) for c in args.cameras.split(",")]
+        cams = [rig[c] for c in cam_ids]
+    except (ValueError, IndexError):
+        print(
+            f"error: --cameras must list indices in 0..{len(rig) - 1}, got {args.cameras!r}",
+            file=sys.stderr,
+        )
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    shown = model
+    variant = None
+    if args.variant == "revolute3":
+        variant = three_revolute_variant(model)
+        shown = variant.model
+    palette = segment_palette(shown.skeleton.n_joints)
+    face_seg = shown.mesh.dominant_segment[shown.mesh.faces[:, 0]]
+    colours = palette[face_seg]
+    for name in poses:
+        pose = EXAMPLE_POSES[name](model)
+        if variant is not None:
+            pose = variant.from_ball_pose(pose)
+        kin = shown.kinematics(pose)
+        from twistcap.body import skin_vertices
+
+        verts = skin_vertices(kin, shown.mesh)
+        tiles = []
+        for cam in cams:
+            img = render_shaded(cam, verts, shown.mesh.faces, colours)
+            if args.skeleton:
+                draw_skeleton(img, cam, kin.centres_world, shown.skeleton.parents)
+            cv2.putText(
+                img,
+                f"{name} / {cam.name}",
+                (20, 50),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                1.4,
+                (255, 255, 255),
+                2,
+                cv2.LINE_AA,
+            )
+            tiles.append(cv2.resize(img, (args.tile, args.tile), interpolation=cv2.INTER_AREA))
+        path = out / f"{name}.png"
+        cv2.imwrite(str(path), np.concatenate(tiles, axis=1))
+        print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="twistcap",
+        description="Markerless multi-camera motion capture with ball joints in exponential "
+        "coordinates. Each subcommand has its own --help.",
+    )
+    parser.add_argument("--version", action="version", version=f"twistcap {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    model = sub.add_parser(
+        "model",
+        help="inspect and render body models",
+        description="Inspect body models (the shipped default human or a model file).",
+    )
+    msub = model.add_subparsers(dest="model_command", metavar="ACTION")
+    msub.required = True
+
+    def model_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--model", default=None, help="model JSON file (default: the shipped default human)"
+        )
+        p.add_argument(
+            "--mesh",
+            default="decimated",
+            help="which mesh of the model file to use (default: decimated; the default "
+            "human also has 'full')",
+        )
+
+    info = msub.add_parser(
+        "info",
+        help="print the joints, DoF and mesh size of a model",
+        description="Load (and so validate) a model and print its joints.",
+    )
+    model_args(info)
+    info.set_defaults(func=cmd_model_info)
+
+    show = msub.add_parser(
+        "show",
+        help="render a model in a few poses to PNG from several studio cameras",
+        description="Render the model in example poses (rest, t, walk, reach) from cameras of "
+        "the synthetic studio ring, one PNG per pose with the views side by side.",
+    )
+    model_args(show)
+    show.add_argument(
+        "--out", default="twistcap-out/model", help="output folder (default: %(default)s)"
+    )
+    show.add_argument(
+        "--poses",
+        default="rest,t,walk,reach",
+        help="comma-separated example poses (default: %(default)s)",
+    )
+    show.add_argument(
+        "--cameras",
+        default="0,2,4,6",
+        help="comma-separated camera indices of the ring (default: %(default)s)",
+    )
+    show.add_argument("--n-cameras", type=int, default=8, help="cameras on the ring (default: 8)")
+    show.add_argument(
+        "--tile", type=int, default=500, help="size of each view in pixels (default: 500)"
+    )
+    show.add_argument(
+        "--variant",
+        choices=["ball", "revolute3"],
+        default="ball",
+        help="show the ball-joint model or its three-revolute baseline",
+    )
+    show.add_argument(
+        "--no-skeleton",
+        dest="skeleton",
+        action="store_false",
+        help="do not draw joint centres and bones",
+    )
+    show.set_defaults(func=cmd_model_show)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ValueError, KeyError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
