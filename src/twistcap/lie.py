@@ -19,6 +19,9 @@ documented switch point (the ``*_SERIES_BELOW`` constants, tested on both sides)
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -87,63 +90,145 @@ def vee_se3(xi_hat: ArrayLike) -> Array:
 
 
 # --------------------------------------------------------------------------- coefficients
+# Each coefficient is written once, as a scalar function of theta, and compiled twice by numba:
+# as a scalar function for the loops below (``_*_s``) and as a numpy ufunc (``coef_*``) for
+# array code. Series are used below the switch points, where the closed forms cancel.
 
 
-def _theta(phi: Array) -> tuple[Array, Array]:
-    theta2 = np.einsum("...i,...i->...", phi, phi)
-    return np.sqrt(theta2), theta2
+def _a_py(t: float) -> float:
+    """a = sin(t) / t."""
+    if t < SINC_SERIES_BELOW:
+        t2 = t * t
+        return 1.0 - t2 / 6.0 + t2 * t2 / 120.0
+    return math.sin(t) / t
 
 
-def _coef_a(theta: Array, theta2: Array) -> Array:
-    """sin(t) / t."""
-    small = theta < SINC_SERIES_BELOW
-    t = np.where(small, 1.0, theta)
-    return np.where(small, 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0, np.sin(t) / t)
-
-
-def _coef_b(theta: Array, theta2: Array) -> Array:
-    """(1 - cos t) / t^2, computed as sinc^2(t/2) / 2 to avoid cancellation."""
-    small = theta < SINC_SERIES_BELOW
-    h = np.where(small, 1.0, 0.5 * theta)
-    sinc_half = np.sin(h) / h
-    series = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0
-    return np.where(small, series, 0.5 * sinc_half * sinc_half)
-
-
-def _coef_c(theta: Array, theta2: Array) -> Array:
-    """(t - sin t) / t^3."""
-    small = theta < C_SERIES_BELOW
-    t = np.where(small, 1.0, theta)
-    t4 = theta2 * theta2
-    series = 1.0 / 6.0 - theta2 / 120.0 + t4 / 5040.0 - t4 * theta2 / 362880.0
-    return np.where(small, series, (t - np.sin(t)) / (t * t * t))
-
-
-def _coef_k(theta: Array, theta2: Array) -> Array:
-    """(1 - (t/2) cot(t/2)) / t^2, the phi_hat^2 coefficient of V^-1. Finite at t = pi."""
-    small = theta < K_SERIES_BELOW
-    t = np.where(small, 1.0, theta)
+def _b_py(t: float) -> float:
+    """b = (1 - cos t) / t^2, computed as sinc^2(t/2) / 2 (no cancellation)."""
+    if t < SINC_SERIES_BELOW:
+        t2 = t * t
+        return 0.5 - t2 / 24.0 + t2 * t2 / 720.0
     h = 0.5 * t
-    t4 = theta2 * theta2
-    series = 1.0 / 12.0 + theta2 / 720.0 + t4 / 30240.0 + t4 * theta2 / 1209600.0
-    return np.where(small, series, (1.0 - h * np.cos(h) / np.sin(h)) / (t * t))
+    sh = math.sin(h) / h
+    return 0.5 * sh * sh
+
+
+def _c_py(t: float) -> float:
+    """c = (t - sin t) / t^3."""
+    if t < C_SERIES_BELOW:
+        t2 = t * t
+        t4 = t2 * t2
+        return 1.0 / 6.0 - t2 / 120.0 + t4 / 5040.0 - t4 * t2 / 362880.0
+    return (t - math.sin(t)) / (t * t * t)
+
+
+def _k_py(t: float) -> float:
+    """k = (1 - (t/2) cot(t/2)) / t^2, the hat(phi)^2 coefficient of V^-1; finite at t = pi."""
+    if t < K_SERIES_BELOW:
+        t2 = t * t
+        t4 = t2 * t2
+        return 1.0 / 12.0 + t2 / 720.0 + t4 / 30240.0 + t4 * t2 / 1209600.0
+    h = 0.5 * t
+    return (1.0 - h * math.cos(h) / math.sin(h)) / (t * t)
+
+
+def _theta_over_sin_half_py(t: float, sin_half: float) -> float:
+    """t / sin(t/2), with ``sin_half`` the (unit-quaternion) value of sin(t/2)."""
+    if t < SINC_SERIES_BELOW:
+        t2 = t * t
+        return 2.0 + t2 / 12.0 + 7.0 * t2 * t2 / 2880.0
+    return t / sin_half
+
+
+_a_s = numba.njit(cache=True)(_a_py)
+_b_s = numba.njit(cache=True)(_b_py)
+_theta_over_sin_half_s = numba.njit(cache=True)(_theta_over_sin_half_py)
+coef_a = numba.vectorize(["float64(float64)"], cache=True)(_a_py)
+coef_b = numba.vectorize(["float64(float64)"], cache=True)(_b_py)
+coef_c = numba.vectorize(["float64(float64)"], cache=True)(_c_py)
+coef_k = numba.vectorize(["float64(float64)"], cache=True)(_k_py)
+coef_theta_over_sin_half = numba.vectorize(["float64(float64, float64)"], cache=True)(
+    _theta_over_sin_half_py
+)
+
+
+def _theta(phi: Array) -> Array:
+    return np.sqrt(np.einsum("...i,...i->...", phi, phi))
 
 
 # --------------------------------------------------------------------------- SO(3)
+
+
+@numba.njit(cache=True)
+def _so3_exp_kernel(p: Array, out: Array) -> None:
+    """``out[n] = I + a hat(p) + b hat(p)^2`` using ``hat(p)^2 = p p^T - |p|^2 I``."""
+    for n in range(p.shape[0]):
+        x, y, z = p[n, 0], p[n, 1], p[n, 2]
+        t2 = x * x + y * y + z * z
+        t = math.sqrt(t2)
+        a = _a_s(t)
+        b = _b_s(t)
+        d = 1.0 - b * t2
+        out[n, 0, 0] = d + b * x * x
+        out[n, 0, 1] = b * x * y - a * z
+        out[n, 0, 2] = b * x * z + a * y
+        out[n, 1, 0] = b * x * y + a * z
+        out[n, 1, 1] = d + b * y * y
+        out[n, 1, 2] = b * y * z - a * x
+        out[n, 2, 0] = b * x * z - a * y
+        out[n, 2, 1] = b * y * z + a * x
+        out[n, 2, 2] = d + b * z * z
 
 
 def so3_exp(phi: ArrayLike) -> Array:
     """Rotation matrices ``(..., 3, 3)`` from rotation vectors ``(..., 3)`` (Rodrigues, Eq. 7).
 
     ``R = I + a hat(phi) + b hat(phi)^2`` with ``a = sin t / t``, ``b = (1 - cos t) / t^2``.
-    Any length is accepted (rotation vectors longer than pi or 2 pi wrap around).
+    Any length is accepted (rotation vectors longer than pi or 2 pi wrap around). NaN in gives
+    NaN out.
     """
     p = _as_vectors(phi, 3, "phi")
-    theta, theta2 = _theta(p)
-    a = _coef_a(theta, theta2)[..., None, None]
-    b = _coef_b(theta, theta2)[..., None, None]
-    P = hat_so3(p)
-    return np.eye(3) + a * P + b * (P @ P)
+    batch = p.shape[:-1]
+    flat = np.ascontiguousarray(p.reshape(-1, 3))
+    out = np.empty((flat.shape[0], 3, 3))
+    _so3_exp_kernel(flat, out)
+    return out.reshape(*batch, 3, 3)
+
+
+@numba.njit(cache=True)
+def _quat_kernel(M: Array, q: Array) -> None:
+    """Shepperd's method with the canonical sign (w >= 0; for w == 0 the first non-zero of
+    x, y, z positive). NaN input gives NaN output."""
+    for n in range(M.shape[0]):
+        r00, r01, r02 = M[n, 0, 0], M[n, 0, 1], M[n, 0, 2]
+        r10, r11, r12 = M[n, 1, 0], M[n, 1, 1], M[n, 1, 2]
+        r20, r21, r22 = M[n, 2, 0], M[n, 2, 1], M[n, 2, 2]
+        tr = r00 + r11 + r22
+        if not (math.isfinite(tr) and math.isfinite(r01 + r02 + r10 + r12 + r20 + r21)):
+            q[n, 0] = q[n, 1] = q[n, 2] = q[n, 3] = math.nan
+            continue
+        if tr >= r00 and tr >= r11 and tr >= r22:
+            s = 0.5 * math.sqrt(1.0 + tr)
+            f = 0.25 / s
+            w, x, y, z = s, (r21 - r12) * f, (r02 - r20) * f, (r10 - r01) * f
+        elif r00 >= r11 and r00 >= r22:
+            s = 0.5 * math.sqrt(max(0.0, 1.0 + r00 - r11 - r22))
+            f = 0.25 / s
+            w, x, y, z = (r21 - r12) * f, s, (r01 + r10) * f, (r02 + r20) * f
+        elif r11 >= r22:
+            s = 0.5 * math.sqrt(max(0.0, 1.0 - r00 + r11 - r22))
+            f = 0.25 / s
+            w, x, y, z = (r02 - r20) * f, (r01 + r10) * f, s, (r12 + r21) * f
+        else:
+            s = 0.5 * math.sqrt(max(0.0, 1.0 - r00 - r11 + r22))
+            f = 0.25 / s
+            w, x, y, z = (r10 - r01) * f, (r02 + r20) * f, (r12 + r21) * f, s
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        lead = x if x != 0.0 else (y if y != 0.0 else z)
+        if w < 0.0 or (w == 0.0 and lead < 0.0):
+            w, x, y, z = -w, -x, -y, -z
+        q[n, 0], q[n, 1], q[n, 2], q[n, 3] = w, x, y, z
 
 
 def rotmat_to_quat(R: ArrayLike) -> Array:
@@ -154,64 +239,32 @@ def rotmat_to_quat(R: ArrayLike) -> Array:
     """
     M = _as_matrices(R, 3, "R")
     batch = M.shape[:-2]
-    M = M.reshape(-1, 3, 3)
-    r00, r11, r22 = M[:, 0, 0], M[:, 1, 1], M[:, 2, 2]
-    tr = r00 + r11 + r22
-    choice = np.argmax(np.stack([tr, r00, r11, r22], axis=-1), axis=-1)
-    q = np.empty((M.shape[0], 4))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for case in range(4):
-            sel = choice == case
-            if not np.any(sel):
-                continue
-            m = M[sel]
-            d = {
-                0: 1.0 + m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2],
-                1: 1.0 + m[:, 0, 0] - m[:, 1, 1] - m[:, 2, 2],
-                2: 1.0 - m[:, 0, 0] + m[:, 1, 1] - m[:, 2, 2],
-                3: 1.0 - m[:, 0, 0] - m[:, 1, 1] + m[:, 2, 2],
-            }[case]
-            s = 0.5 * np.sqrt(d)  # the largest component, >= 1/2
-            f = 0.25 / s
-            wx = (m[:, 2, 1] - m[:, 1, 2]) * f
-            wy = (m[:, 0, 2] - m[:, 2, 0]) * f
-            wz = (m[:, 1, 0] - m[:, 0, 1]) * f
-            xy = (m[:, 0, 1] + m[:, 1, 0]) * f
-            xz = (m[:, 0, 2] + m[:, 2, 0]) * f
-            yz = (m[:, 1, 2] + m[:, 2, 1]) * f
-            if case == 0:
-                q[sel] = np.stack([s, wx, wy, wz], axis=-1)
-            elif case == 1:
-                q[sel] = np.stack([wx, s, xy, xz], axis=-1)
-            elif case == 2:
-                q[sel] = np.stack([wy, xy, s, yz], axis=-1)
-            else:
-                q[sel] = np.stack([wz, xz, yz, s], axis=-1)
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    # Canonical sign: w >= 0, and for w == 0 the first non-zero of x, y, z positive.
-    xyz = q[:, 1:]
-    first_nz = np.argmax(xyz != 0.0, axis=-1)
-    lead = xyz[np.arange(len(q)), first_nz]
-    flip = (q[:, 0] < 0.0) | ((q[:, 0] == 0.0) & (lead < 0.0))
-    q[flip] *= -1.0
+    flat = np.ascontiguousarray(M.reshape(-1, 3, 3))
+    q = np.empty((flat.shape[0], 4))
+    _quat_kernel(flat, q)
     return q.reshape(*batch, 4)
+
+
+@numba.njit(cache=True)
+def _rotvec_kernel(q: Array, out: Array) -> None:
+    for n in range(q.shape[0]):
+        w, x, y, z = q[n, 0], q[n, 1], q[n, 2], q[n, 3]
+        if w < 0.0:  # q and -q are the same rotation; take the short way round
+            w, x, y, z = -w, -x, -y, -z
+        s = math.sqrt(x * x + y * y + z * z)
+        t = 2.0 * math.atan2(s, w)
+        f = _theta_over_sin_half_s(t, s)
+        out[n, 0], out[n, 1], out[n, 2] = f * x, f * y, f * z
 
 
 def quat_to_rotvec(q: ArrayLike) -> Array:
     """Rotation vectors ``(..., 3)`` with norm in [0, pi] from unit quaternions (w, x, y, z)."""
     qq = _as_vectors(q, 4, "q")
-    w = qq[..., 0]
-    xyz = qq[..., 1:]
-    sign = np.where(w < 0.0, -1.0, 1.0)  # q and -q are the same rotation; take the short one
-    w = w * sign
-    xyz = xyz * sign[..., None]
-    s = np.linalg.norm(xyz, axis=-1)
-    theta = 2.0 * np.arctan2(s, w)
-    small = theta < SINC_SERIES_BELOW
-    theta2 = theta * theta
-    series = 2.0 + theta2 / 12.0 + 7.0 * theta2 * theta2 / 2880.0  # theta / sin(theta / 2)
-    scale = np.where(small, series, theta / np.where(small, 1.0, s))
-    return scale[..., None] * xyz
+    batch = qq.shape[:-1]
+    flat = np.ascontiguousarray(qq.reshape(-1, 4))
+    out = np.empty((flat.shape[0], 3))
+    _rotvec_kernel(flat, out)
+    return out.reshape(*batch, 3)
 
 
 def so3_log(R: ArrayLike) -> Array:
@@ -246,19 +299,17 @@ def se3_exp(xi: ArrayLike) -> Array:
     ``R = exp(omega)``, ``t = V v`` with ``V = I + b hat(omega) + c hat(omega)^2``.
     """
     x = _as_vectors(xi, 6, "xi")
-    v, w = x[..., :3], x[..., 3:]
-    theta, theta2 = _theta(w)
-    a = _coef_a(theta, theta2)[..., None, None]
-    b = _coef_b(theta, theta2)[..., None, None]
-    c = _coef_c(theta, theta2)[..., None, None]
-    W = hat_so3(w)
-    W2 = W @ W
-    out = np.zeros((*x.shape[:-1], 4, 4))
-    out[..., :3, :3] = np.eye(3) + a * W + b * W2
-    V = np.eye(3) + b * W + c * W2
-    out[..., :3, 3] = np.einsum("...ij,...j->...i", V, v)
-    out[..., 3, 3] = 1.0
-    return out
+    batch = x.shape[:-1]
+    flat = x.reshape(-1, 6)
+    v, w = flat[:, :3], flat[:, 3:]
+    theta = _theta(w)
+    out = np.zeros((flat.shape[0], 4, 4))
+    out[:, :3, :3] = so3_exp(w)
+    # V v = v + b (w x v) + c (w x (w x v))
+    wxv = np.cross(w, v)
+    out[:, :3, 3] = v + coef_b(theta)[:, None] * wxv + coef_c(theta)[:, None] * np.cross(w, wxv)
+    out[:, 3, 3] = 1.0
+    return out.reshape(*batch, 4, 4)
 
 
 def se3_log(g: ArrayLike) -> Array:
@@ -269,11 +320,10 @@ def se3_log(g: ArrayLike) -> Array:
     """
     G = _as_matrices(g, 4, "g")
     w = so3_log(G[..., :3, :3])
-    theta, theta2 = _theta(w)
-    k = _coef_k(theta, theta2)[..., None, None]
-    W = hat_so3(w)
-    Vinv = np.eye(3) - 0.5 * W + k * (W @ W)
-    v = np.einsum("...ij,...j->...i", Vinv, G[..., :3, 3])
+    t = G[..., :3, 3]
+    k = coef_k(_theta(w))[..., None]
+    wxt = np.cross(w, t)
+    v = t - 0.5 * wxt + k * np.cross(w, wxt)
     return np.concatenate([v, w], axis=-1)
 
 

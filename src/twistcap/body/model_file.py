@@ -210,7 +210,10 @@ def load_model(path: str | Path, mesh: str | None = None) -> BodyModel:
     which = mesh or doc.get("default_mesh") or next(iter(meshes))
     if which not in meshes:
         raise ModelFileError(f"{where}: no mesh named {which!r}; the file has {sorted(meshes)}")
-    skinned = load_mesh(path.parent / str(meshes[which]), skeleton)
+    mesh_path = path.parent / str(meshes[which])
+    if not mesh_path.is_file():
+        raise ModelFileError(f"{where}: field 'meshes': {which!r} -> {mesh_path}: mesh file not found")
+    skinned = load_mesh(mesh_path, skeleton)
     meta = dict(doc.get("meta", {}))
     meta.update(mesh=which, path=str(path))
     return BodyModel(str(doc.get("name", path.stem)), skeleton, skinned, meta)

@@ -1,0 +1,128 @@
+"""Cameras: OpenCV agreement, back-projection round trips, the studio ring, bad input."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from twistcap import lie
+from twistcap.camera import Camera, CameraRig, look_at, studio_ring
+
+DIST = np.array([-0.21, 0.08, 0.0012, -0.0007, -0.015])
+
+
+def lab_camera(dist=DIST, skew=0.0) -> Camera:
+    # cv2.projectPoints ignores the skew K[0, 1]; our cameras honour it (tested separately).
+    K = np.array([[1210.5, skew, 548.2], [0.0, 1198.7, 951.9], [0.0, 0.0, 1.0]])
+    R, t = look_at([3.0, -2.5, 1.6], [0.0, 0.2, 1.0])
+    return Camera("lab", K, dist, R, t, 1088, 1920)
+
+
+def test_projection_matches_cv2_project_points(rng):
+    cam = lab_camera()
+    X = rng.uniform([-0.8, -0.8, 0.0], [0.8, 0.8, 2.0], size=(500, 3))
+    ours, depth = cam.project(X)
+    rvec, _ = cv2.Rodrigues(cam.R_cam_world)
+    ref, _ = cv2.projectPoints(X, rvec, cam.t_cam_world, cam.K, cam.dist)
+    assert np.all(depth > 0)
+    np.testing.assert_allclose(ours, ref[:, 0], atol=1e-9, rtol=0)
+
+
+def test_backprojected_line_reprojects_to_the_same_pixel(rng):
+    cam = lab_camera()
+    px = rng.uniform([0, 0], [1087, 1919], size=(400, 2))
+    n, m = cam.backproject(px)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-15)
+    c = cam.centre_world
+    # the camera centre lies on every line
+    np.testing.assert_allclose(
+        lie.point_line_distance(np.broadcast_to(c, n.shape), n, m), 0, atol=1e-12
+    )
+    for s in (0.5, 2.0, 7.0):
+        again, depth = cam.project(c + s * n)
+        assert np.all(depth > 0)
+        np.testing.assert_allclose(again, px, atol=1e-6, rtol=0)
+
+
+def test_undistortion_matches_cv2_where_cv2_converges(rng):
+    cam = lab_camera(dist=np.array([-0.05, 0.01, 0.0005, -0.0003, 0.0]))
+    px = rng.uniform([200, 300], [900, 1600], size=(100, 2))
+    ours = cam.pixels_to_normalised(px)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+    ref = cv2.undistortPoints(
+        px[:, None], cam.K, cam.dist, R=np.eye(3), P=np.eye(3), criteria=criteria
+    )[:, 0]
+    np.testing.assert_allclose(ours, ref, atol=1e-9)
+
+
+def test_skew_is_honoured_both_ways(rng):
+    cam = lab_camera(skew=2.5)
+    X = rng.uniform([-0.5, -0.5, 0.5], [0.5, 0.5, 1.5], size=(50, 3))
+    px, _ = cam.project(X)
+    xc = cam.world_to_camera(X)
+    xy = cam.pixels_to_normalised(px)
+    # undistorted normalised coordinates are the pinhole ones
+    np.testing.assert_allclose(xy, xc[:, :2] / xc[:, 2:], atol=1e-12)
+    no_skew, _ = lab_camera(skew=0.0).project(X)
+    assert np.max(np.abs(px[:, 0] - no_skew[:, 0])) > 0.1
+
+
+def test_projection_batch_shapes():
+    cam = lab_camera()
+    X = np.zeros((2, 5, 3)) + [0.1, 0.2, 1.0]
+    px, z = cam.project(X)
+    assert px.shape == (2, 5, 2) and z.shape == (2, 5)
+    n, m = cam.backproject(px)
+    assert n.shape == (2, 5, 3) and m.shape == (2, 5, 3)
+
+
+def test_points_behind_the_camera_have_negative_depth():
+    cam = lab_camera()
+    behind = cam.centre_world - 2.0 * cam.R_cam_world[2]
+    px, z = cam.project(behind[None])
+    assert z[0] < 0
+    assert not cam.in_image(px, z)[0]
+
+
+def test_look_at_puts_the_target_at_the_principal_point():
+    R, t = look_at([4.0, 1.0, 2.0], [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-15)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    xc = R @ np.array([0.0, 0.0, 1.0]) + t
+    np.testing.assert_allclose(xc[:2], 0.0, atol=1e-14)
+    assert xc[2] > 0
+    # world up appears as image up (negative y)
+    up = R @ np.array([0.0, 0.0, 2.0]) + t
+    assert up[1] / up[2] < 0
+
+
+def test_studio_ring_defaults_match_the_paper_lab():
+    rig = studio_ring()
+    assert len(rig) == 8
+    assert {(c.width, c.height) for c in rig} == {(1000, 1000)}
+    centres = np.array([c.centre_world for c in rig])
+    assert len(np.unique(np.round(centres[:, 2], 6))) == 2
+    np.testing.assert_allclose(np.linalg.norm(centres[:, :2], axis=1), 4.5)
+    for cam in rig:
+        px, _ = cam.project(np.array([[0.0, 0.0, 0.9]]))
+        np.testing.assert_allclose(px[0], [499.5, 499.5], atol=1e-9)
+    assert rig["cam03"] is rig[3]
+    with pytest.raises(KeyError, match="no camera named 'nope'"):
+        rig["nope"]
+
+
+def test_camera_validation_messages():
+    K = np.eye(3)
+    with pytest.raises(ValueError, match="camera 'c': focal lengths must be positive"):
+        Camera("c", np.diag([0.0, 1.0, 1.0]), np.zeros(5), np.eye(3), np.zeros(3), 10, 10)
+    with pytest.raises(ValueError, match="camera 'c': R_cam_world is not a rotation"):
+        Camera("c", K, np.zeros(5), np.diag([1.0, 1.0, 2.0]), np.zeros(3), 10, 10)
+    with pytest.raises(ValueError, match="dist must hold 4 or 5"):
+        Camera("c", K, np.zeros(3), np.eye(3), np.zeros(3), 10, 10)
+    with pytest.raises(ValueError, match="image size must be positive"):
+        Camera("c", K, np.zeros(5), np.eye(3), np.zeros(3), 0, 10)
+    cam = Camera("c", K, np.zeros(4), np.eye(3), np.zeros(3), 10, 10)
+    assert cam.dist.shape == (5,)
+    with pytest.raises(ValueError, match="camera names must be unique; repeated: c"):
+        CameraRig((cam, cam))
