@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: install
-	$(BIN)/twistcap demo
+	$(BIN)/twistcap model show --out twistcap-out/model
 
 test: install
 	$(BIN)/ruff check src tests benchmarks tools

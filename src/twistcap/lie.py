@@ -143,11 +143,11 @@ def _theta_over_sin_half_py(t: float, sin_half: float) -> float:
 _a_s = numba.njit(cache=True)(_a_py)
 _b_s = numba.njit(cache=True)(_b_py)
 _theta_over_sin_half_s = numba.njit(cache=True)(_theta_over_sin_half_py)
-coef_a = numba.vectorize(["float64(float64)"], cache=True)(_a_py)
-coef_b = numba.vectorize(["float64(float64)"], cache=True)(_b_py)
-coef_c = numba.vectorize(["float64(float64)"], cache=True)(_c_py)
-coef_k = numba.vectorize(["float64(float64)"], cache=True)(_k_py)
-coef_theta_over_sin_half = numba.vectorize(["float64(float64, float64)"], cache=True)(
+coef_a = numba.vectorize(cache=True)(_a_py)
+coef_b = numba.vectorize(cache=True)(_b_py)
+coef_c = numba.vectorize(cache=True)(_c_py)
+coef_k = numba.vectorize(cache=True)(_k_py)
+coef_theta_over_sin_half = numba.vectorize(cache=True)(
     _theta_over_sin_half_py
 )
 

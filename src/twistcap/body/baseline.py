@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 from twistcap import lie
 from twistcap.body.model import BodyModel
@@ -87,6 +86,8 @@ class RevoluteVariant:
                 idx = self.triples[name]
                 axes = sk_r.axes_rest[list(idx), 0]
                 seq, signs = _euler_sequence(axes, name)
+                from scipy.spatial.transform import Rotation  # deferred: scipy.spatial is slow to import
+
                 eul = Rotation.from_matrix(pose.rotations[jb]).as_euler(seq)
                 ang[list(idx), 0] = eul * signs
             elif kind is not JointKind.ROOT:
