@@ -86,7 +86,8 @@ class RevoluteVariant:
                 idx = self.triples[name]
                 axes = sk_r.axes_rest[list(idx), 0]
                 seq, signs = _euler_sequence(axes, name)
-                from scipy.spatial.transform import Rotation  # deferred: scipy.spatial is slow to import
+                # deferred import: scipy.spatial costs ~0.3 s to import
+                from scipy.spatial.transform import Rotation
 
                 eul = Rotation.from_matrix(pose.rotations[jb]).as_euler(seq)
                 ang[list(idx), 0] = eul * signs
