@@ -147,9 +147,7 @@ coef_a = numba.vectorize(cache=True)(_a_py)
 coef_b = numba.vectorize(cache=True)(_b_py)
 coef_c = numba.vectorize(cache=True)(_c_py)
 coef_k = numba.vectorize(cache=True)(_k_py)
-coef_theta_over_sin_half = numba.vectorize(cache=True)(
-    _theta_over_sin_half_py
-)
+coef_theta_over_sin_half = numba.vectorize(cache=True)(_theta_over_sin_half_py)
 
 
 def _theta(phi: Array) -> Array:

@@ -212,7 +212,9 @@ def load_model(path: str | Path, mesh: str | None = None) -> BodyModel:
         raise ModelFileError(f"{where}: no mesh named {which!r}; the file has {sorted(meshes)}")
     mesh_path = path.parent / str(meshes[which])
     if not mesh_path.is_file():
-        raise ModelFileError(f"{where}: field 'meshes': {which!r} -> {mesh_path}: mesh file not found")
+        raise ModelFileError(
+            f"{where}: field 'meshes': {which!r} -> {mesh_path}: mesh file not found"
+        )
     skinned = load_mesh(mesh_path, skeleton)
     meta = dict(doc.get("meta", {}))
     meta.update(mesh=which, path=str(path))

@@ -1,0 +1,224 @@
+"""2D-3D correspondences as point-on-line constraints (Section 3.2).
+
+A correspondence pairs a point of the model with an image point in camera ``c``; the image point
+becomes the Plücker line ``(n, m)`` of its projection ray, and the model point should lie on it.
+Any kind of correspondence (silhouette points, keypoints, ...) ends up as a
+:class:`LineConstraints`: model points, lines and weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from twistcap.body.kinematics import Kinematics
+from twistcap.body.skeleton import Skeleton
+from twistcap.body.skinning import SkinnedMesh
+from twistcap.camera import CameraRig
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+class CorrespondenceError(ValueError):
+    """Correspondences are malformed; the message says which array and which entry."""
+
+
+@dataclass(frozen=True)
+class ModelPoints:
+    """Points on the model with up to ``K`` skin influences each.
+
+    Attributes:
+        points_rest: ``(N, 3)`` rest positions (world frame).
+        segments: ``(N, K)`` segment index of each influence.
+        weights: ``(N, K)`` influence weights, rows summing to one (zero-padded).
+    A rigidly attached point has ``K = 1`` and weight 1; a skinned vertex moves with
+    ``X = sum_k w_k G_{s_k} X_rest`` exactly like :func:`twistcap.body.skin_vertices`.
+    """
+
+    points_rest: Array
+    segments: IntArray
+    weights: Array
+
+    def __post_init__(self) -> None:
+        X = np.ascontiguousarray(self.points_rest, dtype=np.float64)
+        s = np.ascontiguousarray(self.segments, dtype=np.int64)
+        w = np.ascontiguousarray(self.weights, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != 3:
+            raise CorrespondenceError(f"points_rest must be (N, 3), got {X.shape}")
+        if s.shape != w.shape or s.ndim != 2 or s.shape[0] != X.shape[0]:
+            raise CorrespondenceError(
+                f"segments and weights must both be (N, K) with N = {X.shape[0]}, got {s.shape}, {w.shape}"
+            )
+        if not np.all(np.isfinite(X)):
+            raise CorrespondenceError(f"points_rest: point {_first_bad_row(X)} is not finite")
+        object.__setattr__(self, "points_rest", X)
+        object.__setattr__(self, "segments", s)
+        object.__setattr__(self, "weights", w)
+
+    def __len__(self) -> int:
+        return self.points_rest.shape[0]
+
+    @classmethod
+    def from_mesh(cls, mesh: SkinnedMesh, vertex_ids: ArrayLike | None = None) -> ModelPoints:
+        """Skinned mesh vertices (all, or ``vertex_ids``), with their skin influences."""
+        ids = (
+            np.arange(mesh.n_vertices)
+            if vertex_ids is None
+            else np.asarray(vertex_ids, dtype=np.int64)
+        )
+        if ids.size and (ids.min() < 0 or ids.max() >= mesh.n_vertices):
+            raise CorrespondenceError(f"vertex_ids must lie in [0, {mesh.n_vertices})")
+        W = mesh.weights[ids]
+        K = max(1, int((W > 0).sum(axis=1).max())) if ids.size else 1
+        order = np.argsort(-W, axis=1)[:, :K]
+        wk = np.take_along_axis(W, order, axis=1)
+        return cls(mesh.vertices_rest[ids], order.astype(np.int64), wk)
+
+    @classmethod
+    def rigid(cls, points_rest: ArrayLike, segments: ArrayLike) -> ModelPoints:
+        """Points rigidly attached to one segment each."""
+        s = np.asarray(segments, dtype=np.int64).reshape(-1, 1)
+        return cls(np.asarray(points_rest, dtype=np.float64), s, np.ones(s.shape))
+
+    @classmethod
+    def joint_centres(cls, skeleton: Skeleton, joint_ids: ArrayLike | None = None) -> ModelPoints:
+        """Joint centres (each moves with its own segment; its joint does not move it)."""
+        ids = (
+            np.arange(skeleton.n_joints)
+            if joint_ids is None
+            else np.asarray(joint_ids, dtype=np.int64)
+        )
+        return cls.rigid(skeleton.centres_rest[ids], ids)
+
+    def positions(self, kin: Kinematics) -> Array:
+        """``(N, 3)`` world positions at the pose of ``kin``."""
+        G = kin.G_world_segment[self.segments]  # (N, K, 4, 4)
+        Xk = np.einsum("nkab,nb->nka", G[..., :3, :3], self.points_rest) + G[..., :3, 3]
+        return np.einsum("nk,nka->na", self.weights, Xk)
+
+    def check_segments(self, n_segments: int) -> None:
+        if self.segments.size and (self.segments.min() < 0 or self.segments.max() >= n_segments):
+            raise CorrespondenceError(f"model point segments must lie in [0, {n_segments})")
+
+
+@dataclass(frozen=True)
+class LineConstraints:
+    """Model points that should lie on lines: ``points[point_index[i]]`` on ``(n[i], m[i])``.
+
+    Attributes:
+        points: the model points.
+        point_index: ``(M,)`` which model point each constraint is about.
+        n, m: ``(M, 3)`` Plücker lines (unit direction, moment), world frame.
+        weights: ``(M,)`` non-negative weights.
+        camera: ``(M,)`` camera index of each constraint (for diagnostics), or -1.
+    """
+
+    points: ModelPoints
+    point_index: IntArray
+    n: Array
+    m: Array
+    weights: Array
+    camera: IntArray
+
+    def __len__(self) -> int:
+        return self.point_index.shape[0]
+
+
+def _first_bad_row(a: np.ndarray) -> int:
+    return int(np.flatnonzero(~np.all(np.isfinite(a.reshape(a.shape[0], -1)), axis=1))[0])
+
+
+def lines_from_pixels(
+    rig: CameraRig,
+    points: ModelPoints,
+    point_index: ArrayLike,
+    camera_index: ArrayLike,
+    pixels: ArrayLike,
+    weights: ArrayLike | None = None,
+) -> LineConstraints:
+    """Turn ``(model point, camera, pixel)`` correspondences into line constraints.
+
+    Args:
+        rig: the calibrated cameras.
+        points: the model points the correspondences refer to.
+        point_index: ``(M,)`` index into ``points``.
+        camera_index: ``(M,)`` index into ``rig``.
+        pixels: ``(M, 2)`` image points (distorted pixel coordinates, as observed).
+        weights: ``(M,)`` non-negative weights (default 1).
+
+    Raises :class:`CorrespondenceError` with the array and entry for: mismatched lengths, zero
+    correspondences, NaN or infinite pixels or weights, negative weights, camera or point indices
+    out of range.
+    """
+    pi = np.asarray(point_index)
+    ci = np.asarray(camera_index)
+    px = np.asarray(pixels, dtype=np.float64)
+    M = pi.shape[0] if pi.ndim == 1 else -1
+    if pi.ndim != 1:
+        raise CorrespondenceError(f"point_index must be 1-D, got shape {pi.shape}")
+    if ci.shape != (M,):
+        raise CorrespondenceError(
+            f"camera_index has shape {ci.shape} but point_index has {M} entries"
+        )
+    if px.shape != (M, 2):
+        raise CorrespondenceError(
+            f"pixels has shape {px.shape} but point_index has {M} entries (need ({M}, 2))"
+        )
+    w = np.ones(M) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (M,):
+        raise CorrespondenceError(f"weights has shape {w.shape} but point_index has {M} entries")
+    if M == 0:
+        raise CorrespondenceError("there are no correspondences")
+    for name, arr in (("point_index", pi), ("camera_index", ci)):
+        if not np.issubdtype(arr.dtype, np.integer):
+            raise CorrespondenceError(f"{name} must hold integers, got {arr.dtype}")
+    if not np.all(np.isfinite(px)):
+        raise CorrespondenceError(f"pixels: correspondence {_first_bad_row(px)} is NaN or infinite")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        bad = int(np.flatnonzero(~np.isfinite(w) | (w < 0))[0])
+        raise CorrespondenceError(
+            f"weights: correspondence {bad} is {w[bad]} (must be finite and >= 0)"
+        )
+    if ci.min() < 0 or ci.max() >= len(rig):
+        bad = int(np.flatnonzero((ci < 0) | (ci >= len(rig)))[0])
+        raise CorrespondenceError(
+            f"camera_index: correspondence {bad} names camera {int(ci[bad])}, but the rig has "
+            f"{len(rig)} cameras (0..{len(rig) - 1})"
+        )
+    if pi.min() < 0 or pi.max() >= len(points):
+        bad = int(np.flatnonzero((pi < 0) | (pi >= len(points)))[0])
+        raise CorrespondenceError(
+            f"point_index: correspondence {bad} names model point {int(pi[bad])}, but there are "
+            f"{len(points)} (0..{len(points) - 1})"
+        )
+    n = np.empty((M, 3))
+    m = np.empty((M, 3))
+    for c in np.unique(ci):
+        sel = ci == c
+        n[sel], m[sel] = rig[int(c)].backproject(px[sel])
+    return LineConstraints(points, pi.astype(np.int64), n, m, w, ci.astype(np.int64))
+
+
+def lines_through_points(
+    rig: CameraRig, points: ModelPoints, targets_world: ArrayLike, weights: ArrayLike | None = None
+) -> LineConstraints:
+    """Constraints as in the paper's Section 4: every target point (e.g. the vertices of a target
+    pose) projected into every camera of the rig, each projection ray paired with the same model
+    point. ``targets_world`` is ``(N, 3)``, one per model point. Points behind a camera are
+    skipped. The rays are built from the projected pixels (so distortion round trips)."""
+    T = np.asarray(targets_world, dtype=np.float64)
+    if T.shape != (len(points), 3):
+        raise CorrespondenceError(f"targets_world must be ({len(points)}, 3), got {T.shape}")
+    pis, cis, pxs = [], [], []
+    for c, cam in enumerate(rig):
+        px, depth = cam.project(T)
+        ok = depth > 0
+        pis.append(np.flatnonzero(ok))
+        cis.append(np.full(int(ok.sum()), c))
+        pxs.append(px[ok])
+    pi = np.concatenate(pis)
+    w = None if weights is None else np.asarray(weights, dtype=np.float64)[pi]
+    return lines_from_pixels(rig, points, pi, np.concatenate(cis), np.concatenate(pxs), w)

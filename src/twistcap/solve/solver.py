@@ -1,0 +1,285 @@
+"""Pose estimation from point-on-line constraints: iterate linearise, solve, apply (Fig. 3).
+
+Each iteration builds ``A Delta = b`` at the current pose, solves it, and applies ``Delta`` through
+the exponential map (:func:`twistcap.body.apply_update`: root on the left in world coordinates,
+ball joints through ``R_parent^T``, angles added).
+
+Steps (``SolverOptions.step``):
+
+* ``"gauss-newton"`` — the paper's plain step: the least-squares solution of ``A Delta = b``
+  (minimum norm where ``A`` is rank-deficient), always taken. Used by the paper's experiments.
+* ``"levenberg-marquardt"`` (default) — the well-posed step for tracking:
+  ``(A^T A + lambda (diag(A^T A) + floor I)) Delta = A^T b``; a step that does not lower the error
+  is rejected and ``lambda`` grows, an accepted one shrinks it. The ``floor`` (relative to the
+  largest diagonal entry) keeps joints with no correspondences, and directions lost at gimbal
+  lock, where they are instead of letting them drift or blow up.
+
+Linear algebra (``SolverOptions.linear_solver``):
+
+* ``"normal"`` — normal equations from per-segment moments (never forms ``A``; fast). Solved by an
+  eigendecomposition of ``A^T A`` (which also gives the condition number of ``A``).
+* ``"qr"`` — forms ``A`` and solves by LAPACK least squares (``numpy.linalg.lstsq``).
+* ``"auto"`` — normal equations, falling back to QR when ``cond(A)`` exceeds ``qr_above_cond``
+  (the normal equations square the condition number).
+
+Convergence: stop when the largest entry of ``Delta`` (radians or metres) is below ``step_tol``,
+or the mean point-to-line distance is below ``error_tol`` metres, or after ``max_iterations``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.body.kinematics import apply_update, forward_kinematics
+from twistcap.body.pose import Pose
+from twistcap.body.skeleton import Skeleton
+from twistcap.solve.constraints import CorrespondenceError, LineConstraints
+from twistcap.solve.system import dense_system, normal_equations, point_line_distances
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Options of :func:`solve_pose` (see the module docstring)."""
+
+    step: Literal["gauss-newton", "levenberg-marquardt"] = "levenberg-marquardt"
+    linear_solver: Literal["normal", "qr", "auto"] = "auto"
+    max_iterations: int = 50
+    step_tol: float = 1e-8  # rad or m: converged when max |Delta| is below
+    error_tol: float = 1e-10  # m: converged when the mean point-to-line distance is below
+    rcond: float = 1e-12  # relative eigenvalue cut-off of A^T A for the plain step (cond(A) <= 1e6)
+    qr_above_cond: float = 1e6  # "auto": use QR when cond(A) is above
+    lm_lambda0: float = 1e-3
+    lm_floor: float = 1e-9  # relative to max diag(A^T A)
+    lm_up: float = 4.0
+    lm_down: float = 3.0
+    lm_max_rejections: int = 10
+    record_poses: bool = False  # keep the pose after every iteration in the result
+    schedule: Literal["all", "chain"] = (
+        "all"  # "chain": release joints down the chain (see solve_pose)
+    )
+
+    def __post_init__(self) -> None:
+        if self.step not in ("gauss-newton", "levenberg-marquardt"):
+            raise ValueError(f"unknown step {self.step!r}")
+        if self.linear_solver not in ("normal", "qr", "auto"):
+            raise ValueError(f"unknown linear_solver {self.linear_solver!r}")
+        if self.schedule not in ("all", "chain"):
+            raise ValueError(f"unknown schedule {self.schedule!r}")
+        if self.max_iterations < 1:
+            raise ValueError("max_iterations must be at least 1")
+
+
+@dataclass
+class SolveResult:
+    """Outcome of :func:`solve_pose`.
+
+    Attributes:
+        pose: the final pose.
+        converged: whether a convergence test was met before ``max_iterations``.
+        iterations: the number of linear solves (updates) performed.
+        errors: ``(iterations + 1,)`` mean point-to-line distance (metres, Eq. 15) at the start and
+            after each iteration.
+        conditions: ``(iterations,)`` condition number of ``A`` at each iteration.
+        steps: ``(iterations,)`` largest ``|Delta|`` of each applied step.
+        poses: the pose after each iteration (first entry: the start) if ``record_poses``.
+    """
+
+    pose: Pose
+    converged: bool
+    iterations: int
+    errors: Array
+    conditions: Array
+    steps: Array
+    poses: list[Pose] = field(default_factory=list)
+
+
+def _solve_plain(AtA: Array, Atb: Array, rcond: float) -> tuple[Array, float]:
+    """Minimum-norm least-squares step from the normal equations, and cond(A)."""
+    lam, V = np.linalg.eigh(AtA)
+    top = max(lam[-1], 0.0)
+    lo = max(lam[0], 0.0)
+    cond = float(np.sqrt(top / lo)) if lo > 0 else np.inf
+    keep = lam > rcond * top
+    coef = np.zeros_like(lam)
+    coef[keep] = (V[:, keep].T @ Atb) / lam[keep]
+    return V @ coef, cond
+
+
+def _condition(AtA: Array) -> float:
+    lam = np.linalg.eigvalsh(AtA)
+    return float(np.sqrt(lam[-1] / lam[0])) if lam[0] > 0 else np.inf
+
+
+def _mean(d: Array, w: Array) -> float:
+    sw = float(w.sum())
+    return float((d * w).sum() / sw) if sw > 0 else float(d.mean())
+
+
+def _iterate(
+    skeleton: Skeleton,
+    start: Pose,
+    lines: LineConstraints,
+    opt: SolverOptions,
+    free: NDArray[np.bool_] | None,
+    max_iterations: int,
+) -> SolveResult:
+    """Gauss-Newton or Levenberg-Marquardt iterations; ``free`` masks the DoFs that may move."""
+    pose = start
+    kin = forward_kinematics(skeleton, pose)
+    w = lines.weights
+    errors = [_mean(point_line_distances(kin, lines), w)]
+    conds: list[float] = []
+    steps: list[float] = []
+    poses = [pose] if opt.record_poses else []
+    lam = opt.lm_lambda0
+    converged = errors[0] < opt.error_tol
+    iterations = 0
+    sel = np.arange(skeleton.n_dof) if free is None else np.flatnonzero(free)
+    while not converged and iterations < max_iterations:
+        ne = normal_equations(skeleton, kin, lines)
+        AtA, Atb = ne.AtA[np.ix_(sel, sel)], ne.Atb[sel]
+        delta = np.zeros(skeleton.n_dof)
+        if opt.step == "gauss-newton":
+            d, cond = _solve_plain(AtA, Atb, opt.rcond)
+            use_qr = opt.linear_solver == "qr" or (
+                opt.linear_solver == "auto" and not cond < opt.qr_above_cond
+            )
+            if use_qr:
+                A, b = dense_system(skeleton, kin, lines)
+                d = np.linalg.lstsq(A[:, sel], b, rcond=None)[0]
+            delta[sel] = d
+            new_pose = apply_update(skeleton, pose, delta)
+            new_kin = forward_kinematics(skeleton, new_pose)
+            new_err = _mean(point_line_distances(new_kin, lines), w)
+        else:
+            cond = _condition(AtA)
+            diag = np.diag(AtA)
+            floor = opt.lm_floor * max(float(diag.max()), 1e-300)
+            for _ in range(opt.lm_max_rejections + 1):
+                H = AtA + lam * np.diag(diag + floor)
+                delta[sel] = np.linalg.solve(H, Atb)
+                new_pose = apply_update(skeleton, pose, delta)
+                new_kin = forward_kinematics(skeleton, new_pose)
+                new_err = _mean(point_line_distances(new_kin, lines), w)
+                if new_err <= errors[-1]:
+                    lam = max(lam / opt.lm_down, 1e-12)
+                    break
+                lam *= opt.lm_up
+            else:
+                # No step lowers the error: we are at a minimum to numerical precision.
+                converged = True
+                break
+        iterations += 1
+        step = float(np.abs(delta).max())
+        pose, kin = new_pose, new_kin
+        errors.append(new_err)
+        conds.append(cond)
+        steps.append(step)
+        if opt.record_poses:
+            poses.append(pose)
+        if not np.isfinite(new_err):
+            break
+        converged = step < opt.step_tol or new_err < opt.error_tol
+    return SolveResult(
+        pose, converged, iterations, np.array(errors), np.array(conds), np.array(steps), poses
+    )
+
+
+def joint_depths(skeleton: Skeleton) -> NDArray[np.int64]:
+    """``(J,)`` number of joints between each joint and the root (root: 0)."""
+    depth = np.zeros(skeleton.n_joints, dtype=np.int64)
+    for j in range(1, skeleton.n_joints):
+        depth[j] = depth[skeleton.parents[j]] + 1
+    return depth
+
+
+def _chain_stages(
+    skeleton: Skeleton, lines: LineConstraints
+) -> list[tuple[NDArray[np.bool_], NDArray[np.int64]]]:
+    """For each depth d: the DoFs of joints at depth <= d, and the constraints whose points are
+    carried only by segments at depth <= d."""
+    depth = joint_depths(skeleton)
+    dof_depth = np.repeat(depth, skeleton.dofs)
+    pts = lines.points
+    point_depth = np.where(pts.weights > 0, depth[pts.segments], -1).max(axis=1)
+    c_depth = point_depth[lines.point_index]
+    stages = []
+    for d in range(int(depth.max()) + 1):
+        rows = np.flatnonzero(c_depth <= d)
+        if rows.size:
+            stages.append((dof_depth <= d, rows))
+    return stages
+
+
+def _subset(lines: LineConstraints, rows: NDArray[np.int64]) -> LineConstraints:
+    return LineConstraints(
+        lines.points,
+        lines.point_index[rows],
+        lines.n[rows],
+        lines.m[rows],
+        lines.weights[rows],
+        lines.camera[rows],
+    )
+
+
+def solve_pose(
+    skeleton: Skeleton,
+    start: Pose,
+    lines: LineConstraints,
+    options: SolverOptions | None = None,
+) -> SolveResult:
+    """Estimate the pose that puts the constrained model points on their lines.
+
+    With ``options.schedule == "chain"`` the joints are released down the chain: first the
+    root with the points carried by the root segment alone, then every joint down to depth 1
+    with the points carried by those segments, and so on, before a last pass over all joints and
+    all constraints. This avoids the local minima that simultaneous large errors along a limb
+    fall into (e.g. an upper arm and forearm both twisted half a turn), at the cost of more
+    iterations. ``errors`` are weighted means of the point-to-line distances (plain means for
+    unit weights), over all constraints.
+    """
+    opt = options or SolverOptions()
+    if len(lines) == 0:
+        raise CorrespondenceError("there are no correspondences")
+    if float(lines.weights.sum()) <= 0:
+        raise CorrespondenceError("all correspondence weights are zero")
+    lines.points.check_segments(skeleton.n_joints)
+    if opt.schedule == "all":
+        return _iterate(skeleton, start, lines, opt, None, opt.max_iterations)
+    pose = start
+    total = 0
+    conds: list[Array] = []
+    steps: list[Array] = []
+    poses: list[Pose] = []
+    errors = [
+        _mean(point_line_distances(forward_kinematics(skeleton, start), lines), lines.weights)
+    ]
+    for free, rows in _chain_stages(skeleton, lines):
+        sub = _subset(lines, rows)
+        if float(sub.weights.sum()) <= 0:
+            continue
+        r = _iterate(skeleton, pose, sub, opt, free, opt.max_iterations)
+        pose = r.pose
+        total += r.iterations
+        conds.append(r.conditions)
+        steps.append(r.steps)
+        poses += r.poses[1:] if opt.record_poses else []
+        kin = forward_kinematics(skeleton, pose)
+        errors += [_mean(point_line_distances(kin, lines), lines.weights)] * r.iterations
+    final = _iterate(skeleton, pose, lines, opt, None, opt.max_iterations)
+    errors += list(final.errors[1:])
+    return SolveResult(
+        final.pose,
+        final.converged,
+        total + final.iterations,
+        np.array(errors),
+        np.concatenate([*conds, final.conditions]),
+        np.concatenate([*steps, final.steps]),
+        ([start, *poses, *final.poses[1:]] if opt.record_poses else []),
+    )

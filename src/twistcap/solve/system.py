@@ -1,0 +1,251 @@
+"""The linear system A Delta = b of the linearised point-on-line constraints (Eq. 16-22).
+
+For a constraint "model point X on line (n, m)", linearising ``(X + J_X Delta) x n - m = 0`` gives
+three equations of rank two, ``hat(n) J_X Delta = X x n - m``. Stacking all constraints (each
+scaled by the square root of its weight) gives ``A Delta = b``.
+
+Two ways to build and solve it, with the same result:
+
+* :func:`normal_equations` never forms ``A``. Every joint block of ``J_X`` for a point on segment
+  ``s`` has the form ``C_s - hat(X) D_s`` with ``C_s, D_s`` fixed per segment at the current pose
+  (:func:`segment_forms`), and ``hat(n)^T hat(n) = I - n n^T``, so ``A^T A`` and ``A^T b`` are
+  small products of per-segment(-pair) 3x3 moments of the constraints. A compiled loop gathers
+  the moments in O(constraints); skinned points are exact (pairs of influences give the cross
+  terms).
+* :func:`dense_system` forms ``A`` (``3M x P``) and ``b`` explicitly, for QR
+  (``numpy.linalg.lstsq``) and for tests.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.body.kinematics import Kinematics
+from twistcap.body.skeleton import JointKind, Skeleton
+from twistcap.lie import hat_so3
+from twistcap.solve.constraints import LineConstraints
+
+Array = NDArray[np.float64]
+
+
+def segment_forms(skeleton: Skeleton, kin: Kinematics) -> tuple[Array, Array]:
+    """``(C, D)``, each ``(J, 3, P)``: the point Jacobian of a point ``X`` on segment ``s`` is
+    ``C[s] - hat(X) D[s]``.
+
+    root (v, omega): ``C = [I, 0]``, ``D = [0, I]``; ball joint: ``C = hat(q)``, ``D = I``;
+    saddle or revolute axis ``a``: ``C = q x a``, ``D = a`` (``q``, ``a`` at the current pose).
+    """
+    J = skeleton.n_joints
+    P = skeleton.n_dof
+    Cj = np.zeros((J, 3, P))
+    Dj = np.zeros((J, 3, P))
+    offsets = skeleton.dof_offsets
+    for j in range(J):
+        o = offsets[j]
+        k = JointKind(skeleton.kinds[j])
+        q = kin.centres_world[j]
+        if k is JointKind.ROOT:
+            Cj[j, :, o : o + 3] = np.eye(3)
+            Dj[j, :, o + 3 : o + 6] = np.eye(3)
+        elif k is JointKind.BALL:
+            Cj[j, :, o : o + 3] = hat_so3(q)
+            Dj[j, :, o : o + 3] = np.eye(3)
+        else:
+            for a in range(2 if k is JointKind.SADDLE else 1):
+                axis = kin.axes_world[j, a]
+                Cj[j, :, o + a] = np.cross(q, axis)
+                Dj[j, :, o + a] = axis
+    # A segment is moved by its whole chain: sum the joint forms over the ancestors.
+    mask = skeleton.chain_mask.astype(np.float64)  # (J segments, J joints)
+    C = np.einsum("sj,jap->sap", mask, Cj)
+    D = np.einsum("sj,jap->sap", mask, Dj)
+    return C, D
+
+
+@numba.njit(cache=True)
+def _moments_kernel(G, pts, segs, wts, idx, n, m, w, M0, M1, M2, me, mxe, dist):
+    """Accumulate the moments of every constraint; ``dist[i]`` receives its point-line distance.
+
+    Per constraint ``i`` with point influences ``(s_k, w_k, X_k = G_{s_k} X_rest)``, skinned
+    position ``X = sum w_k X_k``, projector ``P = I - n n^T`` and perpendicular error
+    ``e = P X - n x m``:  for each influence pair (k, l) with ``c = w_i w_k w_l``:
+    ``M0[s_k, s_l] += c P``, ``M1[s_k, s_l] += c P hat(X_l)``,
+    ``M2[s_k, s_l] += c hat(X_k)^T P hat(X_l)``; and for each k: ``me[s_k] += w_i w_k e``,
+    ``mxe[s_k] += w_i w_k X_k x e``.
+    """
+    K = segs.shape[1]
+    Xk = np.empty((K, 3))
+    for i in range(idx.shape[0]):
+        p = idx[i]
+        wi = w[i]
+        X0 = 0.0
+        X1 = 0.0
+        X2 = 0.0
+        for k in range(K):
+            wk = wts[p, k]
+            if wk == 0.0:
+                continue
+            s = segs[p, k]
+            r0, r1, r2 = pts[p, 0], pts[p, 1], pts[p, 2]
+            for a in range(3):
+                Xk[k, a] = G[s, a, 0] * r0 + G[s, a, 1] * r1 + G[s, a, 2] * r2 + G[s, a, 3]
+            X0 += wk * Xk[k, 0]
+            X1 += wk * Xk[k, 1]
+            X2 += wk * Xk[k, 2]
+        n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
+        # P = I - n n^T
+        P00 = 1.0 - n0 * n0
+        P01 = -n0 * n1
+        P02 = -n0 * n2
+        P11 = 1.0 - n1 * n1
+        P12 = -n1 * n2
+        P22 = 1.0 - n2 * n2
+        # e = P X - n x m
+        c0 = n1 * m[i, 2] - n2 * m[i, 1]
+        c1 = n2 * m[i, 0] - n0 * m[i, 2]
+        c2 = n0 * m[i, 1] - n1 * m[i, 0]
+        e0 = P00 * X0 + P01 * X1 + P02 * X2 - c0
+        e1 = P01 * X0 + P11 * X1 + P12 * X2 - c1
+        e2 = P02 * X0 + P12 * X1 + P22 * X2 - c2
+        dist[i] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        if wi == 0.0:
+            continue
+        for k in range(K):
+            wk = wts[p, k]
+            if wk == 0.0:
+                continue
+            sk = segs[p, k]
+            xa, xb, xc = Xk[k, 0], Xk[k, 1], Xk[k, 2]
+            ck = wi * wk
+            me[sk, 0] += ck * e0
+            me[sk, 1] += ck * e1
+            me[sk, 2] += ck * e2
+            mxe[sk, 0] += ck * (xb * e2 - xc * e1)
+            mxe[sk, 1] += ck * (xc * e0 - xa * e2)
+            mxe[sk, 2] += ck * (xa * e1 - xb * e0)
+            # hat(X_k)^T P = -hat(X_k) P  (rows of hat(X_k): [0,-z,y],[z,0,-x],[-y,x,0])
+            HP00 = -(-xc * P01 + xb * P02)
+            HP01 = -(-xc * P11 + xb * P12)
+            HP02 = -(-xc * P12 + xb * P22)
+            HP10 = -(xc * P00 - xa * P02)
+            HP11 = -(xc * P01 - xa * P12)
+            HP12 = -(xc * P02 - xa * P22)
+            HP20 = -(-xb * P00 + xa * P01)
+            HP21 = -(-xb * P01 + xa * P11)
+            HP22 = -(-xb * P02 + xa * P12)
+            for l in range(K):
+                wl = wts[p, l]
+                if wl == 0.0:
+                    continue
+                sl = segs[p, l]
+                c = ck * wl
+                ya, yb, yc = Xk[l, 0], Xk[l, 1], Xk[l, 2]
+                M0[sk, 0, sl, 0] += c * P00
+                M0[sk, 0, sl, 1] += c * P01
+                M0[sk, 0, sl, 2] += c * P02
+                M0[sk, 1, sl, 0] += c * P01
+                M0[sk, 1, sl, 1] += c * P11
+                M0[sk, 1, sl, 2] += c * P12
+                M0[sk, 2, sl, 0] += c * P02
+                M0[sk, 2, sl, 1] += c * P12
+                M0[sk, 2, sl, 2] += c * P22
+                # P hat(Y): columns of hat(Y) are (0, yc, -yb), (-yc, 0, ya), (yb, -ya, 0)
+                M1[sk, 0, sl, 0] += c * (P01 * yc - P02 * yb)
+                M1[sk, 0, sl, 1] += c * (-P00 * yc + P02 * ya)
+                M1[sk, 0, sl, 2] += c * (P00 * yb - P01 * ya)
+                M1[sk, 1, sl, 0] += c * (P11 * yc - P12 * yb)
+                M1[sk, 1, sl, 1] += c * (-P01 * yc + P12 * ya)
+                M1[sk, 1, sl, 2] += c * (P01 * yb - P11 * ya)
+                M1[sk, 2, sl, 0] += c * (P12 * yc - P22 * yb)
+                M1[sk, 2, sl, 1] += c * (-P02 * yc + P22 * ya)
+                M1[sk, 2, sl, 2] += c * (P02 * yb - P12 * ya)
+                # hat(X)^T P hat(Y) = HP hat(Y)
+                M2[sk, 0, sl, 0] += c * (HP01 * yc - HP02 * yb)
+                M2[sk, 0, sl, 1] += c * (-HP00 * yc + HP02 * ya)
+                M2[sk, 0, sl, 2] += c * (HP00 * yb - HP01 * ya)
+                M2[sk, 1, sl, 0] += c * (HP11 * yc - HP12 * yb)
+                M2[sk, 1, sl, 1] += c * (-HP10 * yc + HP12 * ya)
+                M2[sk, 1, sl, 2] += c * (HP10 * yb - HP11 * ya)
+                M2[sk, 2, sl, 0] += c * (HP21 * yc - HP22 * yb)
+                M2[sk, 2, sl, 1] += c * (-HP20 * yc + HP22 * ya)
+                M2[sk, 2, sl, 2] += c * (HP20 * yb - HP21 * ya)
+
+
+@dataclass(frozen=True)
+class NormalEquations:
+    """``A^T A`` ``(P, P)``, ``A^T b`` ``(P,)``, and the constraints' point-line distances
+    ``(M,)`` at the linearisation point (metres)."""
+
+    AtA: Array
+    Atb: Array
+    distances: Array
+
+
+def normal_equations(
+    skeleton: Skeleton, kin: Kinematics, lines: LineConstraints
+) -> NormalEquations:
+    """``A^T A`` and ``A^T b`` from per-segment moments (see the module docstring)."""
+    J = skeleton.n_joints
+    P = skeleton.n_dof
+    pts = lines.points
+    pts.check_segments(J)
+    M0 = np.zeros((J, 3, J, 3))
+    M1 = np.zeros((J, 3, J, 3))
+    M2 = np.zeros((J, 3, J, 3))
+    me = np.zeros((J, 3))
+    mxe = np.zeros((J, 3))
+    dist = np.empty(len(lines))
+    _moments_kernel(
+        np.ascontiguousarray(kin.G_world_segment), pts.points_rest, pts.segments, pts.weights,
+        lines.point_index, lines.n, lines.m, lines.weights, M0, M1, M2, me, mxe, dist,
+    )  # fmt: skip
+    C, D = segment_forms(skeleton, kin)
+    Cf = C.reshape(3 * J, P)
+    Df = D.reshape(3 * J, P)
+    M0f, M1f, M2f = (x.reshape(3 * J, 3 * J) for x in (M0, M1, M2))
+    cross = Cf.T @ M1f @ Df
+    AtA = Cf.T @ M0f @ Cf + Df.T @ M2f @ Df - cross - cross.T
+    AtA = 0.5 * (AtA + AtA.T)
+    Atb = -(Cf.T @ me.ravel()) - Df.T @ mxe.ravel()
+    return NormalEquations(AtA, Atb, dist)
+
+
+def constraint_jacobians(skeleton: Skeleton, kin: Kinematics, lines: LineConstraints) -> Array:
+    """``(M, 3, P)`` exact Jacobians of the constrained model points (skinned points included)."""
+    C, D = segment_forms(skeleton, kin)
+    pts = lines.points
+    idx = lines.point_index
+    segs = pts.segments[idx]
+    wts = pts.weights[idx]
+    G = kin.G_world_segment
+    out = np.zeros((len(lines), 3, skeleton.n_dof))
+    for k in range(segs.shape[1]):
+        s = segs[:, k]
+        Xk = np.einsum("nab,nb->na", G[s, :3, :3], pts.points_rest[idx]) + G[s, :3, 3]
+        Jk = C[s] - hat_so3(Xk) @ D[s]
+        out += wts[:, k, None, None] * Jk
+    return out
+
+
+def dense_system(
+    skeleton: Skeleton, kin: Kinematics, lines: LineConstraints
+) -> tuple[Array, Array]:
+    """``A`` ``(3M, P)`` and ``b`` ``(3M,)``, rows scaled by the square roots of the weights."""
+    Jx = constraint_jacobians(skeleton, kin, lines)
+    X = lines.points.positions(kin)[lines.point_index]
+    nhat = hat_so3(lines.n)
+    sw = np.sqrt(lines.weights)[:, None]
+    A = (nhat @ Jx) * sw[:, :, None]
+    b = (np.cross(X, lines.n) - lines.m) * sw
+    return A.reshape(-1, skeleton.n_dof), b.ravel()
+
+
+def point_line_distances(kin: Kinematics, lines: LineConstraints) -> Array:
+    """``(M,)`` distances of the constrained model points to their lines at the pose of ``kin``."""
+    X = lines.points.positions(kin)[lines.point_index]
+    return np.linalg.norm(np.cross(X, lines.n) - lines.m, axis=1)

@@ -1,0 +1,316 @@
+"""The Plücker-line solver: the moment-based normal equations against the explicit A, recovery of
+random poses from exact correspondences, gimbal lock, damping, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.test_kinematics import random_pose
+from twistcap import lie
+from twistcap.body import (
+    JointKind,
+    Pose,
+    forward_kinematics,
+    point_jacobian,
+    three_revolute_variant,
+)
+from twistcap.body.kinematics import transform_rest_points
+from twistcap.camera import studio_ring
+from twistcap.solve import (
+    CorrespondenceError,
+    ModelPoints,
+    SolverOptions,
+    dense_system,
+    lines_from_pixels,
+    lines_through_points,
+    normal_equations,
+    segment_forms,
+    solve_pose,
+)
+from twistcap.solve.system import constraint_jacobians
+
+RIG = studio_ring()
+
+
+@pytest.fixture(scope="module")
+def revolute(human):
+    return three_revolute_variant(human)
+
+
+def test_segment_forms_reproduce_the_point_jacobian(human, rng):
+    sk = human.skeleton
+    pose = random_pose(sk, rng)
+    kin = forward_kinematics(sk, pose)
+    segs = rng.integers(0, sk.n_joints, size=50)
+    X = rng.normal(size=(50, 3))
+    C, D = segment_forms(sk, kin)
+    J = C[segs] - lie.hat_so3(X) @ D[segs]
+    np.testing.assert_allclose(J, point_jacobian(sk, kin, X, segs), atol=1e-14)
+
+
+@pytest.mark.parametrize("kind", ["skinned", "rigid", "joints"])
+def test_normal_equations_equal_the_explicit_system(human, rng, kind):
+    sk = human.skeleton
+    if kind == "skinned":
+        pts = ModelPoints.from_mesh(
+            human.mesh, rng.choice(human.mesh.n_vertices, 400, replace=False)
+        )
+    elif kind == "rigid":
+        v = rng.choice(human.mesh.n_vertices, 400, replace=False)
+        pts = ModelPoints.rigid(human.mesh.vertices_rest[v], human.mesh.dominant_segment[v])
+    else:
+        pts = ModelPoints.joint_centres(sk)
+    start, target = random_pose(sk, rng), random_pose(sk, rng)
+    lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
+    lines = type(lines)(lines.points, lines.point_index, lines.n, lines.m,
+                        rng.uniform(0.1, 2.0, len(lines)), lines.camera)  # fmt: skip
+    kin = forward_kinematics(sk, start)
+    ne = normal_equations(sk, kin, lines)
+    A, b = dense_system(sk, kin, lines)
+    scale = np.abs(A.T @ A).max()
+    np.testing.assert_allclose(ne.AtA, A.T @ A, atol=1e-12 * scale)
+    np.testing.assert_allclose(ne.Atb, A.T @ b, atol=1e-12 * np.abs(A.T @ b).max())
+    # and the distances are the point-to-line distances
+    X = pts.positions(kin)[lines.point_index]
+    np.testing.assert_allclose(
+        ne.distances, lie.point_line_distance(X, lines.n, lines.m), atol=1e-14
+    )
+
+
+def test_explicit_rows_are_hat_n_times_the_jacobian(human, rng):
+    """Each correspondence gives three equations of rank two."""
+    sk = human.skeleton
+    pts = ModelPoints.from_mesh(human.mesh, [10, 500, 3000])
+    lines = lines_through_points(
+        RIG, pts, pts.positions(forward_kinematics(sk, random_pose(sk, rng)))
+    )
+    kin = forward_kinematics(sk, random_pose(sk, rng))
+    A, _ = dense_system(sk, kin, lines)
+    for i in range(len(lines)):
+        block = A[3 * i : 3 * i + 3]
+        assert np.linalg.matrix_rank(block, tol=1e-10) == 2
+        np.testing.assert_allclose(lines.n[i] @ block, 0.0, atol=1e-13)  # rows are normal to n
+    Jx = constraint_jacobians(sk, kin, lines)
+    np.testing.assert_allclose(A[:3], lie.hat_so3(lines.n[0]) @ Jx[0], atol=1e-14)
+
+
+def perturbed(skeleton, pose, rng, max_angle):
+    """``pose`` with every joint moved by up to ``max_angle`` (ball joints and the root by a
+    random rotation of that angle or less, angles by at most that much, the root by up to 0.3 m)."""
+    rot = pose.rotations.copy()
+    ang = pose.angles.copy()
+    for j in range(skeleton.n_joints):
+        k = JointKind(skeleton.kinds[j])
+        if k is JointKind.BALL:
+            axis = rng.normal(size=3)
+            rot[j] = lie.so3_exp(axis / np.linalg.norm(axis) * rng.uniform(0, max_angle)) @ rot[j]
+        elif k is JointKind.SADDLE:
+            ang[j] += rng.uniform(-max_angle, max_angle, 2)
+        elif k is JointKind.REVOLUTE:
+            ang[j, 0] += rng.uniform(-max_angle, max_angle)
+    axis = rng.normal(size=3)
+    dR = lie.so3_exp(axis / np.linalg.norm(axis) * rng.uniform(0, max_angle))
+    root = lie.se3_from_rt(dR, rng.uniform(-0.3, 0.3, 3)) @ pose.root
+    return Pose(root, rot, ang)
+
+
+def pose_errors(skeleton, a: Pose, b: Pose) -> tuple[float, float]:
+    """Largest rotation error (rad; geodesic for rotations, wrapped for angles) and translation
+    error (m) between two poses."""
+    rot_err = [np.linalg.norm(lie.so3_log(a.root[:3, :3].T @ b.root[:3, :3]))]
+    for j in skeleton.joints_of_kind(JointKind.BALL):
+        rot_err.append(np.linalg.norm(lie.so3_log(a.rotations[j].T @ b.rotations[j])))
+    d = a.angles - b.angles
+    rot_err.append(np.abs(np.angle(np.exp(1j * d))).max())
+    return float(max(rot_err)), float(np.abs(a.root[:3, 3] - b.root[:3, 3]).max())
+
+
+def _targets(skeleton, rng, n, max_angle=1.0):
+    out = []
+    for _ in range(n):
+        p = random_pose(skeleton, rng, max_angle=max_angle)
+        out.append(p.replace(root=lie.se3_from_rt(p.root[:3, :3], rng.uniform(-0.5, 0.5, 3))))
+    return out
+
+
+def test_ball_model_recovers_random_poses_from_starts_within_90_degrees(human, rng):
+    """Every joint (root included) off by up to 90 degrees at once. Released down the chain
+    (schedule "chain"); all at once, plain Gauss-Newton falls into local minima in about half of
+    such starts (a limb twisted by half a turn), see the solver's docstring."""
+    sk = human.skeleton
+    pts = ModelPoints.from_mesh(human.mesh)
+    opts = SolverOptions(step="gauss-newton", max_iterations=50, schedule="chain")
+    for target in _targets(sk, rng, 3):
+        lines = lines_through_points(RIG, pts, human.vertices(target))
+        for _ in range(2):
+            start = perturbed(sk, target, rng, np.pi / 2)
+            res = solve_pose(sk, start, lines, opts)
+            rot, trans = pose_errors(sk, res.pose, target)
+            assert res.converged
+            assert rot < 1e-6 and trans < 1e-6, (rot, trans, res.iterations)
+
+
+def test_revolute_model_recovers_random_poses_away_from_gimbal_lock(human, revolute, rng):
+    sk = revolute.model.skeleton
+    pts = ModelPoints.from_mesh(revolute.model.mesh)
+    opts = SolverOptions(step="gauss-newton", max_iterations=50, schedule="chain")
+    for target_b in _targets(human.skeleton, rng, 3, max_angle=0.9):
+        # theta2 = the Euler decomposition's middle angle; targets and starts keep it within
+        # 0.9 + 0.5 rad of zero, so at least 0.17 rad away from the lock at pi/2
+        target = revolute.from_ball_pose(target_b)
+        lines = lines_through_points(RIG, pts, revolute.model.vertices(target))
+        start = perturbed(sk, target, rng, 0.5)
+        res = solve_pose(sk, start, lines, opts)
+        rot, trans = pose_errors(sk, res.pose, target)
+        assert res.converged
+        assert rot < 1e-6 and trans < 1e-6, (rot, trans, res.iterations)
+
+
+def test_both_linear_solvers_take_the_same_steps(human, rng):
+    sk = human.skeleton
+    pts = ModelPoints.from_mesh(human.mesh, np.arange(0, human.mesh.n_vertices, 7))
+    target = random_pose(sk, rng)
+    lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
+    start = perturbed(sk, target, rng, 0.6)
+    res = {
+        ls: solve_pose(
+            sk,
+            start,
+            lines,
+            SolverOptions(step="gauss-newton", linear_solver=ls, record_poses=True),
+        )
+        for ls in ("normal", "qr")
+    }
+    assert res["normal"].iterations == res["qr"].iterations
+    np.testing.assert_allclose(res["normal"].errors[:4], res["qr"].errors[:4], rtol=1e-6)
+
+
+def test_gimbal_lock_two_columns_of_A_coincide_and_an_axis_is_lost(human, revolute):
+    """The revolute model at theta2 = pi/2: the columns of A for theta1 and theta3 coincide, A
+    loses rank, and the lost direction of rotation is a1 x a2; the ball joint at the same
+    geometry keeps all three."""
+    sk = revolute.model.skeleton
+    i1, i2, i3 = revolute.triples["RightArm"]
+    pose = Pose.identity(sk)
+    ang = pose.angles.copy()
+    ang[[i1, i2, i3], 0] = (0.3, np.pi / 2, -0.4)
+    pose = pose.replace(angles=ang)
+    arm = [sk.index(n) for n in ("RightArm.r3", "RightForeArm", "RightHand")]
+    v = np.flatnonzero(np.isin(revolute.model.mesh.dominant_segment, arm))
+    pts = ModelPoints.from_mesh(revolute.model.mesh, v)
+    kin = forward_kinematics(sk, pose)
+    lines = lines_through_points(RIG, pts, pts.positions(kin) + [0.01, -0.02, 0.005])
+    A, _ = dense_system(sk, kin, lines)
+    o = sk.dof_offsets
+    c1, c2, c3 = A[:, o[i1]], A[:, o[i2]], A[:, o[i3]]
+    a1, a3 = kin.axes_world[i1, 0], kin.axes_world[i3, 0]
+    np.testing.assert_allclose(c1, np.sign(a1 @ a3) * c3, atol=1e-14 * np.abs(c1).max())
+    s = np.linalg.svd(np.stack([c1, c2, c3], axis=1), compute_uv=False)
+    assert s[2] / s[0] < 1e-14  # rank 2: one rotation is lost
+    # the lost direction: no combination of the three joint rates rotates about a1 x a2
+    a2 = kin.axes_world[i2, 0]
+    reachable = np.stack([a1, a2, a3], axis=1)
+    lost = np.cross(a1, a2)
+    assert np.linalg.matrix_rank(reachable, tol=1e-12) == 2
+    np.testing.assert_allclose(lost @ reachable, 0.0, atol=1e-15)
+    # the ball joint at the same geometry keeps full rank
+    pose_b = revolute.to_ball_pose(pose)
+    kin_b = forward_kinematics(human.skeleton, pose_b)
+    pts_b = ModelPoints.from_mesh(human.mesh, v)
+    lines_b = lines_through_points(RIG, pts_b, pts_b.positions(kin_b) + [0.01, -0.02, 0.005])
+    A_b, _ = dense_system(human.skeleton, kin_b, lines_b)
+    jb = human.skeleton.index("RightArm")
+    ob = human.skeleton.dof_offsets[jb]
+    sb = np.linalg.svd(A_b[:, ob : ob + 3], compute_uv=False)
+    assert sb[2] / sb[0] > 1e-2
+    # and the solver reports the condition number of A per iteration
+    res = solve_pose(sk, pose, lines, SolverOptions(step="gauss-newton", max_iterations=2))
+    assert res.conditions.shape == (res.iterations,)
+    assert res.conditions[0] > 1e8
+
+
+def test_joints_without_correspondences_stay_put(human, rng):
+    """Constraints on the legs and pelvis only: both steps leave the unconstrained joints where
+    they started, and the pose stays finite."""
+    sk = human.skeleton
+    legs = [
+        sk.index(n)
+        for n in ("Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot")
+    ]
+    v = np.flatnonzero(
+        np.isin(human.mesh.dominant_segment, legs) & (human.mesh.weights[:, legs].sum(1) == 1.0)
+    )
+    pts = ModelPoints.from_mesh(human.mesh, v)
+    target = random_pose(sk, rng, max_angle=0.5)
+    start = perturbed(sk, target, rng, 0.4)
+    lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
+    free = [sk.index(n) for n in ("LeftArm", "RightArm", "Neck")]
+    for step in ("gauss-newton", "levenberg-marquardt"):
+        res = solve_pose(sk, start, lines, SolverOptions(step=step))
+        assert np.all(np.isfinite(res.pose.to_vector(sk)))
+        np.testing.assert_allclose(res.pose.rotations[free], start.rotations[free], atol=1e-9)
+        assert res.errors[-1] < 1e-8
+
+
+def test_levenberg_marquardt_never_increases_the_error(revolute, rng):
+    sk = revolute.model.skeleton
+    pts = ModelPoints.from_mesh(
+        revolute.model.mesh, np.arange(0, revolute.model.mesh.n_vertices, 5)
+    )
+    target = random_pose(sk, rng, max_angle=3.0)
+    lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
+    res = solve_pose(sk, Pose.identity(sk), lines, SolverOptions(step="levenberg-marquardt"))
+    assert np.all(np.diff(res.errors) <= 0)
+
+
+def test_bad_correspondences_give_clear_errors(human):
+    pts = ModelPoints.joint_centres(human.skeleton)
+    good = dict(point_index=np.array([0, 1, 2]), camera_index=np.array([0, 1, 7]),
+                pixels=np.array([[10.0, 20.0], [30.0, 40.0], [50.0, 60.0]]))  # fmt: skip
+
+    def call(**kw):
+        return lines_from_pixels(RIG, pts, **{**good, **kw})
+
+    assert len(call()) == 3
+    with pytest.raises(CorrespondenceError, match=r"pixels: correspondence 1 is NaN"):
+        call(pixels=np.array([[10.0, 20.0], [np.nan, 40.0], [50.0, 60.0]]))
+    with pytest.raises(
+        CorrespondenceError,
+        match=r"camera_index: correspondence 2 names camera 8, but the rig has 8",
+    ):
+        call(camera_index=np.array([0, 1, 8]))
+    with pytest.raises(CorrespondenceError, match="there are no correspondences"):
+        call(
+            point_index=np.array([], dtype=int),
+            camera_index=np.array([], dtype=int),
+            pixels=np.zeros((0, 2)),
+        )
+    with pytest.raises(
+        CorrespondenceError, match=r"pixels has shape \(2, 2\) but point_index has 3 entries"
+    ):
+        call(pixels=np.zeros((2, 2)))
+    with pytest.raises(
+        CorrespondenceError, match=r"camera_index has shape \(2,\) but point_index has 3"
+    ):
+        call(camera_index=np.array([0, 1]))
+    with pytest.raises(
+        CorrespondenceError, match=r"point_index: correspondence 0 names model point 99"
+    ):
+        call(point_index=np.array([99, 1, 2]))
+    with pytest.raises(CorrespondenceError, match=r"weights: correspondence 1 is -1.0"):
+        call(weights=np.array([1.0, -1.0, 1.0]))
+    lines = call(weights=np.zeros(3))
+    with pytest.raises(CorrespondenceError, match="all correspondence weights are zero"):
+        solve_pose(human.skeleton, Pose.identity(human.skeleton), lines)
+
+
+def test_rigid_points_follow_transform_rest_points(human, rng):
+    sk = human.skeleton
+    pose = random_pose(sk, rng)
+    kin = forward_kinematics(sk, pose)
+    segs = rng.integers(0, sk.n_joints, 20)
+    X = rng.normal(size=(20, 3))
+    np.testing.assert_allclose(
+        ModelPoints.rigid(X, segs).positions(kin), transform_rest_points(kin, X, segs), atol=1e-15
+    )
