@@ -95,7 +95,9 @@ def transform_rest_points(kin: Kinematics, points_rest: ArrayLike, segments: Arr
     return np.einsum("nab,nb->na", G[:, :3, :3], X) + G[:, :3, 3]
 
 
-def apply_update(skeleton: Skeleton, pose: Pose, delta: ArrayLike) -> Pose:
+def apply_update(
+    skeleton: Skeleton, pose: Pose, delta: ArrayLike, kin: Kinematics | None = None
+) -> Pose:
     """Apply an increment ``delta`` ``(n_dof,)`` in the parametrisation of the point Jacobian.
 
     * root: ``delta = (v, omega)`` is a world-frame twist, ``g_root <- exp(delta) g_root``;
@@ -103,13 +105,16 @@ def apply_update(skeleton: Skeleton, pose: Pose, delta: ArrayLike) -> Pose:
       centre; in the joint's own frame it is ``R_parent^T phi`` (Eq. 27), so
       ``R_j <- exp(R_parent^T phi) R_j``;
     * saddle and revolute joints: the angles add (Eq. 24).
+
+    ``kin`` may pass the forward kinematics of ``pose`` when the caller has it already.
     """
     d = np.asarray(delta, dtype=np.float64)
     if d.shape != (skeleton.n_dof,):
         raise ValueError(f"delta must have shape ({skeleton.n_dof},), got {d.shape}")
     if not np.all(np.isfinite(d)):
         raise ValueError("delta holds NaN or infinite values")
-    kin = forward_kinematics(skeleton, pose)
+    if kin is None:
+        kin = forward_kinematics(skeleton, pose)
     root = pose.root
     rot = pose.rotations.copy()
     ang = pose.angles.copy()

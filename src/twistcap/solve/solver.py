@@ -133,7 +133,8 @@ def _iterate(
     pose = start
     kin = forward_kinematics(skeleton, pose)
     w = lines.weights
-    errors = [_mean(point_line_distances(kin, lines), w)]
+    ne = normal_equations(skeleton, kin, lines)
+    errors = [_mean(ne.distances, w)]
     conds: list[float] = []
     steps: list[float] = []
     poses = [pose] if opt.record_poses else []
@@ -142,7 +143,6 @@ def _iterate(
     iterations = 0
     sel = np.arange(skeleton.n_dof) if free is None else np.flatnonzero(free)
     while not converged and iterations < max_iterations:
-        ne = normal_equations(skeleton, kin, lines)
         AtA, Atb = ne.AtA[np.ix_(sel, sel)], ne.Atb[sel]
         delta = np.zeros(skeleton.n_dof)
         if opt.step == "gauss-newton":
@@ -154,9 +154,12 @@ def _iterate(
                 A, b = dense_system(skeleton, kin, lines)
                 d = np.linalg.lstsq(A[:, sel], b, rcond=None)[0]
             delta[sel] = d
-            new_pose = apply_update(skeleton, pose, delta)
+            if not np.all(np.isfinite(delta)):
+                break  # a numerically singular step: stop, not converged
+            new_pose = apply_update(skeleton, pose, delta, kin)
             new_kin = forward_kinematics(skeleton, new_pose)
-            new_err = _mean(point_line_distances(new_kin, lines), w)
+            ne = normal_equations(skeleton, new_kin, lines)  # the next linearisation, and the error
+            new_err = _mean(ne.distances, w)
         else:
             cond = _condition(AtA)
             diag = np.diag(AtA)
@@ -164,11 +167,12 @@ def _iterate(
             for _ in range(opt.lm_max_rejections + 1):
                 H = AtA + lam * np.diag(diag + floor)
                 delta[sel] = np.linalg.solve(H, Atb)
-                new_pose = apply_update(skeleton, pose, delta)
+                new_pose = apply_update(skeleton, pose, delta, kin)
                 new_kin = forward_kinematics(skeleton, new_pose)
                 new_err = _mean(point_line_distances(new_kin, lines), w)
                 if new_err <= errors[-1]:
                     lam = max(lam / opt.lm_down, 1e-12)
+                    ne = normal_equations(skeleton, new_kin, lines)
                     break
                 lam *= opt.lm_up
             else:

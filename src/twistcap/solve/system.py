@@ -62,72 +62,80 @@ def segment_forms(skeleton: Skeleton, kin: Kinematics) -> tuple[Array, Array]:
                 Dj[j, :, o + a] = axis
     # A segment is moved by its whole chain: sum the joint forms over the ancestors.
     mask = skeleton.chain_mask.astype(np.float64)  # (J segments, J joints)
-    C = np.einsum("sj,jap->sap", mask, Cj)
-    D = np.einsum("sj,jap->sap", mask, Dj)
+    C = (mask @ Cj.reshape(J, 3 * P)).reshape(J, 3, P)
+    D = (mask @ Dj.reshape(J, 3 * P)).reshape(J, 3, P)
     return C, D
 
 
 @numba.njit(cache=True)
-def _moments_kernel(G, pts, segs, wts, idx, n, m, w, M0, M1, M2, me, mxe, dist):
-    """Accumulate the moments of every constraint; ``dist[i]`` receives its point-line distance.
+def _group_kernel(idx, n, m, w, slot, Pbar, cbar):
+    """Per model point ``u``: ``Pbar[u] = sum_i w_i (I - n_i n_i^T)`` and
+    ``cbar[u] = sum_i w_i n_i x m_i`` over its constraints ``i`` (``slot[i] = u``)."""
+    for i in range(idx.shape[0]):
+        u = slot[i]
+        wi = w[i]
+        n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
+        Pbar[u, 0, 0] += wi * (1.0 - n0 * n0)
+        Pbar[u, 0, 1] -= wi * n0 * n1
+        Pbar[u, 0, 2] -= wi * n0 * n2
+        Pbar[u, 1, 1] += wi * (1.0 - n1 * n1)
+        Pbar[u, 1, 2] -= wi * n1 * n2
+        Pbar[u, 2, 2] += wi * (1.0 - n2 * n2)
+        cbar[u, 0] += wi * (n1 * m[i, 2] - n2 * m[i, 1])
+        cbar[u, 1] += wi * (n2 * m[i, 0] - n0 * m[i, 2])
+        cbar[u, 2] += wi * (n0 * m[i, 1] - n1 * m[i, 0])
+    for u in range(Pbar.shape[0]):
+        Pbar[u, 1, 0] = Pbar[u, 0, 1]
+        Pbar[u, 2, 0] = Pbar[u, 0, 2]
+        Pbar[u, 2, 1] = Pbar[u, 1, 2]
 
-    Per constraint ``i`` with point influences ``(s_k, w_k, X_k = G_{s_k} X_rest)``, skinned
-    position ``X = sum w_k X_k``, projector ``P = I - n n^T`` and perpendicular error
-    ``e = P X - n x m``:  for each influence pair (k, l) with ``c = w_i w_k w_l``:
-    ``M0[s_k, s_l] += c P``, ``M1[s_k, s_l] += c P hat(X_l)``,
-    ``M2[s_k, s_l] += c hat(X_k)^T P hat(X_l)``; and for each k: ``me[s_k] += w_i w_k e``,
-    ``mxe[s_k] += w_i w_k X_k x e``.
+
+@numba.njit(cache=True)
+def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe):
+    """Accumulate the moments of every constrained model point.
+
+    A point ``p`` with influences ``(s_k, w_k, X_k = G_{s_k} X_rest)`` and skinned position
+    ``X = sum w_k X_k`` has, summed over its constraints, ``P = sum w_i (I - n_i n_i^T)`` and
+    ``sum w_i e_i = P X - sum w_i n_i x m_i`` (``e_i`` the perpendicular error). For each influence
+    pair (k, l) with ``c = w_k w_l``: ``M0[s_k, s_l] += c P``, ``M1[s_k, s_l] += c P hat(X_l)``,
+    ``M2[s_k, s_l] += c hat(X_k)^T P hat(X_l)``; for each k: ``me[s_k] += w_k sum e``,
+    ``mxe[s_k] += w_k X_k x sum e``.
     """
     K = segs.shape[1]
     Xk = np.empty((K, 3))
-    for i in range(idx.shape[0]):
-        p = idx[i]
-        wi = w[i]
+    for u in range(uid.shape[0]):
+        p = uid[u]
         X0 = 0.0
         X1 = 0.0
         X2 = 0.0
+        r0, r1, r2 = pts[p, 0], pts[p, 1], pts[p, 2]
         for k in range(K):
             wk = wts[p, k]
             if wk == 0.0:
                 continue
             s = segs[p, k]
-            r0, r1, r2 = pts[p, 0], pts[p, 1], pts[p, 2]
             for a in range(3):
                 Xk[k, a] = G[s, a, 0] * r0 + G[s, a, 1] * r1 + G[s, a, 2] * r2 + G[s, a, 3]
             X0 += wk * Xk[k, 0]
             X1 += wk * Xk[k, 1]
             X2 += wk * Xk[k, 2]
-        n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
-        # P = I - n n^T
-        P00 = 1.0 - n0 * n0
-        P01 = -n0 * n1
-        P02 = -n0 * n2
-        P11 = 1.0 - n1 * n1
-        P12 = -n1 * n2
-        P22 = 1.0 - n2 * n2
-        # e = P X - n x m
-        c0 = n1 * m[i, 2] - n2 * m[i, 1]
-        c1 = n2 * m[i, 0] - n0 * m[i, 2]
-        c2 = n0 * m[i, 1] - n1 * m[i, 0]
-        e0 = P00 * X0 + P01 * X1 + P02 * X2 - c0
-        e1 = P01 * X0 + P11 * X1 + P12 * X2 - c1
-        e2 = P02 * X0 + P12 * X1 + P22 * X2 - c2
-        dist[i] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        if wi == 0.0:
-            continue
+        P00, P01, P02 = Pbar[u, 0, 0], Pbar[u, 0, 1], Pbar[u, 0, 2]
+        P11, P12, P22 = Pbar[u, 1, 1], Pbar[u, 1, 2], Pbar[u, 2, 2]
+        e0 = P00 * X0 + P01 * X1 + P02 * X2 - cbar[u, 0]
+        e1 = P01 * X0 + P11 * X1 + P12 * X2 - cbar[u, 1]
+        e2 = P02 * X0 + P12 * X1 + P22 * X2 - cbar[u, 2]
         for k in range(K):
             wk = wts[p, k]
             if wk == 0.0:
                 continue
             sk = segs[p, k]
             xa, xb, xc = Xk[k, 0], Xk[k, 1], Xk[k, 2]
-            ck = wi * wk
-            me[sk, 0] += ck * e0
-            me[sk, 1] += ck * e1
-            me[sk, 2] += ck * e2
-            mxe[sk, 0] += ck * (xb * e2 - xc * e1)
-            mxe[sk, 1] += ck * (xc * e0 - xa * e2)
-            mxe[sk, 2] += ck * (xa * e1 - xb * e0)
+            me[sk, 0] += wk * e0
+            me[sk, 1] += wk * e1
+            me[sk, 2] += wk * e2
+            mxe[sk, 0] += wk * (xb * e2 - xc * e1)
+            mxe[sk, 1] += wk * (xc * e0 - xa * e2)
+            mxe[sk, 2] += wk * (xa * e1 - xb * e0)
             # hat(X_k)^T P = -hat(X_k) P  (rows of hat(X_k): [0,-z,y],[z,0,-x],[-y,x,0])
             HP00 = -(-xc * P01 + xb * P02)
             HP01 = -(-xc * P11 + xb * P12)
@@ -143,7 +151,7 @@ def _moments_kernel(G, pts, segs, wts, idx, n, m, w, M0, M1, M2, me, mxe, dist):
                 if wl == 0.0:
                     continue
                 sl = segs[p, l]
-                c = ck * wl
+                c = wk * wl
                 ya, yb, yc = Xk[l, 0], Xk[l, 1], Xk[l, 2]
                 M0[sk, 0, sl, 0] += c * P00
                 M0[sk, 0, sl, 1] += c * P01
@@ -177,6 +185,30 @@ def _moments_kernel(G, pts, segs, wts, idx, n, m, w, M0, M1, M2, me, mxe, dist):
 
 
 @dataclass(frozen=True)
+class GroupedLines:
+    """Constraints summed per model point (they do not depend on the pose): ``point_ids`` ``(U,)``,
+    ``Pbar`` ``(U, 3, 3)`` = sum of ``w (I - n n^T)``, ``cbar`` ``(U, 3)`` = sum of ``w n x m``."""
+
+    point_ids: NDArray[np.int64]
+    Pbar: Array
+    cbar: Array
+
+
+def group_lines(lines: LineConstraints) -> GroupedLines:
+    """Sum the constraints of each model point; cached on ``lines``."""
+    cached = lines.__dict__.get("_grouped")
+    if cached is not None:
+        return cached
+    uid, slot = np.unique(lines.point_index, return_inverse=True)
+    Pbar = np.zeros((uid.size, 3, 3))
+    cbar = np.zeros((uid.size, 3))
+    _group_kernel(lines.point_index, lines.n, lines.m, lines.weights, slot.astype(np.int64), Pbar, cbar)
+    grouped = GroupedLines(uid.astype(np.int64), Pbar, cbar)
+    lines.__dict__["_grouped"] = grouped  # frozen dataclass: cache beside the fields
+    return grouped
+
+
+@dataclass(frozen=True)
 class NormalEquations:
     """``A^T A`` ``(P, P)``, ``A^T b`` ``(P,)``, and the constraints' point-line distances
     ``(M,)`` at the linearisation point (metres)."""
@@ -199,11 +231,13 @@ def normal_equations(
     M2 = np.zeros((J, 3, J, 3))
     me = np.zeros((J, 3))
     mxe = np.zeros((J, 3))
-    dist = np.empty(len(lines))
+    G = np.ascontiguousarray(kin.G_world_segment)
+    grouped = group_lines(lines)
     _moments_kernel(
-        np.ascontiguousarray(kin.G_world_segment), pts.points_rest, pts.segments, pts.weights,
-        lines.point_index, lines.n, lines.m, lines.weights, M0, M1, M2, me, mxe, dist,
+        G, pts.points_rest, pts.segments, pts.weights,
+        grouped.point_ids, grouped.Pbar, grouped.cbar, M0, M1, M2, me, mxe,
     )  # fmt: skip
+    dist = point_line_distances(kin, lines)
     C, D = segment_forms(skeleton, kin)
     Cf = C.reshape(3 * J, P)
     Df = D.reshape(3 * J, P)
@@ -245,7 +279,35 @@ def dense_system(
     return A.reshape(-1, skeleton.n_dof), b.ravel()
 
 
+@numba.njit(cache=True)
+def _distances_kernel(G, pts, segs, wts, idx, n, m, out):
+    for i in range(idx.shape[0]):
+        p = idx[i]
+        X0 = 0.0
+        X1 = 0.0
+        X2 = 0.0
+        r0, r1, r2 = pts[p, 0], pts[p, 1], pts[p, 2]
+        for k in range(segs.shape[1]):
+            wk = wts[p, k]
+            if wk == 0.0:
+                continue
+            s = segs[p, k]
+            X0 += wk * (G[s, 0, 0] * r0 + G[s, 0, 1] * r1 + G[s, 0, 2] * r2 + G[s, 0, 3])
+            X1 += wk * (G[s, 1, 0] * r0 + G[s, 1, 1] * r1 + G[s, 1, 2] * r2 + G[s, 1, 3])
+            X2 += wk * (G[s, 2, 0] * r0 + G[s, 2, 1] * r1 + G[s, 2, 2] * r2 + G[s, 2, 3])
+        # X x n - m
+        d0 = X1 * n[i, 2] - X2 * n[i, 1] - m[i, 0]
+        d1 = X2 * n[i, 0] - X0 * n[i, 2] - m[i, 1]
+        d2 = X0 * n[i, 1] - X1 * n[i, 0] - m[i, 2]
+        out[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+
+
 def point_line_distances(kin: Kinematics, lines: LineConstraints) -> Array:
     """``(M,)`` distances of the constrained model points to their lines at the pose of ``kin``."""
-    X = lines.points.positions(kin)[lines.point_index]
-    return np.linalg.norm(np.cross(X, lines.n) - lines.m, axis=1)
+    pts = lines.points
+    out = np.empty(len(lines))
+    _distances_kernel(
+        np.ascontiguousarray(kin.G_world_segment), pts.points_rest, pts.segments, pts.weights,
+        lines.point_index, lines.n, lines.m, out,
+    )  # fmt: skip
+    return out
