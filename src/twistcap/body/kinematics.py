@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from twistcap import lie
 from twistcap.body.pose import Pose, _check
-from twistcap.body.skeleton import DOF, JointKind, Skeleton
+from twistcap.body.skeleton import JointKind, Skeleton
 
 Array = NDArray[np.float64]
 
@@ -74,16 +74,16 @@ def forward_kinematics(skeleton: Skeleton, pose: Pose) -> Kinematics:
 
     axes = np.zeros((J, 2, 3))
     kinds = skeleton.kinds
-    for j in range(J):
-        k = kinds[j]
-        if k != JointKind.REVOLUTE and k != JointKind.SADDLE:
-            continue
-        R_parent = G[parents[j], :3, :3]
-        a1 = skeleton.axes_rest[j, 0]
-        axes[j, 0] = R_parent @ a1
-        if k == JointKind.SADDLE:
-            R1 = lie.so3_exp(a1 * pose.angles[j, 0])
-            axes[j, 1] = R_parent @ (R1 @ skeleton.axes_rest[j, 1])
+    hinge = np.flatnonzero((kinds == JointKind.REVOLUTE) | (kinds == JointKind.SADDLE))
+    if hinge.size:
+        R_parent = G[parents[hinge], :3, :3]
+        axes[hinge, 0] = np.einsum("jab,jb->ja", R_parent, skeleton.axes_rest[hinge, 0])
+    sad = np.flatnonzero(kinds == JointKind.SADDLE)
+    if sad.size:
+        # the second axis is carried by the first rotation
+        R1 = lie.so3_exp(skeleton.axes_rest[sad, 0] * pose.angles[sad, :1])
+        a2 = np.einsum("jab,jb->ja", R1, skeleton.axes_rest[sad, 1])
+        axes[sad, 1] = np.einsum("jab,jb->ja", G[parents[sad], :3, :3], a2)
     return Kinematics(G, centres, axes)
 
 
@@ -115,21 +115,21 @@ def apply_update(
         raise ValueError("delta holds NaN or infinite values")
     if kin is None:
         kin = forward_kinematics(skeleton, pose)
-    root = pose.root
+    offsets = skeleton.dof_offsets
+    kinds = skeleton.kinds
     rot = pose.rotations.copy()
     ang = pose.angles.copy()
-    offsets = skeleton.dof_offsets
-    for j, kind in enumerate(skeleton.kinds):
-        o = offsets[j]
-        k = JointKind(kind)
-        dj = d[o : o + DOF[k]]
-        if k is JointKind.ROOT:
-            root = lie.se3_exp(dj) @ pose.root
-        elif k is JointKind.BALL:
-            R_parent = kin.G_world_segment[skeleton.parents[j], :3, :3]
-            rot[j] = lie.so3_exp(R_parent.T @ dj) @ rot[j]
-        elif k is JointKind.SADDLE:
-            ang[j] += dj
-        else:
-            ang[j, 0] += dj[0]
+    root = pose.root
+    for j in np.flatnonzero(kinds == JointKind.ROOT):
+        root = lie.se3_exp(d[offsets[j] : offsets[j] + 6]) @ pose.root
+    ball = np.flatnonzero(kinds == JointKind.BALL)
+    if ball.size:
+        phi = d[offsets[ball][:, None] + np.arange(3)]  # (n_ball, 3) world-frame
+        R_parent = kin.G_world_segment[skeleton.parents[ball], :3, :3]
+        phi_body = np.einsum("jba,jb->ja", R_parent, phi)  # R_parent^T phi (Eq. 27)
+        rot[ball] = lie.so3_exp(phi_body) @ rot[ball]
+    sad = np.flatnonzero(kinds == JointKind.SADDLE)
+    ang[sad] += d[offsets[sad][:, None] + np.arange(2)]
+    rev = np.flatnonzero(kinds == JointKind.REVOLUTE)
+    ang[rev, 0] += d[offsets[rev]]
     return Pose(root, rot, ang)

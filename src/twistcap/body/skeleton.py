@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -78,18 +79,20 @@ class Skeleton:
     def n_joints(self) -> int:
         return len(self.names)
 
-    @property
+    # Derived arrays are computed once (the dataclass is frozen, so they cannot go stale); treat
+    # them as read-only.
+    @cached_property
     def dofs(self) -> NDArray[np.int64]:
         """``(J,)`` degrees of freedom per joint."""
         return np.array([DOF[JointKind(k)] for k in self.kinds], dtype=np.int64)
 
-    @property
+    @cached_property
     def dof_offsets(self) -> NDArray[np.int64]:
         """``(J,)`` index of each joint's first parameter in the flat parameter vector."""
         d = self.dofs
         return np.concatenate([[0], np.cumsum(d)[:-1]]).astype(np.int64)
 
-    @property
+    @cached_property
     def n_dof(self) -> int:
         return int(self.dofs.sum())
 
@@ -102,7 +105,7 @@ class Skeleton:
     def joints_of_kind(self, kind: JointKind) -> NDArray[np.int64]:
         return np.flatnonzero(self.kinds == kind)
 
-    @property
+    @cached_property
     def chain_mask(self) -> NDArray[np.bool_]:
         """``(J, J)`` bool: ``mask[s, j]`` is True iff joint ``j`` moves segment ``s`` (``j`` is
         ``s`` or one of its ancestors)."""

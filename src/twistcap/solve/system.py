@@ -45,21 +45,28 @@ def segment_forms(skeleton: Skeleton, kin: Kinematics) -> tuple[Array, Array]:
     Cj = np.zeros((J, 3, P))
     Dj = np.zeros((J, 3, P))
     offsets = skeleton.dof_offsets
-    for j in range(J):
+    kinds = skeleton.kinds
+    q = kin.centres_world
+    eye = np.eye(3)
+    for j in np.flatnonzero(kinds == JointKind.ROOT):
         o = offsets[j]
-        k = JointKind(skeleton.kinds[j])
-        q = kin.centres_world[j]
-        if k is JointKind.ROOT:
-            Cj[j, :, o : o + 3] = np.eye(3)
-            Dj[j, :, o + 3 : o + 6] = np.eye(3)
-        elif k is JointKind.BALL:
-            Cj[j, :, o : o + 3] = hat_so3(q)
-            Dj[j, :, o : o + 3] = np.eye(3)
-        else:
-            for a in range(2 if k is JointKind.SADDLE else 1):
-                axis = kin.axes_world[j, a]
-                Cj[j, :, o + a] = np.cross(q, axis)
-                Dj[j, :, o + a] = axis
+        Cj[j, :, o : o + 3] = eye
+        Dj[j, :, o + 3 : o + 6] = eye
+    ball = np.flatnonzero(kinds == JointKind.BALL)
+    cols = offsets[ball][:, None] + np.arange(3)
+    Cj[ball[:, None], :, cols] = np.swapaxes(
+        hat_so3(q[ball]), 1, 2
+    )  # fancy indexing puts cols first
+    Dj[ball[:, None], :, cols] = eye
+    for a in (0, 1):
+        js = np.flatnonzero(
+            (kinds == JointKind.SADDLE) | ((kinds == JointKind.REVOLUTE) & (a == 0))
+        )
+        if js.size == 0:
+            continue
+        axis = kin.axes_world[js, a]
+        Cj[js, :, offsets[js] + a] = np.cross(q[js], axis)
+        Dj[js, :, offsets[js] + a] = axis
     # A segment is moved by its whole chain: sum the joint forms over the ancestors.
     mask = skeleton.chain_mask.astype(np.float64)  # (J segments, J joints)
     C = (mask @ Cj.reshape(J, 3 * P)).reshape(J, 3, P)
@@ -202,7 +209,9 @@ def group_lines(lines: LineConstraints) -> GroupedLines:
     uid, slot = np.unique(lines.point_index, return_inverse=True)
     Pbar = np.zeros((uid.size, 3, 3))
     cbar = np.zeros((uid.size, 3))
-    _group_kernel(lines.point_index, lines.n, lines.m, lines.weights, slot.astype(np.int64), Pbar, cbar)
+    _group_kernel(
+        lines.point_index, lines.n, lines.m, lines.weights, slot.astype(np.int64), Pbar, cbar
+    )
     grouped = GroupedLines(uid.astype(np.int64), Pbar, cbar)
     lines.__dict__["_grouped"] = grouped  # frozen dataclass: cache beside the fields
     return grouped

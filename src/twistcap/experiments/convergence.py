@@ -1,0 +1,125 @@
+"""The paper's convergence experiment (Section 4, Fig. 5b and 6).
+
+Two distant poses of the default human; the target's right shoulder is near the three-revolute
+model's singular configuration (theta2 = pi/2 - 0.1). Correspondences as in Section 4 (every
+target vertex projected into the 8 studio cameras, paired with the same vertex of the start pose);
+plain Gauss-Newton for both models on identical geometry. Written to ``DIR``:
+
+* ``summary.json``: ``models.ball`` and ``models.revolute3`` with ``iterations``, ``converged``,
+  ``errors`` (mean point-to-ray distance in metres per iteration, Eq. 15, first entry at the
+  start), ``conditions`` (cond(A) per iteration) and the final pose error; the right shoulder's
+  parameters per iteration; the settings.
+* ``error_vs_iterations.png`` (Fig. 5b), ``revolute_angles.png`` (Fig. 6a),
+  ``ball_scaled_axis.png`` (Fig. 6b), ``poses.png`` (Fig. 5a: start and target).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twistcap import lie
+from twistcap.body import Pose
+from twistcap.body.poses import reach_pose, walk_pose
+from twistcap.experiments.setup import (
+    PAPER_SOLVER,
+    Setup,
+    make_setup,
+    section4_lines,
+    shoulder_rotation,
+)
+from twistcap.solve import SolverOptions, solve_pose
+
+TARGET_RIGHT_SHOULDER = np.array([0.7, np.pi / 2 - 0.1, -0.9])  # (theta1, theta2, theta3), rad
+
+
+def convergence_poses(setup: Setup) -> tuple[Pose, Pose]:
+    """``(start, target)`` ball-model poses: mid-stride, and a reaching pose whose right shoulder
+    is at ``TARGET_RIGHT_SHOULDER`` in the revolute model's angles."""
+    ball = setup.ball
+    start = walk_pose(ball)
+    target = reach_pose(ball)
+    rot = target.rotations.copy()
+    rot[ball.skeleton.index("RightArm")] = shoulder_rotation(TARGET_RIGHT_SHOULDER)
+    return start, target.replace(rotations=rot)
+
+
+def _pose_error(setup: Setup, model: str, pose: Pose, target_ball: Pose) -> dict[str, float]:
+    m = setup.ball if model == "ball" else setup.revolute
+    p = pose if model == "ball" else setup.variant.to_ball_pose(pose)
+    verts = m.vertices(pose)
+    target_verts = setup.ball.vertices(target_ball)
+    rot = [
+        np.linalg.norm(lie.so3_log(p.rotations[j].T @ target_ball.rotations[j]))
+        for j in range(p.n_joints)
+    ]
+    return {
+        "max_vertex_error_m": float(np.linalg.norm(verts - target_verts, axis=1).max()),
+        "max_joint_rotation_error_rad": float(max(rot)),
+    }
+
+
+def run_convergence(out: Path, options: SolverOptions = PAPER_SOLVER) -> dict[str, Any]:
+    setup = make_setup()
+    start_b, target_b = convergence_poses(setup)
+    start_r = setup.variant.from_ball_pose(start_b)
+    target_r = setup.variant.from_ball_pose(target_b)
+    lines_b, lines_r = section4_lines(setup, target_b)
+    opts = SolverOptions(**{**asdict(options), "record_poses": True})
+    models: dict[str, Any] = {}
+    results = {}
+    for name, model, start, lines in (
+        ("ball", setup.ball, start_b, lines_b),
+        ("revolute3", setup.revolute, start_r, lines_r),
+    ):
+        t0 = time.perf_counter()
+        res = solve_pose(model.skeleton, start, lines, opts)
+        wall = time.perf_counter() - t0
+        results[name] = res
+        models[name] = {
+            "iterations": res.iterations,
+            "converged": bool(res.converged),
+            "errors": res.errors.tolist(),
+            "conditions": res.conditions.tolist(),
+            "monotonic": bool(np.all(np.diff(res.errors) <= 0)),
+            "wall_time_s": wall,
+            **_pose_error(setup, name, res.pose, target_b),
+        }
+    j_ball = setup.ball.skeleton.index("RightArm")
+    triple = list(setup.variant.triples["RightArm"])
+    shoulder = {
+        "revolute_angles": [p.angles[triple, 0].tolist() for p in results["revolute3"].poses],
+        "ball_scaled_axis": [
+            lie.so3_log(p.rotations[j_ball]).tolist() for p in results["ball"].poses
+        ],
+        "start_revolute_angles": start_r.angles[triple, 0].tolist(),
+        "target_revolute_angles": target_r.angles[triple, 0].tolist(),
+        "target_ball_scaled_axis": lie.so3_log(target_b.rotations[j_ball]).tolist(),
+    }
+    summary = {
+        "experiment": "convergence (Section 4, Fig. 5b and 6)",
+        "models": models,
+        "right_shoulder": shoulder,
+        "settings": {
+            "start": "walk pose (mid-stride)",
+            "target": "reach pose, right shoulder (theta1, theta2, theta3) = "
+            f"{TARGET_RIGHT_SHOULDER.round(4).tolist()} rad in the revolute model (x, y, z axes)",
+            "cameras": len(setup.rig),
+            "vertices": len(setup.points_ball),
+            "constraints": len(lines_b),
+            "solver": {k: v for k, v in asdict(options).items() if k != "record_poses"},
+            "initial_error_m": float(results["ball"].errors[0]),
+        },
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    from twistcap.experiments import plots
+
+    plots.plot_convergence(summary, out)
+    plots.render_pose_pair(setup, start_b, target_b, out / "poses.png")
+    return summary
