@@ -14,7 +14,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# Until the tracker lands: the paper's convergence experiment and pictures of the default human.
 demo: install
+	$(BIN)/twistcap experiment convergence --out twistcap-out/convergence
 	$(BIN)/twistcap model show --out twistcap-out/model
 
 test: install

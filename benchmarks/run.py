@@ -144,9 +144,79 @@ def bench_body() -> None:
     )
 
 
+def bench_solver() -> None:
+    from twistcap.body.poses import reach_pose, walk_pose
+    from twistcap.camera import studio_ring
+    from twistcap.solve import ModelPoints, dense_system, lines_through_points, normal_equations
+    from twistcap.solve.solver import _solve_plain
+
+    model = load_default_human_cached()
+    rig = studio_ring()
+    pts = ModelPoints.from_mesh(model.mesh)
+    lines = lines_through_points(rig, pts, model.vertices(reach_pose(model)))
+    from twistcap.body import forward_kinematics
+
+    kin = forward_kinematics(model.skeleton, walk_pose(model))
+
+    def normal():
+        ne = normal_equations(model.skeleton, kin, lines)
+        return _solve_plain(ne.AtA, ne.Atb, 1e-12)[0]
+
+    def qr():
+        A, b = dense_system(model.skeleton, kin, lines)
+        return np.linalg.lstsq(A, b, rcond=None)[0]
+
+    d_n, d_q = normal(), qr()
+    rel = float(np.abs(d_n - d_q).max() / np.abs(d_q).max())
+    b_qr, _ = measure(qr, repeat=5)
+    report(
+        f"build + solve A Delta = b, normal equations ({len(lines)} constraints, 8 cams)",
+        *measure(normal, repeat=30),
+        "goal: < 5 ms",
+        b_qr,
+        f"baseline: QR (lstsq on A); steps agree to {rel:.1e} (relative)",
+    )
+
+
+def load_default_human_cached():
+    from twistcap.body import load_default_human
+
+    return load_default_human("decimated")
+
+
+def bench_grid(workers: int, both: bool) -> None:
+    import tempfile
+    from dataclasses import replace
+
+    from twistcap.experiments.grid import run_grid
+    from twistcap.experiments.setup import PAPER_SOLVER
+
+    for limits in (True, False) if both else (True,):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            s = run_grid(Path(tmp), workers=workers, progress=False,
+                         options=replace(PAPER_SOLVER, joint_limits=limits))  # fmt: skip
+            wall = time.perf_counter() - t0
+        runs = sum(len(v["iterations"]) for d in s["starts"].values() for v in d.values())
+        its = sum(sum(v["iterations_run"]) for d in s["starts"].values() for v in d.values())
+        label = "with" if limits else "without"
+        report(
+            f"grid experiment, 1000 targets x 2 starts x 2 models, {label} hinge limits",
+            wall, wall, "goal: < 60 s on 2 cores",
+            note=f"{workers} workers, {runs} solves, {its} iterations, "
+            f"{wall / its * 1e3 * workers:.2f} ms/iteration",
+        )  # fmt: skip
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="twistcap-out/bench.json")
+    ap.add_argument(
+        "--skip-grid", action="store_true", help="skip the full grid experiment (minutes)"
+    )
+    ap.add_argument("--workers", type=int, default=2, help="processes for the grid (default: 2)")
+    ap.add_argument("--grid-both", action="store_true",
+                    help="also time the grid without hinge limits (about 8 minutes more)")  # fmt: skip
     args = ap.parse_args()
     print(
         f"twistcap benchmarks on {platform.machine()}, Python {platform.python_version()}, "
@@ -155,6 +225,9 @@ def main() -> int:
     bench_lie()
     bench_model_load()
     bench_body()
+    bench_solver()
+    if not args.skip_grid:
+        bench_grid(args.workers, args.grid_both)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"results": RESULTS}, indent=2))

@@ -314,3 +314,32 @@ def test_rigid_points_follow_transform_rest_points(human, rng):
     np.testing.assert_allclose(
         ModelPoints.rigid(X, segs).positions(kin), transform_rest_points(kin, X, segs), atol=1e-15
     )
+
+
+def test_joint_limits_keep_every_iterate_inside(human, rng):
+    """With joint limits, hinge angles never leave the model's limits, and a target beyond a
+    limit is met at the limit; ball joints stay unlimited."""
+    from twistcap.solve.solver import clamp_to_limits
+
+    sk = human.skeleton
+    j = sk.index("LeftForeArm")
+    lo, hi = sk.limits[sk.dof_offsets[j]]
+    assert np.isfinite(lo) and np.isfinite(hi)
+    target = Pose.identity(sk)
+    ang = target.angles.copy()
+    ang[j, 0] = lo - 0.3  # hyperextended beyond the limit
+    target = target.replace(angles=ang)
+    v = np.flatnonzero(np.isin(human.mesh.dominant_segment, [sk.index("LeftForeArm"), sk.index("LeftHand")]))
+    pts = ModelPoints.from_mesh(human.mesh, v)
+    lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
+    start = Pose.identity(sk)
+    res = solve_pose(sk, start, lines, SolverOptions(step="gauss-newton", joint_limits=True, record_poses=True))
+    for p in res.poses:
+        assert np.array_equal(clamp_to_limits(sk, p).angles, p.angles)
+    assert res.pose.angles[j, 0] == pytest.approx(lo)
+    free = solve_pose(sk, start, lines, SolverOptions(step="gauss-newton"))
+    wrapped = np.angle(np.exp(1j * (free.pose.angles[j, 0] - (lo - 0.3))))
+    assert abs(wrapped) < 1e-6  # unlimited, it reaches the target (possibly a turn away)
+    # clamping leaves in-range angles alone
+    inside = Pose.identity(sk)
+    assert np.array_equal(clamp_to_limits(sk, inside).angles, inside.angles)

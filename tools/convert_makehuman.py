@@ -69,12 +69,13 @@ JOINTS: list[tuple[str, JointKind, str | None, str]] = [
     ("RightFoot", JointKind.SADDLE, "RightLeg", "joint-r-ankle"),
 ]
 
-# Anatomical ranges (radians) stored as optional limits; informative, not enforced.
+# Anatomical ranges (radians). Elbow and knee flexion are measured from full extension here
+# and shifted by the rest pose's own bend below, since the model's angles are zero at rest.
 LIMITS = {
-    "ForeArm": [(-0.2, 2.6)],
-    "Leg": [(-0.2, 2.6)],
-    "Hand": [(-1.3, 1.3), (-0.7, 0.7)],
-    "Foot": [(-0.9, 0.9), (-0.6, 0.6)],
+    "ForeArm": [(-0.1, 2.6)],  # slight hyperextension to 150 degrees of flexion
+    "Leg": [(-0.1, 2.4)],  # knee: to 140 degrees
+    "Hand": [(-1.3, 1.3), (-0.6, 0.6)],  # flexion/extension, radial/ulnar deviation
+    "Foot": [(-0.9, 0.4), (-0.5, 0.5)],  # plantar/dorsiflexion, inversion/eversion
 }
 
 FORWARD = np.array([0.0, -1.0, 0.0])  # the converted figure faces -y
@@ -212,6 +213,12 @@ def main() -> None:
             else:
                 axes = (tuple(a1),)
             limits = tuple(next(v for k, v in LIMITS.items() if name.endswith(k)))
+            if kind is JointKind.REVOLUTE:
+                # the rest pose is already bent by `rest_bend` (the A-pose elbow by ~35 degrees)
+                proximal = "shoulder" if name.endswith("ForeArm") else "upper-leg"
+                upper = unit(c - centre(f"joint-{side}-{proximal}"))
+                rest_bend = float(np.arccos(np.clip(upper @ d, -1.0, 1.0)))
+                limits = tuple((lo - rest_bend, hi - rest_bend) for lo, hi in limits)
         specs.append(JointSpec(name, kind, parent, tuple(c), axes, limits))  # type: ignore[arg-type]
     skeleton = build_skeleton(specs)
     order = [names.index(n) for n in skeleton.names]

@@ -102,11 +102,19 @@ def cmd_model_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _experiment_options(args: argparse.Namespace):
+    from dataclasses import replace
+
+    from twistcap.experiments.setup import PAPER_SOLVER
+
+    return replace(PAPER_SOLVER, joint_limits=args.joint_limits)
+
+
 def cmd_experiment_convergence(args: argparse.Namespace) -> int:
     from twistcap.experiments.convergence import run_convergence
 
     out = Path(args.out)
-    summary = run_convergence(out)
+    summary = run_convergence(out, options=_experiment_options(args))
     print(f"{'model':10s} {'iterations':>10s} {'converged':>9s} {'monotonic':>9s} "
           f"{'first error [m]':>15s} {'final error [m]':>15s} {'max cond(A)':>11s}")  # fmt: skip
     for name, m in summary["models"].items():
@@ -120,7 +128,7 @@ def cmd_experiment_grid(args: argparse.Namespace) -> int:
     from twistcap.experiments.grid import run_grid
 
     out = Path(args.out)
-    summary = run_grid(out, workers=args.workers, n=args.n)
+    summary = run_grid(out, workers=args.workers, n=args.n, options=_experiment_options(args))
     print(
         f"{'start':15s} {'model':10s} {'mean':>6s} {'median':>6s} {'std':>6s} {'not converged':>13s}"
     )
@@ -230,6 +238,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default="twistcap-out/convergence", help="output folder (default: %(default)s)"
     )
     conv.set_defaults(func=cmd_experiment_convergence)
+    limits_help = (
+        "clamp elbow, knee, wrist and ankle angles into the model's anatomical limits "
+        "(default; never the shoulders being compared). --no-joint-limits gives the bare step."
+    )
+    for p in (conv,):
+        p.add_argument(
+            "--joint-limits", action=argparse.BooleanOptionalAction, default=True, help=limits_help
+        )
     grid = esub.add_parser(
         "grid",
         help="iterations over a 10x10x10 grid of shoulder angles, two starts (Fig. 7, 8)",
@@ -243,6 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     grid.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     grid.add_argument("--n", type=int, default=10, help="grid points per angle (default: 10)")
+    grid.add_argument(
+        "--joint-limits", action=argparse.BooleanOptionalAction, default=True, help=limits_help
+    )
     grid.set_defaults(func=cmd_experiment_grid)
     return parser
 

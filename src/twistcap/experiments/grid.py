@@ -111,7 +111,11 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(options: dict[str, Any]) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    # One BLAS thread per process: the linear algebra here is small (39 x 39), and threaded BLAS
+    # pools in several processes on two cores spin against each other (measured: 6x slower).
+    from threadpoolctl import threadpool_limits
+
+    _WORKER["limits"] = threadpool_limits(1)
     setup = make_setup()
     _WORKER.update(setup=setup, starts=grid_starts(setup), options=SolverOptions(**options))
 
@@ -184,8 +188,11 @@ def run_grid(
 
     if workers == 1:
         _init_worker(asdict(options))
-        for c in chunks:
-            collect(_run_chunk(c))
+        try:
+            for c in chunks:
+                collect(_run_chunk(c))
+        finally:
+            _WORKER.pop("limits").unregister()
     else:
         with ProcessPoolExecutor(
             workers, initializer=_init_worker, initargs=(asdict(options),)

@@ -17,8 +17,15 @@ from twistcap.body import (
 from twistcap.camera import CameraRig, studio_ring
 from twistcap.solve import LineConstraints, ModelPoints, SolverOptions, lines_through_points
 
-# The paper's step: plain Gauss-Newton, at most 50 iterations, the solver's default thresholds.
-PAPER_SOLVER = SolverOptions(step="gauss-newton", linear_solver="auto", max_iterations=50)
+# The paper's step: plain Gauss-Newton, at most 50 iterations, the solver's default thresholds,
+# with the model's anatomical limits on the hinge joints (elbows, knees, wrists, ankles; never on
+# the ball joints or their three-revolute replacements being compared). Without the limits
+# (`twistcap experiment ... --no-joint-limits`), both models fall into a spurious minimum in about
+# half of the grid's targets: the upper arm twisted by half a turn, the elbow bent backwards and
+# the wrist flipped (see the README).
+PAPER_SOLVER = SolverOptions(
+    step="gauss-newton", linear_solver="auto", max_iterations=50, joint_limits=True
+)
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,10 @@ Linear algebra (``SolverOptions.linear_solver``):
 * ``"auto"`` — normal equations, falling back to QR when ``cond(A)`` exceeds ``qr_above_cond``
   (the normal equations square the condition number).
 
+Joint limits (``SolverOptions.joint_limits``): after each step, saddle and revolute angles are
+clamped into the model's ``limits`` (a projected step); ball joints and the root are never
+limited. Off by default, and off for the paper's experiments unless asked for.
+
 Convergence: stop when the largest entry of ``Delta`` (radians or metres) is below ``step_tol``,
 or the mean point-to-line distance is below ``error_tol`` metres, or after ``max_iterations``.
 """
@@ -36,7 +40,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.kinematics import apply_update, forward_kinematics
 from twistcap.body.pose import Pose
-from twistcap.body.skeleton import Skeleton
+from twistcap.body.skeleton import JointKind, Skeleton
 from twistcap.solve.constraints import CorrespondenceError, LineConstraints
 from twistcap.solve.system import dense_system, normal_equations, point_line_distances
 
@@ -60,9 +64,9 @@ class SolverOptions:
     lm_down: float = 3.0
     lm_max_rejections: int = 10
     record_poses: bool = False  # keep the pose after every iteration in the result
-    schedule: Literal["all", "chain"] = (
-        "all"  # "chain": release joints down the chain (see solve_pose)
-    )
+    # "chain": release the joints down the chain (see solve_pose)
+    schedule: Literal["all", "chain"] = "all"
+    joint_limits: bool = False  # clamp saddle and revolute angles into the model's limits
 
     def __post_init__(self) -> None:
         if self.step not in ("gauss-newton", "levenberg-marquardt"):
@@ -116,6 +120,50 @@ def _condition(AtA: Array) -> float:
     return float(np.sqrt(lam[-1] / lam[0])) if lam[0] > 0 else np.inf
 
 
+def clamp_to_limits(skeleton: Skeleton, pose: Pose) -> Pose:
+    """``pose`` with its saddle and revolute angles clamped into the skeleton's limits."""
+    idx = _angle_slots(skeleton)
+    if idx is None:
+        return pose
+    rows, cols, lo, hi = idx
+    ang = pose.angles.copy()
+    ang[rows, cols] = np.clip(ang[rows, cols], lo, hi)
+    return pose.replace(angles=ang)
+
+
+def _angle_slots(skeleton: Skeleton):
+    cached = skeleton.__dict__.get("_angle_slots")
+    if cached is not None:
+        return cached or None
+    rows, cols, dofs = [], [], []
+    for j, (kind, o) in enumerate(zip(skeleton.kinds, skeleton.dof_offsets, strict=True)):
+        n = 2 if kind == JointKind.SADDLE else 1 if kind == JointKind.REVOLUTE else 0
+        for a in range(n):
+            rows.append(j)
+            cols.append(a)
+            dofs.append(o + a)
+    lim = skeleton.limits[np.array(dofs, dtype=np.int64)] if dofs else np.zeros((0, 2))
+    finite = np.any(np.isfinite(lim), axis=1)
+    out = (
+        (np.array(rows)[finite], np.array(cols)[finite], lim[finite, 0], lim[finite, 1])
+        if np.any(finite)
+        else ()
+    )
+    skeleton.__dict__["_angle_slots"] = out
+    return out or None
+
+
+def _effective_step(skeleton: Skeleton, old: Pose, new: Pose, delta: Array) -> Array:
+    """``delta`` with its angle entries replaced by the change that survived clamping."""
+    d = delta.copy()
+    slots = _angle_slots(skeleton)
+    if slots:
+        rows, cols, _, _ = slots
+        dofs = skeleton.dof_offsets[rows] + cols
+        d[dofs] = new.angles[rows, cols] - old.angles[rows, cols]
+    return d
+
+
 def _mean(d: Array, w: Array) -> float:
     sw = float(w.sum())
     return float((d * w).sum() / sw) if sw > 0 else float(d.mean())
@@ -157,6 +205,9 @@ def _iterate(
             if not np.all(np.isfinite(delta)):
                 break  # a numerically singular step: stop, not converged
             new_pose = apply_update(skeleton, pose, delta, kin)
+            if opt.joint_limits:
+                new_pose = clamp_to_limits(skeleton, new_pose)
+                delta = _effective_step(skeleton, pose, new_pose, delta)
             new_kin = forward_kinematics(skeleton, new_pose)
             ne = normal_equations(skeleton, new_kin, lines)  # the next linearisation, and the error
             new_err = _mean(ne.distances, w)
@@ -168,6 +219,8 @@ def _iterate(
                 H = AtA + lam * np.diag(diag + floor)
                 delta[sel] = np.linalg.solve(H, Atb)
                 new_pose = apply_update(skeleton, pose, delta, kin)
+                if opt.joint_limits:
+                    new_pose = clamp_to_limits(skeleton, new_pose)
                 new_kin = forward_kinematics(skeleton, new_pose)
                 new_err = _mean(point_line_distances(new_kin, lines), w)
                 if new_err <= errors[-1]:
@@ -179,6 +232,8 @@ def _iterate(
                 # No step lowers the error: we are at a minimum to numerical precision.
                 converged = True
                 break
+            if opt.joint_limits:
+                delta = _effective_step(skeleton, pose, new_pose, delta)
         iterations += 1
         step = float(np.abs(delta).max())
         pose, kin = new_pose, new_kin
