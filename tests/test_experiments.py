@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 from twistcap import lie
-from twistcap.experiments.convergence import TARGET_RIGHT_SHOULDER, convergence_poses, run_convergence
+from twistcap.experiments.convergence import (
+    TARGET_RIGHT_SHOULDER,
+    convergence_poses,
+    run_convergence,
+)
 from twistcap.experiments.grid import grid_angles, grid_starts, grid_target, run_grid
 from twistcap.experiments.setup import make_setup, mirrored, section4_lines, shoulder_rotation
 from twistcap.solve.system import point_line_distances
@@ -29,17 +33,21 @@ def test_shoulder_rotation_is_the_revolute_model(setup):
     ang[list(variant.triples["RightArm"]), 0] = theta
     ang[list(variant.triples["LeftArm"]), 0] = mirrored(theta)
     ball = variant.to_ball_pose(pose.replace(angles=ang))
-    np.testing.assert_allclose(ball.rotations[setup.ball.skeleton.index("RightArm")], shoulder_rotation(theta), atol=1e-14)
+    np.testing.assert_allclose(
+        ball.rotations[setup.ball.skeleton.index("RightArm")], shoulder_rotation(theta), atol=1e-14
+    )
     # the mirrored left arm is the mirror image of the right arm
     M = np.diag([-1.0, 1.0, 1.0])
     np.testing.assert_allclose(
-        ball.rotations[setup.ball.skeleton.index("LeftArm")], M @ shoulder_rotation(theta) @ M, atol=1e-14
+        ball.rotations[setup.ball.skeleton.index("LeftArm")],
+        M @ shoulder_rotation(theta) @ M,
+        atol=1e-14,
     )
     assert sk.n_dof == setup.ball.skeleton.n_dof
 
 
 def test_section4_correspondences(setup):
-    start, target = convergence_poses(setup)
+    _, target = convergence_poses(setup)
     lines_b, lines_r = section4_lines(setup, target)
     assert len(lines_b) == 8 * setup.ball.mesh.n_vertices
     # zero error at the target, for both models
@@ -74,7 +82,12 @@ def test_convergence_experiment_reports_what_it_measured(tmp_path, setup):
     np.testing.assert_allclose(
         lie.so3_exp(sh["ball_scaled_axis"][-1]), shoulder_rotation(TARGET_RIGHT_SHOULDER), atol=1e-6
     )
-    for f in ("error_vs_iterations.png", "revolute_angles.png", "ball_scaled_axis.png", "poses.png"):
+    for f in (
+        "error_vs_iterations.png",
+        "revolute_angles.png",
+        "ball_scaled_axis.png",
+        "poses.png",
+    ):
         assert (tmp_path / f).stat().st_size > 10_000
 
 
@@ -84,7 +97,9 @@ def test_grid_targets_follow_the_grid(setup):
     np.testing.assert_allclose(np.unique(angles), 2 * np.pi * np.arange(10) / 10)
     t = grid_target(setup, 123, angles[123])
     sk = setup.ball.skeleton
-    np.testing.assert_allclose(t.rotations[sk.index("RightArm")], shoulder_rotation(angles[123]), atol=1e-15)
+    np.testing.assert_allclose(
+        t.rotations[sk.index("RightArm")], shoulder_rotation(angles[123]), atol=1e-15
+    )
     # reproducible, and different per target in the other parameters
     t2 = grid_target(setup, 123, angles[123])
     np.testing.assert_array_equal(t.root, t2.root)

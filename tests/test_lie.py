@@ -339,3 +339,9 @@ def test_plucker_rejects_degenerate_lines():
         lie.plucker_from_point_direction(np.zeros((2, 3)), [[1.0, 0, 0], [0, 0, 0]])
     with pytest.raises(ValueError, match="zero or not finite"):
         lie.plucker_from_points([1.0, 2, 3], [1.0, 2, 3])
+
+
+def test_cross_matches_numpy(rng):
+    a = rng.normal(size=(4, 1, 3))
+    b = rng.normal(size=(5, 3))
+    np.testing.assert_array_equal(lie.cross(a, b), np.cross(a, b))

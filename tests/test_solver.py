@@ -329,11 +329,15 @@ def test_joint_limits_keep_every_iterate_inside(human, rng):
     ang = target.angles.copy()
     ang[j, 0] = lo - 0.3  # hyperextended beyond the limit
     target = target.replace(angles=ang)
-    v = np.flatnonzero(np.isin(human.mesh.dominant_segment, [sk.index("LeftForeArm"), sk.index("LeftHand")]))
+    v = np.flatnonzero(
+        np.isin(human.mesh.dominant_segment, [sk.index("LeftForeArm"), sk.index("LeftHand")])
+    )
     pts = ModelPoints.from_mesh(human.mesh, v)
     lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
     start = Pose.identity(sk)
-    res = solve_pose(sk, start, lines, SolverOptions(step="gauss-newton", joint_limits=True, record_poses=True))
+    res = solve_pose(
+        sk, start, lines, SolverOptions(step="gauss-newton", joint_limits=True, record_poses=True)
+    )
     for p in res.poses:
         assert np.array_equal(clamp_to_limits(sk, p).angles, p.angles)
     assert res.pose.angles[j, 0] == pytest.approx(lo)

@@ -52,6 +52,16 @@ def _as_matrices(x: ArrayLike, size: int, name: str) -> Array:
 # --------------------------------------------------------------------------- hat and vee
 
 
+def cross(a: ArrayLike, b: ArrayLike) -> Array:
+    """``a x b`` for ``(..., 3)`` arrays (broadcasting); ``numpy.cross`` without its per-call
+    overhead, which dominates for the small arrays of the solver's inner loop."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def hat_so3(omega: ArrayLike) -> Array:
     """Skew matrix ``(..., 3, 3)`` of ``omega`` ``(..., 3)``: ``hat(omega) @ p == cross(omega, p)``."""
     w = _as_vectors(omega, 3, "omega")
@@ -304,8 +314,8 @@ def se3_exp(xi: ArrayLike) -> Array:
     out = np.zeros((flat.shape[0], 4, 4))
     out[:, :3, :3] = so3_exp(w)
     # V v = v + b (w x v) + c (w x (w x v))
-    wxv = np.cross(w, v)
-    out[:, :3, 3] = v + coef_b(theta)[:, None] * wxv + coef_c(theta)[:, None] * np.cross(w, wxv)
+    wxv = cross(w, v)
+    out[:, :3, 3] = v + coef_b(theta)[:, None] * wxv + coef_c(theta)[:, None] * cross(w, wxv)
     out[:, 3, 3] = 1.0
     return out.reshape(*batch, 4, 4)
 
@@ -320,8 +330,8 @@ def se3_log(g: ArrayLike) -> Array:
     w = so3_log(G[..., :3, :3])
     t = G[..., :3, 3]
     k = coef_k(_theta(w))[..., None]
-    wxt = np.cross(w, t)
-    v = t - 0.5 * wxt + k * np.cross(w, wxt)
+    wxt = cross(w, t)
+    v = t - 0.5 * wxt + k * cross(w, wxt)
     return np.concatenate([v, w], axis=-1)
 
 
@@ -388,7 +398,7 @@ def plucker_from_point_direction(point: ArrayLike, direction: ArrayLike) -> tupl
         raise ValueError(f"direction at index {tuple(idx.tolist())} is zero or not finite")
     n = d / norm
     p, n = np.broadcast_arrays(p, n)
-    return n, np.cross(p, n)
+    return n, cross(p, n)
 
 
 def plucker_from_points(p: ArrayLike, q: ArrayLike) -> tuple[Array, Array]:
@@ -402,7 +412,7 @@ def plucker_from_points(p: ArrayLike, q: ArrayLike) -> tuple[Array, Array]:
 def point_line_residual(points: ArrayLike, n: ArrayLike, m: ArrayLike) -> Array:
     """``X x n - m`` ``(..., 3)``: zero iff X lies on the line; its norm is the distance."""
     X = _as_vectors(points, 3, "points")
-    return np.cross(X, _as_vectors(n, 3, "n")) - _as_vectors(m, 3, "m")
+    return cross(X, _as_vectors(n, 3, "n")) - _as_vectors(m, 3, "m")
 
 
 def point_line_distance(points: ArrayLike, n: ArrayLike, m: ArrayLike) -> Array:

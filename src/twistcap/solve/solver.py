@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 
 from twistcap.body.kinematics import apply_update, forward_kinematics
@@ -104,7 +105,17 @@ class SolveResult:
 
 
 def _solve_plain(AtA: Array, Atb: Array, rcond: float) -> tuple[Array, float]:
-    """Minimum-norm least-squares step from the normal equations, and cond(A)."""
+    """Minimum-norm least-squares step from the normal equations, and cond(A).
+
+    Well-conditioned systems (cond(A) < 1e4) are solved by Cholesky; others through the
+    eigendecomposition with a relative cut-off ``rcond`` on the eigenvalues of ``A^T A``."""
+    lam = np.linalg.eigvalsh(AtA)
+    top = max(lam[-1], 0.0)
+    lo = max(lam[0], 0.0)
+    cond = float(np.sqrt(top / lo)) if lo > 0 else np.inf
+    if cond < 1e4:
+        c = scipy.linalg.cho_factor(AtA, check_finite=False)
+        return scipy.linalg.cho_solve(c, Atb, check_finite=False), cond
     lam, V = np.linalg.eigh(AtA)
     top = max(lam[-1], 0.0)
     lo = max(lam[0], 0.0)

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.kinematics import Kinematics
 from twistcap.body.skeleton import JointKind, Skeleton
-from twistcap.lie import hat_so3
+from twistcap.lie import cross, hat_so3
 from twistcap.solve.constraints import LineConstraints
 
 Array = NDArray[np.float64]
@@ -65,7 +65,7 @@ def segment_forms(skeleton: Skeleton, kin: Kinematics) -> tuple[Array, Array]:
         if js.size == 0:
             continue
         axis = kin.axes_world[js, a]
-        Cj[js, :, offsets[js] + a] = np.cross(q[js], axis)
+        Cj[js, :, offsets[js] + a] = cross(q[js], axis)
         Dj[js, :, offsets[js] + a] = axis
     # A segment is moved by its whole chain: sum the joint forms over the ancestors.
     mask = skeleton.chain_mask.astype(np.float64)  # (J segments, J joints)
@@ -98,7 +98,7 @@ def _group_kernel(idx, n, m, w, slot, Pbar, cbar):
 
 
 @numba.njit(cache=True)
-def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe):
+def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe, Xout):
     """Accumulate the moments of every constrained model point.
 
     A point ``p`` with influences ``(s_k, w_k, X_k = G_{s_k} X_rest)`` and skinned position
@@ -106,7 +106,7 @@ def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe):
     ``sum w_i e_i = P X - sum w_i n_i x m_i`` (``e_i`` the perpendicular error). For each influence
     pair (k, l) with ``c = w_k w_l``: ``M0[s_k, s_l] += c P``, ``M1[s_k, s_l] += c P hat(X_l)``,
     ``M2[s_k, s_l] += c hat(X_k)^T P hat(X_l)``; for each k: ``me[s_k] += w_k sum e``,
-    ``mxe[s_k] += w_k X_k x sum e``.
+    ``mxe[s_k] += w_k X_k x sum e``. ``Xout[u]`` receives the point's position.
     """
     K = segs.shape[1]
     Xk = np.empty((K, 3))
@@ -126,6 +126,9 @@ def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe):
             X0 += wk * Xk[k, 0]
             X1 += wk * Xk[k, 1]
             X2 += wk * Xk[k, 2]
+        Xout[u, 0] = X0
+        Xout[u, 1] = X1
+        Xout[u, 2] = X2
         P00, P01, P02 = Pbar[u, 0, 0], Pbar[u, 0, 1], Pbar[u, 0, 2]
         P11, P12, P22 = Pbar[u, 1, 1], Pbar[u, 1, 2], Pbar[u, 2, 2]
         e0 = P00 * X0 + P01 * X1 + P02 * X2 - cbar[u, 0]
@@ -199,6 +202,7 @@ class GroupedLines:
     point_ids: NDArray[np.int64]
     Pbar: Array
     cbar: Array
+    slot: NDArray[np.int64]  # (M,) index into point_ids of each constraint
 
 
 def group_lines(lines: LineConstraints) -> GroupedLines:
@@ -209,10 +213,9 @@ def group_lines(lines: LineConstraints) -> GroupedLines:
     uid, slot = np.unique(lines.point_index, return_inverse=True)
     Pbar = np.zeros((uid.size, 3, 3))
     cbar = np.zeros((uid.size, 3))
-    _group_kernel(
-        lines.point_index, lines.n, lines.m, lines.weights, slot.astype(np.int64), Pbar, cbar
-    )
-    grouped = GroupedLines(uid.astype(np.int64), Pbar, cbar)
+    slot = slot.astype(np.int64)
+    _group_kernel(lines.point_index, lines.n, lines.m, lines.weights, slot, Pbar, cbar)
+    grouped = GroupedLines(uid.astype(np.int64), Pbar, cbar, slot)
     lines.__dict__["_grouped"] = grouped  # frozen dataclass: cache beside the fields
     return grouped
 
@@ -242,11 +245,13 @@ def normal_equations(
     mxe = np.zeros((J, 3))
     G = np.ascontiguousarray(kin.G_world_segment)
     grouped = group_lines(lines)
+    X = np.empty((grouped.point_ids.size, 3))
     _moments_kernel(
         G, pts.points_rest, pts.segments, pts.weights,
-        grouped.point_ids, grouped.Pbar, grouped.cbar, M0, M1, M2, me, mxe,
+        grouped.point_ids, grouped.Pbar, grouped.cbar, M0, M1, M2, me, mxe, X,
     )  # fmt: skip
-    dist = point_line_distances(kin, lines)
+    dist = np.empty(len(lines))
+    _line_distances_kernel(X, grouped.slot, lines.n, lines.m, dist)
     C, D = segment_forms(skeleton, kin)
     Cf = C.reshape(3 * J, P)
     Df = D.reshape(3 * J, P)
@@ -289,9 +294,10 @@ def dense_system(
 
 
 @numba.njit(cache=True)
-def _distances_kernel(G, pts, segs, wts, idx, n, m, out):
-    for i in range(idx.shape[0]):
-        p = idx[i]
+def _positions_kernel(G, pts, segs, wts, uid, out):
+    """``out[u]``: skinned world position of model point ``uid[u]``."""
+    for u in range(uid.shape[0]):
+        p = uid[u]
         X0 = 0.0
         X1 = 0.0
         X2 = 0.0
@@ -304,19 +310,32 @@ def _distances_kernel(G, pts, segs, wts, idx, n, m, out):
             X0 += wk * (G[s, 0, 0] * r0 + G[s, 0, 1] * r1 + G[s, 0, 2] * r2 + G[s, 0, 3])
             X1 += wk * (G[s, 1, 0] * r0 + G[s, 1, 1] * r1 + G[s, 1, 2] * r2 + G[s, 1, 3])
             X2 += wk * (G[s, 2, 0] * r0 + G[s, 2, 1] * r1 + G[s, 2, 2] * r2 + G[s, 2, 3])
-        # X x n - m
-        d0 = X1 * n[i, 2] - X2 * n[i, 1] - m[i, 0]
-        d1 = X2 * n[i, 0] - X0 * n[i, 2] - m[i, 1]
-        d2 = X0 * n[i, 1] - X1 * n[i, 0] - m[i, 2]
+        out[u, 0] = X0
+        out[u, 1] = X1
+        out[u, 2] = X2
+
+
+@numba.njit(cache=True)
+def _line_distances_kernel(X, slot, n, m, out):
+    """``out[i] = |X[slot[i]] x n[i] - m[i]|``."""
+    for i in range(slot.shape[0]):
+        u = slot[i]
+        x0, x1, x2 = X[u, 0], X[u, 1], X[u, 2]
+        d0 = x1 * n[i, 2] - x2 * n[i, 1] - m[i, 0]
+        d1 = x2 * n[i, 0] - x0 * n[i, 2] - m[i, 1]
+        d2 = x0 * n[i, 1] - x1 * n[i, 0] - m[i, 2]
         out[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
 def point_line_distances(kin: Kinematics, lines: LineConstraints) -> Array:
     """``(M,)`` distances of the constrained model points to their lines at the pose of ``kin``."""
     pts = lines.points
-    out = np.empty(len(lines))
-    _distances_kernel(
+    grouped = group_lines(lines)
+    X = np.empty((grouped.point_ids.size, 3))
+    _positions_kernel(
         np.ascontiguousarray(kin.G_world_segment), pts.points_rest, pts.segments, pts.weights,
-        lines.point_index, lines.n, lines.m, out,
+        grouped.point_ids, X,
     )  # fmt: skip
+    out = np.empty(len(lines))
+    _line_distances_kernel(X, grouped.slot, lines.n, lines.m, out)
     return out
