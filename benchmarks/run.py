@@ -178,6 +178,27 @@ def bench_solver() -> None:
     )
 
 
+def bench_raster() -> None:
+    from twistcap.body.poses import reach_pose
+    from twistcap.camera import studio_ring
+    from twistcap.synth.raster import rasterize
+
+    model = load_default_human_cached()
+    rig = studio_ring()
+    verts = model.vertices(reach_pose(model))
+    faces = model.mesh.faces
+
+    def all_cams():
+        for cam in rig:
+            rasterize(cam, verts, faces)
+
+    best, med = measure(all_cams, repeat=10)
+    report(
+        f"silhouette + depth raster, decimated ({faces.shape[0]} triangles), 1000x1000, per camera",
+        best / len(rig), med / len(rig), "goal: < 2 ms (tracking issue)",
+    )  # fmt: skip
+
+
 def load_default_human_cached():
     from twistcap.body import load_default_human
 
@@ -226,6 +247,7 @@ def main() -> int:
     bench_model_load()
     bench_body()
     bench_solver()
+    bench_raster()
     if not args.skip_grid:
         bench_grid(args.workers, args.grid_both)
     out = Path(args.out)

@@ -1,0 +1,1 @@
+"""The synthetic studio: exact silhouettes (more to come: motions, noise)."""

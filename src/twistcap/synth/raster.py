@@ -1,0 +1,160 @@
+"""Exact silhouettes of a triangle mesh seen by a camera: a compiled z-buffer rasteriser.
+
+A pixel is covered when its centre (pixel ``(u, v)`` has its centre at ``(u, v)``, as in OpenCV)
+lies inside a projected triangle. Edges follow the top-left rule, so two triangles that share an
+edge never both cover, nor both miss, a pixel centre on it: a closed mesh has no pinholes. Depth
+is the camera-frame z, interpolated perspective-correctly (1/z is linear in the image) over the
+snapped triangle (relative error of order 1e-6); each covered pixel keeps the nearest triangle's
+depth and index.
+
+Vertices are projected with the camera's distortion and triangles are straight in the distorted
+image: exact for undistorted cameras, an approximation of the order of the distortion's
+curvature over one triangle otherwise. Triangles with a vertex at or behind ``near`` are skipped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.camera import Camera
+
+Array = NDArray[np.float64]
+
+NEAR_M = 1e-3
+# Vertices are snapped to 1/256 pixel, so every edge function is an exact integer in float64
+# (|coordinates| < 2^20 units): the top-left rule then decides shared edges consistently.
+SUBPIXEL = 256.0
+
+
+@dataclass(frozen=True)
+class Raster:
+    """A rendering: ``depth`` ``(H, W)`` float64 (``inf`` where nothing is seen) and ``face``
+    ``(H, W)`` int32 (the visible triangle, ``-1`` for background)."""
+
+    depth: Array
+    face: NDArray[np.int32]
+
+    @property
+    def mask(self) -> NDArray[np.bool_]:
+        """``(H, W)`` silhouette."""
+        return self.face >= 0
+
+
+@numba.njit(cache=True)
+def _raster_kernel(px, z, faces, near, sub, depth, face_out):
+    H, W = depth.shape
+    limit = 2.0**20
+    for f in range(faces.shape[0]):
+        i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        z0, z1, z2 = z[i0], z[i1], z[i2]
+        if z0 <= near or z1 <= near or z2 <= near:
+            continue
+        x0, y0 = math.floor(px[i0, 0] * sub + 0.5), math.floor(px[i0, 1] * sub + 0.5)
+        x1, y1 = math.floor(px[i1, 0] * sub + 0.5), math.floor(px[i1, 1] * sub + 0.5)
+        x2, y2 = math.floor(px[i2, 0] * sub + 0.5), math.floor(px[i2, 1] * sub + 0.5)
+        if max(abs(x0), abs(y0), abs(x1), abs(y1), abs(x2), abs(y2)) > limit:
+            continue  # far outside the image (and beyond exact arithmetic)
+        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        if area == 0.0 or not math.isfinite(area):
+            continue
+        if area < 0.0:  # make the triangle counter-clockwise in (x right, y down) terms
+            x1, y1, x2, y2 = x2, y2, x1, y1
+            z1, z2 = z2, z1
+            area = -area
+        umin = max(0, math.ceil(min(x0, x1, x2) / sub))
+        umax = min(W - 1, math.floor(max(x0, x1, x2) / sub))
+        vmin = max(0, math.ceil(min(y0, y1, y2) / sub))
+        vmax = min(H - 1, math.floor(max(y0, y1, y2) / sub))
+        if umin > umax or vmin > vmax:
+            continue
+        # edge e_k opposite vertex k: w_k(p) = cross(b - a, p - a) for the edge a -> b
+        ax0, ay0, bx0, by0 = x1, y1, x2, y2
+        ax1, ay1, bx1, by1 = x2, y2, x0, y0
+        ax2, ay2, bx2, by2 = x0, y0, x1, y1
+        # top-left rule: an edge owns its points when it is a "top" or "left" edge
+        dx0, dy0 = bx0 - ax0, by0 - ay0
+        dx1, dy1 = bx1 - ax1, by1 - ay1
+        dx2, dy2 = bx2 - ax2, by2 - ay2
+        tl0 = (dy0 < 0.0) or (dy0 == 0.0 and dx0 > 0.0)
+        tl1 = (dy1 < 0.0) or (dy1 == 0.0 and dx1 > 0.0)
+        tl2 = (dy2 < 0.0) or (dy2 == 0.0 and dx2 > 0.0)
+        iz0, iz1, iz2 = 1.0 / z0, 1.0 / z1, 1.0 / z2
+        inv_area = 1.0 / area
+        # Edge functions are affine in (u, v) and exact integers here. Per row, each edge bounds
+        # the run of covered pixels from one side; the exact test is kept inside the run (the
+        # run is widened by one pixel each side, so rounding of the bounds cannot lose a pixel).
+        s0 = -dy0 * sub
+        s1 = -dy1 * sub
+        s2 = -dy2 * sub
+        for v in range(vmin, vmax + 1):
+            py = v * sub
+            pu0 = umin * sub
+            w0 = dx0 * (py - ay0) - dy0 * (pu0 - ax0)
+            w1 = dx1 * (py - ay1) - dy1 * (pu0 - ax1)
+            w2 = dx2 * (py - ay2) - dy2 * (pu0 - ax2)
+            lo = umin
+            hi = umax
+            if s0 > 0.0:
+                lo = max(lo, umin + math.floor(-w0 / s0) - 1)
+            elif s0 < 0.0:
+                hi = min(hi, umin + math.floor(w0 / -s0) + 1)
+            elif w0 < 0.0:
+                continue
+            if s1 > 0.0:
+                lo = max(lo, umin + math.floor(-w1 / s1) - 1)
+            elif s1 < 0.0:
+                hi = min(hi, umin + math.floor(w1 / -s1) + 1)
+            elif w1 < 0.0:
+                continue
+            if s2 > 0.0:
+                lo = max(lo, umin + math.floor(-w2 / s2) - 1)
+            elif s2 < 0.0:
+                hi = min(hi, umin + math.floor(w2 / -s2) + 1)
+            elif w2 < 0.0:
+                continue
+            if lo > hi:
+                continue
+            k = lo - umin
+            w0 += s0 * k
+            w1 += s1 * k
+            w2 += s2 * k
+            for u in range(lo, hi + 1):
+                if (
+                    (w0 > 0.0 or (w0 == 0.0 and tl0))
+                    and (w1 > 0.0 or (w1 == 0.0 and tl1))
+                    and (w2 > 0.0 or (w2 == 0.0 and tl2))
+                ):
+                    inv_z = (w0 * iz0 + w1 * iz1 + w2 * iz2) * inv_area
+                    d = 1.0 / inv_z
+                    if d < depth[v, u]:
+                        depth[v, u] = d
+                        face_out[v, u] = f
+                w0 += s0
+                w1 += s1
+                w2 += s2
+
+
+def rasterize(
+    camera: Camera, vertices_world: Array, faces: NDArray[np.int64], near: float = NEAR_M
+) -> Raster:
+    """Render the mesh ``vertices_world`` ``(V, 3)``, ``faces`` ``(F, 3)`` from ``camera``."""
+    V = np.asarray(vertices_world, dtype=np.float64)
+    F = np.ascontiguousarray(faces, dtype=np.int64)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise ValueError(f"vertices_world must be (V, 3), got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise ValueError(f"faces must be (F, 3), got {F.shape}")
+    if F.size and (F.min() < 0 or F.max() >= V.shape[0]):
+        raise ValueError(f"faces index vertices outside [0, {V.shape[0]})")
+    px, z = camera.project(V)
+    depth = np.full((camera.height, camera.width), np.inf)
+    face = np.full((camera.height, camera.width), -1, dtype=np.int32)
+    _raster_kernel(
+        np.ascontiguousarray(px), np.ascontiguousarray(z), F, near, SUBPIXEL, depth, face
+    )
+    return Raster(depth, face)

@@ -1,0 +1,111 @@
+"""The silhouette rasteriser against brute-force point-in-triangle tests and exact depths."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twistcap.camera import Camera, look_at, studio_ring
+from twistcap.synth.raster import SUBPIXEL, rasterize
+
+
+def flat_camera(width=64, height=48) -> Camera:
+    """Looks straight down -z from z = 1 onto the plane z = 0, 1 px per unit at depth 1:
+    world (x, y, 0) lands on pixel (x, y) (x right, y down)."""
+    K = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1]])
+    R = np.diag([1.0, 1.0, 1.0])  # camera z along world +z: points at z > 0 are in front
+    return Camera("flat", K, np.zeros(5), R, np.zeros(3), width, height)
+
+
+def brute_force(
+    px: np.ndarray, tri: np.ndarray, width: int, height: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(strictly inside, exactly on an edge) masks of pixel centres for one triangle, with the
+    rasteriser's 1/256-pixel snapping."""
+    P = np.round(px[tri] * SUBPIXEL)
+    u, v = np.meshgrid(np.arange(width) * SUBPIXEL, np.arange(height) * SUBPIXEL)
+    w = []
+    for a, b in ((1, 2), (2, 0), (0, 1)):
+        w.append((P[b, 0] - P[a, 0]) * (v - P[a, 1]) - (P[b, 1] - P[a, 1]) * (u - P[a, 0]))
+    w = np.array(w)
+    if (P[1, 0] - P[0, 0]) * (P[2, 1] - P[0, 1]) - (P[2, 0] - P[0, 0]) * (P[1, 1] - P[0, 1]) < 0:
+        w = -w
+    return np.all(w > 0, axis=0), np.all(w >= 0, axis=0) & np.any(w == 0, axis=0)
+
+
+def test_single_triangles_match_brute_force(rng):
+    cam = flat_camera()
+    for _ in range(200):
+        verts = np.column_stack([rng.uniform(-10, 74, 3), rng.uniform(-10, 58, 3), np.ones(3)])
+        faces = np.array([[0, 1, 2]])
+        r = rasterize(cam, verts, faces)
+        inside, edge = brute_force(verts[:, :2], faces[0], cam.width, cam.height)
+        assert np.all(r.mask[inside])  # every strictly inside centre is covered
+        assert not np.any(r.mask & ~inside & ~edge)  # nothing outside is
+        assert np.all(np.isinf(r.depth[~r.mask]))
+
+
+def test_shared_edges_cover_every_pixel_exactly_once():
+    """A rectangle split along its diagonal, corners on pixel centres: each centre inside is
+    covered by exactly one triangle; the top and left edges belong to it, bottom and right don't."""
+    cam = flat_camera(40, 30)
+    verts = np.array(
+        [[5.0, 4.0, 1.0], [25.0, 4.0, 1.0], [25.0, 20.0, 1.0], [5.0, 20.0, 1.0], [15.0, 12.0, 1.0]]
+    )
+    for faces in (
+        np.array([[0, 1, 2], [0, 2, 3]]),
+        np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]),
+    ):
+        count = np.zeros((cam.height, cam.width), dtype=int)
+        for f in faces:
+            count += rasterize(cam, verts, f[None]).mask
+        expected = np.zeros_like(count)
+        expected[4:20, 5:25] = 1  # rows 4..19, columns 5..24
+        np.testing.assert_array_equal(count, expected)
+        np.testing.assert_array_equal(rasterize(cam, verts, faces).mask, expected.astype(bool))
+
+
+def test_depth_is_exact_and_the_nearer_surface_wins():
+    R, t = look_at([0.3, -3.0, 0.5], [0.0, 0.0, 0.0])
+    K = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
+    cam = Camera("c", K, np.zeros(5), R, t, 160, 120)
+    far = np.array([[-1.0, 0.5, -1.0], [1.0, 0.5, -1.0], [0.0, 0.5, 1.0]])
+    near = far + [0.0, -0.4, 0.0]
+    verts = np.concatenate([far, near * [0.5, 1, 0.5]])
+    r = rasterize(cam, verts, np.array([[0, 1, 2], [3, 4, 5]]))
+    # depth along each pixel's ray to the plane of the triangle it shows
+    v, u = np.nonzero(r.mask)
+    n, _m = cam.backproject(np.stack([u, v], axis=1).astype(float))
+    c = cam.centre_world
+    zaxis = cam.R_cam_world[2]
+    for face, plane_y in ((0, 0.5), (1, 0.1)):
+        sel = r.face[v, u] == face
+        assert sel.sum() > 50
+        s = (plane_y - c[1]) / n[sel, 1]  # distance along the unit ray to the plane y = const
+        expected = s * (n[sel] @ zaxis)
+        # exact up to the 1/256-pixel snapping of the vertices (a few 1e-6 relative here)
+        np.testing.assert_allclose(r.depth[v[sel], u[sel]], expected, rtol=1e-5)
+    # where both overlap, the near triangle is the one seen
+    only_far = rasterize(cam, verts, np.array([[0, 1, 2]])).mask
+    only_near = rasterize(cam, verts, np.array([[3, 4, 5]])).mask
+    assert np.all(r.face[only_near & only_far] == 1)
+
+
+def test_body_silhouette_matches_the_union_of_brute_force_triangles(human):
+    big = studio_ring()[0]
+    s = 0.12  # a 120 x 120 version of the studio camera
+    K = big.K.copy()
+    K[:2] *= s
+    K[0, 2] = K[1, 2] = (120 - 1) / 2
+    cam = Camera("small", K, big.dist, big.R_cam_world, big.t_cam_world, 120, 120)
+    verts = human.vertices(human.rest_pose())
+    r = rasterize(cam, verts, human.mesh.faces)
+    px, _ = cam.project(verts)
+    inside = np.zeros((120, 120), dtype=bool)
+    edge = np.zeros((120, 120), dtype=bool)
+    for f in human.mesh.faces:
+        i, e = brute_force(px, f, 120, 120)
+        inside |= i
+        edge |= e
+    assert np.all(r.mask[inside])
+    assert not np.any(r.mask & ~inside & ~edge)
+    assert inside.sum() > 500
