@@ -130,6 +130,10 @@ def test_cmu_clip_against_scipy():
             r"line 27: expected 'Frame Time: seconds'",
         ),
         (SMALL.replace("MOTION", "MOTON"), r"no 'MOTION' section"),
+        (
+            SMALL.replace("MOTION", "JOINT Extra\n{\n  OFFSET 0 0 0\n}\nMOTION"),
+            r"only one ROOT is supported",
+        ),
     ],
 )
 def test_bad_files_are_reported_with_the_line(text, message):

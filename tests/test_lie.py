@@ -345,3 +345,11 @@ def test_cross_matches_numpy(rng):
     a = rng.normal(size=(4, 1, 3))
     b = rng.normal(size=(5, 3))
     np.testing.assert_array_equal(lie.cross(a, b), np.cross(a, b))
+
+
+def test_quat_to_rotvec_accepts_non_unit_quaternions():
+    for q in ([2.0, 2e-4, 0.0, 0.0], [3.0, 1.0, -2.0, 0.5]):
+        q = np.array(q)
+        np.testing.assert_allclose(
+            lie.quat_to_rotvec(q), lie.quat_to_rotvec(q / np.linalg.norm(q)), atol=1e-15
+        )

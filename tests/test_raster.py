@@ -109,3 +109,10 @@ def test_body_silhouette_matches_the_union_of_brute_force_triangles(human):
     assert np.all(r.mask[inside])
     assert not np.any(r.mask & ~inside & ~edge)
     assert inside.sum() > 500
+
+
+def test_vertices_far_outside_or_nan_are_skipped_not_drawn():
+    cam = flat_camera(50, 40)
+    for far in (1e16, 1e17, 1e300, np.nan):
+        verts = np.array([[5.0, 5.0, 1.0], [far, 5.0, 1.0], [5.0, 30.0, 1.0]])
+        assert rasterize(cam, verts, np.array([[0, 1, 2]])).mask.sum() == 0

@@ -253,15 +253,63 @@ def test_joints_without_correspondences_stay_put(human, rng):
         assert res.errors[-1] < 1e-8
 
 
-def test_levenberg_marquardt_never_increases_the_error(revolute, rng):
+def test_levenberg_marquardt_never_increases_the_objective(revolute, rng):
+    """LM accepts a step only if the weighted sum of squared distances does not grow."""
+    from twistcap.solve.system import point_line_distances
+
     sk = revolute.model.skeleton
     pts = ModelPoints.from_mesh(
         revolute.model.mesh, np.arange(0, revolute.model.mesh.n_vertices, 5)
     )
     target = random_pose(sk, rng, max_angle=3.0)
     lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
-    res = solve_pose(sk, Pose.identity(sk), lines, SolverOptions(step="levenberg-marquardt"))
-    assert np.all(np.diff(res.errors) <= 0)
+    opts = SolverOptions(step="levenberg-marquardt", record_poses=True)
+    res = solve_pose(sk, Pose.identity(sk), lines, opts)
+    sse = [
+        float((point_line_distances(forward_kinematics(sk, p), lines) ** 2).sum())
+        for p in res.poses
+    ]
+    assert len(sse) == res.iterations + 1
+    assert np.all(np.diff(sse) <= 0)
+
+
+def test_levenberg_marquardt_stops_at_a_stationary_point_with_noisy_data(human, rng):
+    """With noise and outliers the mean distance and the sum of squares disagree; LM must stop
+    where the gradient of the sum of squares vanishes, as plain Gauss-Newton does."""
+    sk = human.skeleton
+    pts = ModelPoints.from_mesh(human.mesh, np.arange(0, human.mesh.n_vertices, 10))
+    target = random_pose(sk, rng, max_angle=0.6)
+    X = pts.positions(forward_kinematics(sk, target)) + rng.normal(scale=0.01, size=(len(pts), 3))
+    out = rng.random(len(pts)) < 0.1
+    X[out] += rng.normal(scale=0.2, size=(int(out.sum()), 3))
+    lines = lines_through_points(RIG, pts, X)
+    start = perturbed(sk, target, rng, 0.3)
+    for step in ("levenberg-marquardt", "gauss-newton"):
+        res = solve_pose(sk, start, lines, SolverOptions(step=step, max_iterations=100))
+        assert res.converged, step
+        ne = normal_equations(sk, forward_kinematics(sk, res.pose), lines)
+        assert np.abs(ne.Atb).max() < 1e-6 * np.abs(ne.AtA).max(), step
+
+
+def test_levenberg_marquardt_qr_path_takes_the_same_steps(human, rng):
+    sk = human.skeleton
+    pts = ModelPoints.from_mesh(human.mesh, np.arange(0, human.mesh.n_vertices, 9))
+    target = random_pose(sk, rng, max_angle=0.6)
+    lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
+    start = perturbed(sk, target, rng, 0.4)
+    r_n = solve_pose(sk, start, lines, SolverOptions(linear_solver="normal"))
+    r_q = solve_pose(sk, start, lines, SolverOptions(linear_solver="qr"))
+    assert r_n.iterations == r_q.iterations
+    np.testing.assert_allclose(r_n.errors[:5], r_q.errors[:5], rtol=1e-6)
+
+
+def test_line_constraints_need_unit_directions(human):
+    pts = ModelPoints.joint_centres(human.skeleton)
+    lines = lines_through_points(RIG, pts, pts.points_rest + 0.01)
+    with pytest.raises(CorrespondenceError, match="unit directions"):
+        type(lines)(
+            lines.points, lines.point_index, 2 * lines.n, lines.m, lines.weights, lines.camera
+        )
 
 
 def test_bad_correspondences_give_clear_errors(human):

@@ -138,9 +138,8 @@ class Camera:
         batch = X.shape[:-1]
         Xc = self.world_to_camera(X.reshape(-1, 3))
         z = Xc[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xy = Xc[:, :2] / z[:, None]
-        xy = _distort(xy, self.dist)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            xy = _distort(Xc[:, :2] / z[:, None], self.dist)  # inf/NaN for points at z = 0
         K = self.K
         u = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
         v = K[1, 1] * xy[:, 1] + K[1, 2]

@@ -257,6 +257,8 @@ def rotmat_to_quat(R: ArrayLike) -> Array:
 def _rotvec_kernel(q: Array, out: Array) -> None:
     for n in range(q.shape[0]):
         w, x, y, z = q[n, 0], q[n, 1], q[n, 2], q[n, 3]
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm  # accept non-unit quaternions
         if w < 0.0:  # q and -q are the same rotation; take the short way round
             w, x, y, z = -w, -x, -y, -z
         s = math.sqrt(x * x + y * y + z * z)
@@ -266,7 +268,8 @@ def _rotvec_kernel(q: Array, out: Array) -> None:
 
 
 def quat_to_rotvec(q: ArrayLike) -> Array:
-    """Rotation vectors ``(..., 3)`` with norm in [0, pi] from unit quaternions (w, x, y, z)."""
+    """Rotation vectors ``(..., 3)`` with norm in [0, pi] from quaternions (w, x, y, z) (normalised
+    first)."""
     qq = _as_vectors(q, 4, "q")
     batch = qq.shape[:-1]
     flat = np.ascontiguousarray(qq.reshape(-1, 4))

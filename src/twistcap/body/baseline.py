@@ -76,7 +76,8 @@ class RevoluteVariant:
     def from_ball_pose(self, pose: Pose) -> Pose:
         """A three-revolute pose with the same geometry. Needs each triple's axes to be signed
         world axes (as :func:`axes_from_order` gives); the Euler decomposition picks
-        ``theta2`` in ``[-pi/2, pi/2]`` (scipy's convention)."""
+        ``theta2`` in ``[-pi/2, pi/2]`` for orders of three different axes (Tait-Bryan, e.g.
+        ``"xyz"``) and in ``[0, pi]`` for orders like ``"xyx"`` (scipy's conventions)."""
         sk_b = self.ball_model.skeleton
         sk_r = self.model.skeleton
         ang = np.zeros((sk_r.n_joints, 2))

@@ -123,6 +123,17 @@ class LineConstraints:
     weights: Array
     camera: IntArray
 
+    def __post_init__(self) -> None:
+        M = self.point_index.shape[0]
+        for name in ("n", "m"):
+            a = getattr(self, name)
+            if a.shape != (M, 3):
+                raise CorrespondenceError(f"LineConstraints.{name} must be ({M}, 3), got {a.shape}")
+        if self.weights.shape != (M,) or self.camera.shape != (M,):
+            raise CorrespondenceError(f"LineConstraints.weights and .camera must be ({M},)")
+        if M and np.max(np.abs(np.einsum("ij,ij->i", self.n, self.n) - 1.0)) > 1e-9:
+            raise CorrespondenceError("LineConstraints.n must hold unit directions")
+
     def __len__(self) -> int:
         return self.point_index.shape[0]
 

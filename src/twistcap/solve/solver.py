@@ -9,8 +9,9 @@ Steps (``SolverOptions.step``):
 * ``"gauss-newton"`` — the paper's plain step: the least-squares solution of ``A Delta = b``
   (minimum norm where ``A`` is rank-deficient), always taken. Used by the paper's experiments.
 * ``"levenberg-marquardt"`` (default) — the well-posed step for tracking:
-  ``(A^T A + lambda (diag(A^T A) + floor I)) Delta = A^T b``; a step that does not lower the error
-  is rejected and ``lambda`` grows, an accepted one shrinks it. The ``floor`` (relative to the
+  ``(A^T A + lambda (diag(A^T A) + floor I)) Delta = A^T b``; a step that does not lower the
+  weighted sum of squared distances (the objective) is rejected and ``lambda`` grows, an accepted
+  one shrinks it. The ``floor`` (relative to the
   largest diagonal entry) keeps joints with no correspondences, and directions lost at gimbal
   lock, where they are instead of letting them drift or blow up.
 
@@ -19,8 +20,13 @@ Linear algebra (``SolverOptions.linear_solver``):
 * ``"normal"`` — normal equations from per-segment moments (never forms ``A``; fast). Solved by an
   eigendecomposition of ``A^T A`` (which also gives the condition number of ``A``).
 * ``"qr"`` — forms ``A`` and solves by LAPACK least squares (``numpy.linalg.lstsq``).
-* ``"auto"`` — normal equations, falling back to QR when ``cond(A)`` exceeds ``qr_above_cond``
-  (the normal equations square the condition number).
+* ``"auto"`` — normal equations, falling back to the least-squares solution of the explicit
+  ``A`` when ``cond(A)`` exceeds ``qr_above_cond`` (the normal equations square the condition
+  number). For the Levenberg-Marquardt step, whose damping keeps the system well conditioned,
+  ``"auto"`` means the normal equations and ``"qr"`` solves the augmented least-squares problem.
+
+"qr" uses LAPACK's least squares (``numpy.linalg.lstsq``, SVD-based) on the explicit ``A``; the
+paper used Householder QR: both give the least-squares solution.
 
 Joint limits (``SolverOptions.joint_limits``): after each step, saddle and revolute angles are
 clamped into the model's ``limits`` (a projected step); ball joints and the root are never
@@ -175,6 +181,10 @@ def _effective_step(skeleton: Skeleton, old: Pose, new: Pose, delta: Array) -> A
     return d
 
 
+def _sse(d: Array, w: Array) -> float:
+    return float((w * d * d).sum())
+
+
 def _mean(d: Array, w: Array) -> float:
     sw = float(w.sum())
     return float((d * w).sum() / sw) if sw > 0 else float(d.mean())
@@ -226,22 +236,38 @@ def _iterate(
             cond = _condition(AtA)
             diag = np.diag(AtA)
             floor = opt.lm_floor * max(float(diag.max()), 1e-300)
+            # Accept on the objective the step minimises, the weighted sum of squared
+            # distances (the reported error, the mean distance, is a different quantity).
+            sse = _sse(ne.distances, w)
+            dense = dense_system(skeleton, kin, lines) if opt.linear_solver == "qr" else None
+            accepted = False
             for _ in range(opt.lm_max_rejections + 1):
-                H = AtA + lam * np.diag(diag + floor)
-                delta[sel] = np.linalg.solve(H, Atb)
+                damping = lam * (diag + floor)
+                if dense is None:
+                    delta[sel] = np.linalg.solve(AtA + np.diag(damping), Atb)
+                else:  # the damped problem as an augmented least-squares system
+                    A, b = dense
+                    A_aug = np.vstack([A[:, sel], np.diag(np.sqrt(damping))])
+                    b_aug = np.concatenate([b, np.zeros(sel.size)])
+                    delta[sel] = np.linalg.lstsq(A_aug, b_aug, rcond=None)[0]
+                if not np.all(np.isfinite(delta)):
+                    break
                 new_pose = apply_update(skeleton, pose, delta, kin)
                 if opt.joint_limits:
                     new_pose = clamp_to_limits(skeleton, new_pose)
                 new_kin = forward_kinematics(skeleton, new_pose)
-                new_err = _mean(point_line_distances(new_kin, lines), w)
-                if new_err <= errors[-1]:
+                new_ne = normal_equations(skeleton, new_kin, lines)
+                if _sse(new_ne.distances, w) <= sse:
                     lam = max(lam / opt.lm_down, 1e-12)
-                    ne = normal_equations(skeleton, new_kin, lines)
+                    ne = new_ne
+                    new_err = _mean(ne.distances, w)
+                    accepted = True
                     break
                 lam *= opt.lm_up
-            else:
-                # No step lowers the error: we are at a minimum to numerical precision.
-                converged = True
+            if not accepted:
+                # No damped step lowers the sum of squares: a minimum to numerical precision
+                # (or a numerically singular system, reported as not converged).
+                converged = bool(np.all(np.isfinite(delta)))
                 break
             if opt.joint_limits:
                 delta = _effective_step(skeleton, pose, new_pose, delta)

@@ -165,8 +165,10 @@ def parse_bvh(text: str, where: str = "<bvh>") -> BvhMotion:
         tok, ln = take()
         key = tok.upper()
         if key in ("ROOT", "JOINT"):
-            if key == "ROOT" and names and not stack:
-                raise BvhError(f"{where}: line {ln}: only one ROOT is supported")
+            if names and not stack:
+                raise BvhError(f"{where}: line {ln}: only one ROOT is supported (a {tok} after it)")
+            if key == "JOINT" and not stack:
+                raise BvhError(f"{where}: line {ln}: JOINT before ROOT")
             name, _ = take()
             if name in names:
                 raise BvhError(f"{where}: line {ln}: joint {name!r} appears twice")

@@ -9,7 +9,9 @@ depth and index.
 
 Vertices are projected with the camera's distortion and triangles are straight in the distorted
 image: exact for undistorted cameras, an approximation of the order of the distortion's
-curvature over one triangle otherwise. Triangles with a vertex at or behind ``near`` are skipped.
+curvature over one triangle otherwise. Triangles with a vertex at or behind ``near``, or more
+than 2^17 pixels from the image origin, are skipped whole (no clipping): harmless for a studio
+that sees the whole body, a limitation for a camera inside the mesh.
 """
 
 from __future__ import annotations
@@ -48,17 +50,24 @@ class Raster:
 @numba.njit(cache=True)
 def _raster_kernel(px, z, faces, near, sub, depth, face_out):
     H, W = depth.shape
-    limit = 2.0**20
+    limit = 2.0**25  # snapped units: products of differences stay below 2^53
     for f in range(faces.shape[0]):
         i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
         z0, z1, z2 = z[i0], z[i1], z[i2]
         if z0 <= near or z1 <= near or z2 <= near:
             continue
+        lim_px = limit / sub
+        ok = True
+        for i in (i0, i1, i2):
+            # compare the floats first (this also rejects NaN): beyond lim_px exact integer
+            # arithmetic is not guaranteed, and the conversion below could overflow
+            if not (abs(px[i, 0]) < lim_px and abs(px[i, 1]) < lim_px):
+                ok = False
+        if not ok:
+            continue  # a vertex far outside the image; see rasterize()
         x0, y0 = math.floor(px[i0, 0] * sub + 0.5), math.floor(px[i0, 1] * sub + 0.5)
         x1, y1 = math.floor(px[i1, 0] * sub + 0.5), math.floor(px[i1, 1] * sub + 0.5)
         x2, y2 = math.floor(px[i2, 0] * sub + 0.5), math.floor(px[i2, 1] * sub + 0.5)
-        if max(abs(x0), abs(y0), abs(x1), abs(y1), abs(x2), abs(y2)) > limit:
-            continue  # far outside the image (and beyond exact arithmetic)
         area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
         if area == 0.0 or not math.isfinite(area):
             continue
