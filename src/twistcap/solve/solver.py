@@ -337,7 +337,9 @@ def solve_pose(
     with the points carried by those segments, and so on, before a last pass over all joints and
     all constraints. This avoids the local minima that simultaneous large errors along a limb
     fall into (e.g. an upper arm and forearm both twisted half a turn), at the cost of more
-    iterations. ``errors`` are weighted means of the point-to-line distances (plain means for
+    iterations (each stage has its own ``max_iterations``; during the stages ``errors`` repeats
+    the error over all constraints measured at the end of each stage, and ``converged`` is the
+    final pass's). ``errors`` are weighted means of the point-to-line distances (plain means for
     unit weights), over all constraints.
     """
     opt = options or SolverOptions()
