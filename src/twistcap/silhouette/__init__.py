@@ -1,0 +1,1 @@
+"""Silhouettes: mask contours and the model outline (the ICP correspondences follow)."""

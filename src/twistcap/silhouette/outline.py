@@ -1,0 +1,60 @@
+"""Outlines: the contour of a binary mask, and the model's outline at a pose — the mesh vertices
+that are actually on the boundary of the rendered silhouette (Section 3.1), not rim vertices
+hidden behind the body."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.camera import Camera
+from twistcap.synth.raster import Raster, rasterize
+
+Array = NDArray[np.float64]
+
+
+def boundary_pixels(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """``(N, 2)`` pixels ``(u, v)`` of the mask that touch the background (4-neighbourhood, the
+    image border counting as background), in row-major order."""
+    m = np.asarray(mask, dtype=bool)
+    padded = np.pad(m, 1, constant_values=False)
+    inner = (
+        padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
+    )  # all four neighbours inside
+    v, u = np.nonzero(m & ~inner)
+    return np.stack([u, v], axis=1).astype(np.int64)
+
+
+def mask_contours(mask: NDArray[np.bool_]) -> list[NDArray[np.int64]]:
+    """Outer contours of the mask's connected regions (OpenCV, every boundary pixel), each
+    ``(N, 2)`` pixels ``(u, v)``, largest first."""
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    out = [c[:, 0, :].astype(np.int64) for c in contours]
+    out.sort(key=len, reverse=True)
+    return out
+
+
+def model_outline(
+    camera: Camera,
+    vertices_world: Array,
+    faces: NDArray[np.int64],
+    raster: Raster | None = None,
+) -> tuple[NDArray[np.int64], Array]:
+    """The mesh vertices on the boundary of the rendered silhouette.
+
+    For every boundary pixel of the rendering, the visible triangle there (the z-buffer's) gives
+    the candidate vertices; the one whose projection is nearest to the pixel is taken. Returns
+    ``(vertex_ids (K,), pixels (K, 2))``: unique vertices and their projections.
+    """
+    r = rasterize(camera, vertices_world, faces) if raster is None else raster
+    bp = boundary_pixels(r.mask)
+    if bp.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 2))
+    px, _ = camera.project(vertices_world)
+    tri = faces[r.face[bp[:, 1], bp[:, 0]]]  # (N, 3) vertex ids of the visible triangle
+    d = np.linalg.norm(px[tri] - bp[:, None, :], axis=2)
+    chosen = tri[np.arange(tri.shape[0]), np.argmin(d, axis=1)]
+    ids = np.unique(chosen)
+    return ids, px[ids]

@@ -1,0 +1,46 @@
+"""Mask boundaries and the model outline: visible, on the silhouette's edge."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twistcap.body.poses import reach_pose
+from twistcap.camera import studio_ring
+from twistcap.silhouette.outline import boundary_pixels, mask_contours, model_outline
+from twistcap.synth.raster import rasterize
+
+
+def test_boundary_of_a_rectangle():
+    mask = np.zeros((10, 12), dtype=bool)
+    mask[2:6, 3:9] = True
+    bp = boundary_pixels(mask)
+    assert len(bp) == 2 * 6 + 2 * 2  # perimeter pixels of a 4 x 6 block
+    assert set(map(tuple, bp)) == set(map(tuple, mask_contours(mask)[0]))
+    full = np.ones((4, 4), dtype=bool)  # the image border counts as background
+    assert len(boundary_pixels(full)) == 12
+
+
+def test_model_outline_vertices_are_visible_and_on_the_silhouette_edge(human):
+    cam = studio_ring()[1]
+    verts = human.vertices(reach_pose(human))
+    r = rasterize(cam, verts, human.mesh.faces)
+    ids, px = model_outline(cam, verts, human.mesh.faces, r)
+    assert len(ids) > 100
+    # each outline vertex is a corner of a triangle seen at a boundary pixel: it projects near
+    # the boundary, within the size of a projected triangle
+    bp = boundary_pixels(r.mask).astype(float)
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(bp).query(px)
+    all_px, _ = cam.project(verts)
+    f = human.mesh.faces
+    edge = np.linalg.norm(all_px[f] - all_px[np.roll(f, 1, axis=1)], axis=2).max(axis=1)
+    assert np.median(dist) < 1.0
+    assert np.percentile(dist, 95) < np.percentile(edge, 95)
+    # ... and is visible: not behind the surface seen at its pixel
+    uv = np.clip(np.round(px).astype(int), 0, [cam.width - 1, cam.height - 1])
+    depth_vertex = cam.world_to_camera(verts[ids])[:, 2]
+    seen = r.depth[uv[:, 1], uv[:, 0]]
+    assert np.mean(depth_vertex <= seen + 0.03) > 0.95
+    # sanity: the outline is a small part of the mesh
+    assert len(ids) < 0.2 * human.mesh.n_vertices
