@@ -11,15 +11,17 @@ Steps (``SolverOptions.step``):
 * ``"levenberg-marquardt"`` (default) — the well-posed step for tracking:
   ``(A^T A + lambda (diag(A^T A) + floor I)) Delta = A^T b``; a step that does not lower the
   weighted sum of squared distances (the objective) is rejected and ``lambda`` grows, an accepted
-  one shrinks it. The ``floor`` (relative to the
-  largest diagonal entry) keeps joints with no correspondences, and directions lost at gimbal
-  lock, where they are instead of letting them drift or blow up.
+  one shrinks it. The ``floor`` (relative to the largest diagonal entry) keeps joints with no
+  correspondences, and directions lost at gimbal lock, where they are instead of letting them
+  drift or blow up.
 
 Linear algebra (``SolverOptions.linear_solver``):
 
-* ``"normal"`` — normal equations from per-segment moments (never forms ``A``; fast). Solved by an
-  eigendecomposition of ``A^T A`` (which also gives the condition number of ``A``).
-* ``"qr"`` — forms ``A`` and solves by LAPACK least squares (``numpy.linalg.lstsq``).
+* ``"normal"`` — normal equations from per-segment moments (never forms ``A``; fast). The
+  eigenvalues of ``A^T A`` give the condition number of ``A``; the plain step is solved by
+  Cholesky when ``cond(A) < 1e4``, else through the eigendecomposition (minimum norm, cut-off
+  ``rcond``).
+* ``"qr"`` — forms ``A`` and solves by least squares (see below).
 * ``"auto"`` — normal equations, falling back to the least-squares solution of the explicit
   ``A`` when ``cond(A)`` exceeds ``qr_above_cond`` (the normal equations square the condition
   number). For the Levenberg-Marquardt step, whose damping keeps the system well conditioned,
@@ -30,7 +32,8 @@ paper used Householder QR: both give the least-squares solution.
 
 Joint limits (``SolverOptions.joint_limits``): after each step, saddle and revolute angles are
 clamped into the model's ``limits`` (a projected step); ball joints and the root are never
-limited. Off by default, and off for the paper's experiments unless asked for.
+limited. Off by default in ``SolverOptions``; on in the paper's experiments
+(``twistcap.experiments.setup.PAPER_SOLVER``, ``--no-joint-limits`` to turn it off).
 
 Convergence: stop when the largest entry of ``Delta`` (radians or metres) is below ``step_tol``,
 or the mean point-to-line distance is below ``error_tol`` metres, or after ``max_iterations``.
