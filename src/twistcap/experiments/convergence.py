@@ -3,7 +3,8 @@
 Two distant poses of the default human; the target's right shoulder is near the three-revolute
 model's singular configuration (theta2 = pi/2 - 0.1). Correspondences as in Section 4 (every
 target vertex projected into the 8 studio cameras, paired with the same vertex of the start pose);
-plain Gauss-Newton for both models on identical geometry. Written to ``DIR``:
+plain Gauss-Newton (``setup.PAPER_SOLVER``: with the model's hinge limits) for both models on
+identical geometry. Written to ``DIR``:
 
 * ``summary.json``: ``models.ball`` and ``models.revolute3`` with ``iterations``, ``converged``,
   ``errors`` (mean point-to-ray distance in metres per iteration, Eq. 15, first entry at the

@@ -11,7 +11,7 @@ parameters of the chain, drawn once per target from a seeded generator (``OTHER_
 * both elbows: flexion increased by 0 to 0.5 rad.
 
 Both models start from the same geometry and solve with plain Gauss-Newton (at most 50
-iterations), from two start poses:
+iterations; with the model's hinge limits, see ``setup.PAPER_SOLVER``), from two start poses:
 
 * ``orthogonal``: the rest pose, where the three revolute axes of each shoulder are mutually
   orthogonal (all angles zero);
