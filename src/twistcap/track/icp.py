@@ -1,0 +1,107 @@
+"""The ICP loop of one frame (Section 3.1): render the model, match its outline to the image
+contours in every camera, solve for the pose from the Plücker lines of the matched image points,
+and repeat until the pose stops changing."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.body.model import BodyModel
+from twistcap.body.pose import Pose
+from twistcap.camera import CameraRig
+from twistcap.silhouette.correspondences import ContourIndex, MatchOptions, match_outline
+from twistcap.solve import ModelPoints, SolverOptions, lines_from_pixels, solve_pose
+from twistcap.synth.raster import rasterize
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class IcpOptions:
+    """Options of :class:`SilhouetteFitter`.
+
+    ``max_rounds`` matching rounds per frame, each followed by ``solver.max_iterations`` solver
+    iterations; the frame is done when a round moves no parameter by more than ``pose_tol``
+    (radians or metres).
+    """
+
+    max_rounds: int = 15
+    pose_tol: float = 2e-4
+    match: MatchOptions = field(default_factory=MatchOptions)
+    solver: SolverOptions = field(
+        default_factory=lambda: SolverOptions(
+            step="levenberg-marquardt", max_iterations=3, joint_limits=True
+        )
+    )
+
+
+@dataclass
+class FrameFit:
+    """The outcome of one frame: the pose, the number of matching rounds and solver iterations,
+    the mean match distance in pixels after the last round, the correspondences per camera, and
+    the last condition number of A."""
+
+    pose: Pose
+    rounds: int
+    iterations: int
+    residual_px: float
+    correspondences: NDArray[np.int64]
+    condition: float
+
+
+class SilhouetteFitter:
+    """Fits a body model to silhouette contours seen by a calibrated rig (state: the model's
+    point set, built once)."""
+
+    def __init__(self, model: BodyModel, rig: CameraRig, options: IcpOptions | None = None) -> None:
+        self.model = model
+        self.rig = rig
+        self.options = options or IcpOptions()
+        self.points = ModelPoints.from_mesh(model.mesh)
+
+    def fit(self, contours: Sequence[ContourIndex], start: Pose) -> FrameFit:
+        """Fit one frame from ``start``; ``contours[c]`` is camera ``c``'s image contour."""
+        if len(contours) != len(self.rig):
+            raise ValueError(
+                f"got contours for {len(contours)} cameras, the rig has {len(self.rig)}"
+            )
+        opt = self.options
+        pose = start
+        mesh = self.model.mesh
+        total = 0
+        residual = np.nan
+        counts = np.zeros(len(self.rig), dtype=np.int64)
+        cond = np.nan
+        rounds = 0
+        for rounds in range(1, opt.max_rounds + 1):  # noqa: B007 (rounds is reported)
+            verts = self.model.vertices(pose)
+            vid, cam, pix, wts, dist = [], [], [], [], []
+            for c, camera in enumerate(self.rig):
+                r = rasterize(camera, verts, mesh.faces)
+                m = match_outline(camera, verts, mesh.faces, contours[c], r, opt.match)
+                vid.append(m.vertex)
+                cam.append(np.full(m.vertex.size, c))
+                pix.append(m.pixels)
+                wts.append(m.weights)
+                dist.append(m.distance_px)
+                counts[c] = m.vertex.size
+            if counts.sum() == 0:
+                raise ValueError("no silhouette correspondences in any camera")
+            residual = float(np.concatenate(dist).mean())
+            lines = lines_from_pixels(
+                self.rig, self.points, np.concatenate(vid), np.concatenate(cam),
+                np.concatenate(pix), np.concatenate(wts),
+            )  # fmt: skip
+            res = solve_pose(self.model.skeleton, pose, lines, opt.solver)
+            total += res.iterations
+            if res.conditions.size:
+                cond = float(res.conditions[-1])
+            moved = float(res.steps.sum())  # an upper bound on how far any parameter moved
+            pose = res.pose
+            if moved < opt.pose_tol:
+                break
+        return FrameFit(pose, rounds, total, residual, counts, cond)

@@ -1,0 +1,85 @@
+"""The silhouette ICP loop on synthetic silhouettes from the studio."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from twistcap import lie
+from twistcap.body import JointKind, Pose
+from twistcap.camera import studio_ring
+from twistcap.silhouette.correspondences import ContourIndex, MatchOptions, match_outline
+from twistcap.silhouette.outline import boundary_pixels
+from twistcap.synth.motions import fast_arm_rotations
+from twistcap.synth.raster import rasterize
+from twistcap.track.icp import IcpOptions, SilhouetteFitter
+
+RIG = studio_ring()
+
+
+def contours_of(model, pose):
+    verts = model.vertices(pose)
+    return [
+        ContourIndex.build(boundary_pixels(rasterize(c, verts, model.mesh.faces).mask)) for c in RIG
+    ]
+
+
+def test_fast_arm_rotations_cross_the_revolute_singularity(human):
+    from twistcap.body import three_revolute_variant
+
+    poses = fast_arm_rotations(human, n_frames=240)
+    variant = three_revolute_variant(human)
+    i2 = variant.triples["RightArm"][1]
+    theta2 = np.array([variant.from_ball_pose(p).angles[i2, 0] for p in poses[::4]])
+    assert theta2.max() > np.pi / 2 - 0.05 and theta2.min() < -np.pi / 2 + 0.05
+    # fast: the shoulder turns by up to about 0.1 rad per frame
+    j = human.skeleton.index("RightArm")
+    steps = [
+        np.linalg.norm(lie.so3_log(a.rotations[j].T @ b.rotations[j]))
+        for a, b in itertools.pairwise(poses)
+    ]
+    assert 0.05 < max(steps) < 0.15
+
+
+def test_matches_at_the_true_pose_are_short(human):
+    pose = fast_arm_rotations(human, n_frames=10)[5]
+    verts = human.vertices(pose)
+    cam = RIG[3]
+    r = rasterize(cam, verts, human.mesh.faces)
+    contour = ContourIndex.build(boundary_pixels(r.mask))
+    m = match_outline(cam, verts, human.mesh.faces, contour, r, MatchOptions())
+    assert np.median(m.distance_px) < 1.5
+    assert np.all(m.weights <= 1.0) and np.all(m.weights > 0)
+
+
+def test_one_frame_fit_recovers_a_perturbed_pose(human, rng):
+    """From a start 0.15 rad off at every ball and revolute joint and 4 cm off at the root,
+    silhouettes alone bring the joints back to within the tracker's target (mean under 20 mm;
+    measured: from 58 mm to about 10 mm; 1 px is about 3 mm at the studio's distance)."""
+    target = fast_arm_rotations(human, n_frames=30)[20]
+    sk = human.skeleton
+    rot = target.rotations.copy()
+    ang = target.angles.copy()
+    for j in range(sk.n_joints):
+        if sk.kinds[j] == JointKind.BALL:
+            axis = rng.normal(size=3)
+            rot[j] = lie.so3_exp(0.15 * axis / np.linalg.norm(axis)) @ rot[j]
+        elif sk.kinds[j] == JointKind.REVOLUTE:
+            ang[j, 0] += 0.15
+    start = Pose(lie.se3_from_rt(np.eye(3), [0.03, -0.02, 0.01]) @ target.root, rot, ang)
+    fitter = SilhouetteFitter(human, RIG, IcpOptions(max_rounds=15))
+    e0 = np.linalg.norm(human.joint_centres(start) - human.joint_centres(target), axis=1)
+    fit = fitter.fit(contours_of(human, target), start)
+    e = np.linalg.norm(human.joint_centres(fit.pose) - human.joint_centres(target), axis=1)
+    assert e0.mean() > 0.04
+    assert e.mean() < 0.02, (e0.mean(), e.mean(), e.max())
+    assert e.mean() < 0.5 * e0.mean()
+    assert fit.correspondences.shape == (len(RIG),) and np.all(fit.correspondences > 500)
+
+
+def test_fit_needs_one_contour_per_camera(human):
+    fitter = SilhouetteFitter(human, RIG)
+    with pytest.raises(ValueError, match="got contours for 2 cameras, the rig has 8"):
+        fitter.fit(contours_of(human, human.rest_pose())[:2], human.rest_pose())
