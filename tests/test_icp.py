@@ -83,3 +83,29 @@ def test_fit_needs_one_contour_per_camera(human):
     fitter = SilhouetteFitter(human, RIG)
     with pytest.raises(ValueError, match="got contours for 2 cameras, the rig has 8"):
         fitter.fit(contours_of(human, human.rest_pose())[:2], human.rest_pose())
+
+
+def test_tracking_a_few_frames_of_fast_arm_rotations(human):
+    from twistcap.track.metrics import joint_errors_mm
+    from twistcap.track.sequence import track_sequence
+
+    poses = fast_arm_rotations(human, n_frames=12)[::2]  # 30 fps: about 0.1 rad per frame
+    frames = [contours_of(human, p) for p in poses]
+    seen = []
+    res = track_sequence(SilhouetteFitter(human, RIG, IcpOptions(max_rounds=10)), frames, poses[0],
+                         on_frame=lambda k, fit: seen.append(k))  # fmt: skip
+    assert seen == list(range(len(poses)))
+    est = np.array([human.joint_centres(p) for p in res.poses])
+    gt = np.array([human.joint_centres(p) for p in poses])
+    e = joint_errors_mm(est, gt)
+    assert e.mean() < 20.0 and e.max() < 100.0, (e.mean(), e.max())
+
+
+def test_a_lost_person_stops_the_run_with_a_clear_error(human):
+    from twistcap.track.sequence import TrackingLost, track_sequence
+
+    rest = human.rest_pose()
+    moved = rest.replace(root=lie.se3_from_rt(np.eye(3), [0.6, 0.0, 0.0]))  # half a metre away
+    frames = [contours_of(human, rest), contours_of(human, moved)]
+    with pytest.raises(TrackingLost, match="tracking lost at frame 1"):
+        track_sequence(SilhouetteFitter(human, RIG, IcpOptions(max_rounds=3)), frames, rest)

@@ -1,0 +1,43 @@
+"""Accuracy against ground truth: joint position errors, segment rotation errors, silhouette
+overlap."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from twistcap import lie
+
+Array = NDArray[np.float64]
+
+
+def joint_errors_mm(estimated: ArrayLike, truth: ArrayLike) -> Array:
+    """``(N, J)`` distances in millimetres between estimated and true joint positions
+    ``(N, J, 3)`` (metres)."""
+    e = np.asarray(estimated, dtype=np.float64)
+    t = np.asarray(truth, dtype=np.float64)
+    if e.shape != t.shape or e.shape[-1] != 3:
+        raise ValueError(
+            f"joint arrays must have equal shapes (N, J, 3), got {e.shape} and {t.shape}"
+        )
+    return 1000.0 * np.linalg.norm(e - t, axis=-1)
+
+
+def mpjpe_mm(estimated: ArrayLike, truth: ArrayLike) -> float:
+    """Mean per-joint position error over all frames and joints, millimetres."""
+    return float(joint_errors_mm(estimated, truth).mean())
+
+
+def rotation_errors_deg(estimated: ArrayLike, truth: ArrayLike) -> Array:
+    """``(...)`` geodesic angles in degrees between rotation matrices ``(..., 3, 3)``."""
+    Re = np.asarray(estimated, dtype=np.float64)
+    Rt = np.asarray(truth, dtype=np.float64)
+    return np.degrees(np.linalg.norm(lie.so3_log(np.swapaxes(Re, -1, -2) @ Rt), axis=-1))
+
+
+def silhouette_iou(a: NDArray[np.bool_], b: NDArray[np.bool_]) -> float:
+    """Intersection over union of two masks (1.0 when both are empty)."""
+    a = np.asarray(a, dtype=bool)
+    b = np.asarray(b, dtype=bool)
+    union = np.logical_or(a, b).sum()
+    return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)

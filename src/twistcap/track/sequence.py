@@ -1,0 +1,88 @@
+"""Tracking a sequence frame to frame (Section 3.5): each frame starts from the previous pose,
+optionally moved on by constant-velocity prediction, and is fitted by the silhouette ICP loop.
+
+Prediction is off by default: with the per-frame fit as it is now (a fixed budget of matching
+rounds, not always converged), extrapolating fitted poses amplifies their errors; on the
+generated fast-arm-rotation motion it diverged after 35 frames, while tracking from the previous
+pose stayed within a few millimetres (measured 2026-12-15). A frame whose fit has lost the person
+(mean match distance above ``lost_px``, or far fewer correspondences than the first frame) stops
+the run with :class:`TrackingLost`; the frames before it are kept."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twistcap import lie
+from twistcap.body.pose import Pose
+from twistcap.silhouette.correspondences import ContourIndex
+from twistcap.track.icp import FrameFit, SilhouetteFitter
+
+
+def predict_constant_velocity(previous: Pose, current: Pose) -> Pose:
+    """The next pose if the motion from ``previous`` to ``current`` repeats: the root's and each
+    joint's rotation increment applied once more (in the same frames as the pose parameters),
+    angles extrapolated linearly."""
+    root = (current.root @ lie.se3_inverse(previous.root)) @ current.root
+    dR = current.rotations @ np.swapaxes(previous.rotations, 1, 2)
+    rot = dR @ current.rotations
+    ang = 2.0 * current.angles - previous.angles
+    return Pose(root, rot, ang)
+
+
+class TrackingLost(RuntimeError):
+    """The fit of a frame no longer matches the silhouettes; ``frame`` is its index."""
+
+    def __init__(self, frame: int, why: str) -> None:
+        super().__init__(f"tracking lost at frame {frame}: {why}")
+        self.frame = frame
+
+
+@dataclass
+class SequenceResult:
+    """Per-frame fits (``fits[k].pose`` is frame k's pose)."""
+
+    fits: list[FrameFit] = field(default_factory=list)
+
+    @property
+    def poses(self) -> list[Pose]:
+        return [f.pose for f in self.fits]
+
+
+def track_sequence(
+    fitter: SilhouetteFitter,
+    contours: Iterable[Sequence[ContourIndex]],
+    initial: Pose,
+    predict: bool = False,
+    on_frame: Callable[[int, FrameFit], None] | None = None,
+    lost_px: float = 10.0,
+    lost_fraction: float = 0.25,
+) -> SequenceResult:
+    """Track every frame of ``contours`` (one list of per-camera contours per frame) from the
+    first frame's pose ``initial``. ``on_frame(k, fit)`` is called as each frame is done (to write
+    results as they come, or show progress). Raises :class:`TrackingLost` (see the module
+    docstring); ``on_frame`` has seen every frame before it."""
+    out = SequenceResult()
+    previous: Pose | None = None
+    start = initial
+    first_count = None
+    for k, frame in enumerate(contours):
+        fit = fitter.fit(frame, start)
+        count = int(fit.correspondences.sum())
+        first_count = count if first_count is None else first_count
+        if not fit.residual_px <= lost_px:
+            raise TrackingLost(k, f"mean match distance {fit.residual_px:.1f} px > {lost_px} px")
+        if count < lost_fraction * first_count:
+            raise TrackingLost(k, f"{count} correspondences, the first frame had {first_count}")
+        out.fits.append(fit)
+        if on_frame is not None:
+            on_frame(k, fit)
+        start = (
+            fit.pose
+            if (previous is None or not predict)
+            else predict_constant_velocity(previous, fit.pose)
+        )
+        previous = fit.pose
+    return out
