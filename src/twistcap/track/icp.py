@@ -26,11 +26,14 @@ class IcpOptions:
 
     ``max_rounds`` matching rounds per frame, each followed by ``solver.max_iterations`` solver
     iterations; the frame is done when a round moves no parameter by more than ``pose_tol``
-    (radians or metres).
+    (radians or metres), or, after ``min_rounds``, when the mean match distance improved by less
+    than ``residual_rtol`` (relative) over the last round.
     """
 
     max_rounds: int = 15
+    min_rounds: int = 3
     pose_tol: float = 2e-4
+    residual_rtol: float = 0.01
     match: MatchOptions = field(default_factory=MatchOptions)
     solver: SolverOptions = field(
         default_factory=lambda: SolverOptions(
@@ -77,7 +80,8 @@ class SilhouetteFitter:
         counts = np.zeros(len(self.rig), dtype=np.int64)
         cond = np.nan
         rounds = 0
-        for rounds in range(1, opt.max_rounds + 1):  # noqa: B007 (rounds is reported)
+        previous_residual = np.inf
+        for rounds in range(1, opt.max_rounds + 1):
             verts = self.model.vertices(pose)
             vid, cam, pix, wts, dist = [], [], [], [], []
             for c, camera in enumerate(self.rig):
@@ -104,4 +108,8 @@ class SilhouetteFitter:
             pose = res.pose
             if moved < opt.pose_tol:
                 break
+            stalled = previous_residual - residual < opt.residual_rtol * previous_residual
+            if rounds >= opt.min_rounds and stalled:
+                break
+            previous_residual = residual
         return FrameFit(pose, rounds, total, residual, counts, cond)
