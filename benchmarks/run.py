@@ -199,6 +199,38 @@ def bench_raster() -> None:
     )  # fmt: skip
 
 
+def bench_tracking() -> None:
+    from twistcap.camera import studio_ring
+    from twistcap.silhouette.correspondences import ContourIndex
+    from twistcap.silhouette.outline import boundary_pixels
+    from twistcap.synth.motions import fast_arm_rotations
+    from twistcap.synth.raster import rasterize
+    from twistcap.track.icp import SilhouetteFitter
+    from twistcap.track.sequence import track_sequence
+
+    model = load_default_human_cached()
+    rig = studio_ring()
+    poses = fast_arm_rotations(model, 30)
+
+    def contours(pose):
+        v = model.vertices(pose)
+        return [
+            ContourIndex.build(boundary_pixels(rasterize(c, v, model.mesh.faces).mask)) for c in rig
+        ]
+
+    frames = [contours(p) for p in poses]
+    fitter = SilhouetteFitter(model, rig)
+    t0 = time.perf_counter()
+    track_sequence(fitter, frames, poses[0])
+    wall = time.perf_counter() - t0
+    parts = ", ".join(f"{k} {v / wall * 100:.0f}%" for k, v in fitter.timings.items())
+    report(
+        f"silhouette tracking, 8 cameras, {len(frames)} frames of fast arm rotations, per frame",
+        wall / len(frames), wall / len(frames), "goal: >= 10 frames/s",
+        note=f"{len(frames) / wall:.2f} frames/s; {parts}",
+    )  # fmt: skip
+
+
 def load_default_human_cached():
     from twistcap.body import load_default_human
 
@@ -248,6 +280,7 @@ def main() -> int:
     bench_body()
     bench_solver()
     bench_raster()
+    bench_tracking()
     if not args.skip_grid:
         bench_grid(args.workers, args.grid_both)
     out = Path(args.out)

@@ -4,6 +4,7 @@ and repeat until the pose stops changing."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -65,6 +66,8 @@ class SilhouetteFitter:
         self.rig = rig
         self.options = options or IcpOptions()
         self.points = ModelPoints.from_mesh(model.mesh)
+        # seconds spent per stage over the fitter's lifetime (for benchmarks and diagnostics)
+        self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0}
 
     def fit(self, contours: Sequence[ContourIndex], start: Pose) -> FrameFit:
         """Fit one frame from ``start``; ``contours[c]`` is camera ``c``'s image contour."""
@@ -85,8 +88,12 @@ class SilhouetteFitter:
             verts = self.model.vertices(pose)
             vid, cam, pix, wts, dist = [], [], [], [], []
             for c, camera in enumerate(self.rig):
+                t0 = time.perf_counter()
                 r = rasterize(camera, verts, mesh.faces)
+                t1 = time.perf_counter()
                 m = match_outline(camera, verts, mesh.faces, contours[c], r, opt.match)
+                self.timings["render"] += t1 - t0
+                self.timings["outline_and_match"] += time.perf_counter() - t1
                 vid.append(m.vertex)
                 cam.append(np.full(m.vertex.size, c))
                 pix.append(m.pixels)
@@ -96,11 +103,15 @@ class SilhouetteFitter:
             if counts.sum() == 0:
                 raise ValueError("no silhouette correspondences in any camera")
             residual = float(np.concatenate(dist).mean())
+            t0 = time.perf_counter()
             lines = lines_from_pixels(
                 self.rig, self.points, np.concatenate(vid), np.concatenate(cam),
                 np.concatenate(pix), np.concatenate(wts),
             )  # fmt: skip
+            t1 = time.perf_counter()
             res = solve_pose(self.model.skeleton, pose, lines, opt.solver)
+            self.timings["lines"] += t1 - t0
+            self.timings["solve"] += time.perf_counter() - t1
             total += res.iterations
             if res.conditions.size:
                 cond = float(res.conditions[-1])
