@@ -108,24 +108,27 @@ def _raster_kernel(px, z, faces, near, sub, depth, face_out):
             w2 = dx2 * (py - ay2) - dy2 * (pu0 - ax2)
             lo = umin
             hi = umax
-            if s0 > 0.0:
-                lo = max(lo, umin + math.floor(-w0 / s0) - 1)
-            elif s0 < 0.0:
-                hi = min(hi, umin + math.floor(w0 / -s0) + 1)
-            elif w0 < 0.0:
-                continue
-            if s1 > 0.0:
-                lo = max(lo, umin + math.floor(-w1 / s1) - 1)
-            elif s1 < 0.0:
-                hi = min(hi, umin + math.floor(w1 / -s1) + 1)
-            elif w1 < 0.0:
-                continue
-            if s2 > 0.0:
-                lo = max(lo, umin + math.floor(-w2 / s2) - 1)
-            elif s2 < 0.0:
-                hi = min(hi, umin + math.floor(w2 / -s2) + 1)
-            elif w2 < 0.0:
-                continue
+            if umax - umin < 16:
+                pass  # narrow: testing every pixel is cheaper than bounding the run
+            else:
+                if s0 > 0.0:
+                    lo = max(lo, umin + math.floor(-w0 / s0) - 1)
+                elif s0 < 0.0:
+                    hi = min(hi, umin + math.floor(w0 / -s0) + 1)
+                elif w0 < 0.0:
+                    continue
+                if s1 > 0.0:
+                    lo = max(lo, umin + math.floor(-w1 / s1) - 1)
+                elif s1 < 0.0:
+                    hi = min(hi, umin + math.floor(w1 / -s1) + 1)
+                elif w1 < 0.0:
+                    continue
+                if s2 > 0.0:
+                    lo = max(lo, umin + math.floor(-w2 / s2) - 1)
+                elif s2 < 0.0:
+                    hi = min(hi, umin + math.floor(w2 / -s2) + 1)
+                elif w2 < 0.0:
+                    continue
             if lo > hi:
                 continue
             k = lo - umin
