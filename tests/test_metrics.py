@@ -23,7 +23,9 @@ def test_rotation_errors_match_scipy(rng):
     a = Rotation.random(20, random_state=1)
     b = Rotation.random(20, random_state=2)
     expected = np.degrees((a.inv() * b).magnitude())
-    np.testing.assert_allclose(rotation_errors_deg(a.as_matrix(), b.as_matrix()), expected, atol=1e-9)
+    np.testing.assert_allclose(
+        rotation_errors_deg(a.as_matrix(), b.as_matrix()), expected, atol=1e-9
+    )
 
 
 def test_iou():

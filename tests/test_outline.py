@@ -18,6 +18,17 @@ def test_boundary_of_a_rectangle():
     assert set(map(tuple, bp)) == set(map(tuple, mask_contours(mask)[0]))
     full = np.ones((4, 4), dtype=bool)  # the image border counts as background
     assert len(boundary_pixels(full)) == 12
+    assert boundary_pixels(np.zeros((5, 5), dtype=bool)).shape == (0, 2)
+
+
+def test_boundary_matches_a_direct_definition(rng):
+    """Against the definition on the whole image: a mask pixel with a 4-neighbour outside."""
+    mask = rng.random((40, 50)) < 0.4
+    mask[:3] = False
+    p = np.pad(mask, 1)
+    direct = mask & ~(p[:-2, 1:-1] & p[2:, 1:-1] & p[1:-1, :-2] & p[1:-1, 2:])
+    v, u = np.nonzero(direct)
+    np.testing.assert_array_equal(boundary_pixels(mask), np.stack([u, v], axis=1))
 
 
 def test_model_outline_vertices_are_visible_and_on_the_silhouette_edge(human):

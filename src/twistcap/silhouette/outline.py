@@ -18,12 +18,18 @@ def boundary_pixels(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
     """``(N, 2)`` pixels ``(u, v)`` of the mask that touch the background (4-neighbourhood, the
     image border counting as background), in row-major order."""
     m = np.asarray(mask, dtype=bool)
-    padded = np.pad(m, 1, constant_values=False)
+    rows = np.flatnonzero(m.any(axis=1))
+    if rows.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    cols = np.flatnonzero(m.any(axis=0))
+    v0, v1, u0, u1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    crop = m[v0:v1, u0:u1]  # the work is on the silhouette's bounding box only
+    padded = np.pad(crop, 1, constant_values=False)
     inner = (
         padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
     )  # all four neighbours inside
-    v, u = np.nonzero(m & ~inner)
-    return np.stack([u, v], axis=1).astype(np.int64)
+    v, u = np.nonzero(crop & ~inner)
+    return np.stack([u + u0, v + v0], axis=1).astype(np.int64)
 
 
 def mask_contours(mask: NDArray[np.bool_]) -> list[NDArray[np.int64]]:
