@@ -1,0 +1,65 @@
+"""Foreground masks from images against the rendered ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from twistcap.camera import studio_ring
+from twistcap.silhouette.masks import clean_mask, difference_mask, median_background
+from twistcap.synth.motions import fast_arm_rotations
+from twistcap.synth.raster import rasterize
+from twistcap.track.metrics import silhouette_iou
+
+
+def _scene(human, rng, pose, background):
+    cam = studio_ring()[0]
+    mask = rasterize(cam, human.vertices(pose), human.mesh.faces).mask
+    img = background.copy()
+    img[mask] = (rng.integers(150, 230, size=(int(mask.sum()), 3))).astype(np.uint8)  # skin-ish
+    noise = rng.normal(scale=4.0, size=img.shape)
+    return np.clip(img + noise, 0, 255).astype(np.uint8), mask
+
+
+def test_masks_from_a_background_image_and_from_the_median(human, rng):
+    from twistcap import lie
+
+    background = (rng.integers(0, 90, size=(1000, 1000, 3))).astype(np.uint8)
+    # the person crosses the view, so every pixel shows the background in most frames (the
+    # temporal median needs that)
+    poses = [
+        p.replace(root=lie.se3_from_rt(np.eye(3), [x, 0.0, 0.0]) @ p.root)
+        for p, x in zip(
+            fast_arm_rotations(human, n_frames=60)[::6], np.linspace(-1.2, 1.2, 10), strict=True
+        )
+    ]
+    scenes = [_scene(human, rng, p, background) for p in poses]
+    learnt = median_background([img for img, _ in scenes])
+    for img, truth in scenes[:3]:
+        for bg in (background, learnt):
+            raw = difference_mask(img, bg, threshold=40)
+            m = clean_mask(raw)
+            assert silhouette_iou(m, truth) > 0.97
+    # specks and holes are cleaned up
+    img, truth = scenes[0]
+    raw = difference_mask(img, background, threshold=40)
+    raw[5:8, 5:8] = True  # a speck far from the person
+    v, u = np.argwhere(truth)[len(np.argwhere(truth)) // 2]
+    raw[v - 2 : v + 2, u - 2 : u + 2] = False  # a small hole inside it
+    m = clean_mask(raw)
+    assert not m[6, 6] and m[v, u]
+
+
+def test_large_enclosed_background_is_kept():
+    mask = np.zeros((60, 60), bool)
+    mask[10:50, 10:50] = True
+    mask[20:40, 20:40] = False  # a 400-pixel hole, like the gap between an arm and the torso
+    assert not clean_mask(mask, open_px=0, close_px=0, max_hole_px=100)[30, 30]
+    assert clean_mask(mask, open_px=0, close_px=0, max_hole_px=1000)[30, 30]
+
+
+def test_bad_images_are_reported():
+    with pytest.raises(ValueError, match="differ in size"):
+        difference_mask(np.zeros((4, 4, 3)), np.zeros((5, 4, 3)))
+    with pytest.raises(ValueError, match="frames differ in shape"):
+        median_background([np.zeros((4, 4)), np.zeros((4, 5))])
