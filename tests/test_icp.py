@@ -89,7 +89,7 @@ def test_tracking_a_few_frames_of_fast_arm_rotations(human):
     from twistcap.track.metrics import joint_errors_mm
     from twistcap.track.sequence import track_sequence
 
-    poses = fast_arm_rotations(human, n_frames=12)[::2]  # 30 fps: about 0.1 rad per frame
+    poses = fast_arm_rotations(human, n_frames=12)[::2]  # 30 fps: up to about 0.2 rad per frame
     frames = [contours_of(human, p) for p in poses]
     seen = []
     res = track_sequence(SilhouetteFitter(human, RIG, IcpOptions(max_rounds=10)), frames, poses[0],

@@ -383,11 +383,13 @@ def test_joint_limits_keep_every_iterate_inside(human, rng):
     pts = ModelPoints.from_mesh(human.mesh, v)
     lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
     start = Pose.identity(sk)
-    res = solve_pose(
-        sk, start, lines, SolverOptions(step="gauss-newton", joint_limits=True, record_poses=True)
-    )
-    for p in res.poses:
-        assert np.array_equal(clamp_to_limits(sk, p).angles, p.angles)
+    for step in ("gauss-newton", "levenberg-marquardt"):
+        opts = SolverOptions(step=step, joint_limits=True, record_poses=True)
+        res = solve_pose(sk, start, lines, opts)
+        for p in res.poses:
+            assert np.array_equal(clamp_to_limits(sk, p).angles, p.angles)
+    # the damped step walks down to the bound and stops there, at the constrained minimum
+    assert res.converged
     assert res.pose.angles[j, 0] == pytest.approx(lo)
     free = solve_pose(sk, start, lines, SolverOptions(step="gauss-newton"))
     wrapped = np.angle(np.exp(1j * (free.pose.angles[j, 0] - (lo - 0.3))))

@@ -9,7 +9,7 @@ Steps (``SolverOptions.step``):
 * ``"gauss-newton"`` — the paper's plain step: the least-squares solution of ``A Delta = b``
   (minimum norm where ``A`` is rank-deficient), always taken. Used by the paper's experiments.
 * ``"levenberg-marquardt"`` (default) — the well-posed step for tracking:
-  ``(A^T A + lambda (diag(A^T A) + floor I)) Delta = A^T b``; a step that does not lower the
+  ``(A^T A + lambda diag(A^T A) + floor I) Delta = A^T b``; a step that does not lower the
   weighted sum of squared distances (the objective) is rejected and ``lambda`` grows, an accepted
   one shrinks it. The ``floor`` (relative to the largest diagonal entry) keeps joints with no
   correspondences, and directions lost at gimbal lock, where they are instead of letting them
@@ -37,6 +37,10 @@ limited. Off by default in ``SolverOptions``; on in the paper's experiments
 
 Convergence: stop when the largest entry of ``Delta`` (radians or metres) is below ``step_tol``,
 or the mean point-to-line distance is below ``error_tol`` metres, or after ``max_iterations``.
+Levenberg-Marquardt also stops when no damped step lowers the sum of squares; that counts as
+converged only if ``|A^T b|`` is below ``gradient_tol`` relative to ``max |A^T A|``.
+With joint limits, a limited angle at its bound that the step would push further out is held
+fixed for that step (an active set), so the other parameters' step is the constrained one.
 """
 
 from __future__ import annotations
@@ -73,6 +77,7 @@ class SolverOptions:
     lm_up: float = 4.0
     lm_down: float = 3.0
     lm_max_rejections: int = 10
+    gradient_tol: float = 1e-9  # LM: |A^T b| relative to max |A^T A| that counts as a minimum
     record_poses: bool = False  # keep the pose after every iteration in the result
     # "chain": release the joints down the chain (see solve_pose)
     schedule: Literal["all", "chain"] = "all"
@@ -173,6 +178,19 @@ def _angle_slots(skeleton: Skeleton):
     return out or None
 
 
+def _pushing_on_limit(skeleton: Skeleton, pose: Pose, Atb: Array) -> NDArray[np.bool_]:
+    """``(n_dof,)``: limited angles at a bound (within 1e-12 rad) that the descent direction
+    ``A^T b`` pushes beyond it."""
+    out = np.zeros(skeleton.n_dof, dtype=bool)
+    slots = _angle_slots(skeleton)
+    if slots:
+        rows, cols, lo, hi = slots
+        dofs = skeleton.dof_offsets[rows] + cols
+        a = pose.angles[rows, cols]
+        out[dofs] = ((a <= lo + 1e-12) & (Atb[dofs] < 0)) | ((a >= hi - 1e-12) & (Atb[dofs] > 0))
+    return out
+
+
 def _effective_step(skeleton: Skeleton, old: Pose, new: Pose, delta: Array) -> Array:
     """``delta`` with its angle entries replaced by the change that survived clamping."""
     d = delta.copy()
@@ -213,8 +231,13 @@ def _iterate(
     lam = opt.lm_lambda0
     converged = errors[0] < opt.error_tol
     iterations = 0
-    sel = np.arange(skeleton.n_dof) if free is None else np.flatnonzero(free)
+    free_sel = np.arange(skeleton.n_dof) if free is None else np.flatnonzero(free)
     while not converged and iterations < max_iterations:
+        sel = free_sel
+        if opt.joint_limits:
+            # active set: a limited angle at its bound whose descent direction points outward
+            # is held fixed for this step, so the other parameters' step is the right one
+            sel = free_sel[~_pushing_on_limit(skeleton, pose, ne.Atb)[free_sel]]
         AtA, Atb = ne.AtA[np.ix_(sel, sel)], ne.Atb[sel]
         delta = np.zeros(skeleton.n_dof)
         if opt.step == "gauss-newton":
@@ -245,7 +268,7 @@ def _iterate(
             dense = dense_system(skeleton, kin, lines) if opt.linear_solver == "qr" else None
             accepted = False
             for _ in range(opt.lm_max_rejections + 1):
-                damping = lam * (diag + floor)
+                damping = lam * diag + floor  # the floor is not scaled by lambda
                 if dense is None:
                     delta[sel] = np.linalg.solve(AtA + np.diag(damping), Atb)
                 else:  # the damped problem as an augmented least-squares system
@@ -268,9 +291,12 @@ def _iterate(
                     break
                 lam *= opt.lm_up
             if not accepted:
-                # No damped step lowers the sum of squares: a minimum to numerical precision
-                # (or a numerically singular system, reported as not converged).
-                converged = bool(np.all(np.isfinite(delta)))
+                # No damped step lowers the sum of squares. Converged only if the gradient
+                # vanishes (to rounding); otherwise the damping ran out: not converged.
+                scale = max(float(np.abs(AtA).max()), 1e-300)
+                converged = bool(np.all(np.isfinite(delta))) and (
+                    Atb.size == 0 or float(np.abs(Atb).max()) <= opt.gradient_tol * scale
+                )
                 break
             if opt.joint_limits:
                 delta = _effective_step(skeleton, pose, new_pose, delta)

@@ -19,7 +19,7 @@ def fast_arm_rotations(model: BodyModel, n_frames: int = 240, fps: float = 60.0)
     rotations, their middle revolute angle (about y, the three-revolute model's theta2) swinging
     through +-pi/2, the revolute model's singular configurations; elbows flex and extend; the
     torso sways a little. Sinusoids of incommensurate frequencies (0.23-0.5 Hz), so the arms visit
-    many combinations; peak shoulder speed about 5 rad/s (0.09 rad per frame at 60 fps).
+    many combinations; peak shoulder speed about 6.4 rad/s (0.11 rad per frame at 60 fps).
 
     Uses the default human's joint names.
     """

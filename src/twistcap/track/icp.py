@@ -46,8 +46,9 @@ class IcpOptions:
 @dataclass
 class FrameFit:
     """The outcome of one frame: the pose, the number of matching rounds and solver iterations,
-    the mean match distance in pixels after the last round, the correspondences per camera, and
-    the last condition number of A."""
+    the mean match distance in pixels and the correspondences per camera as matched at the start
+    of the last round (i.e. at the pose before the last solve), and the last condition number of
+    A."""
 
     pose: Pose
     rounds: int
@@ -71,6 +72,8 @@ class SilhouetteFitter:
 
     def fit(self, contours: Sequence[ContourIndex], start: Pose) -> FrameFit:
         """Fit one frame from ``start``; ``contours[c]`` is camera ``c``'s image contour."""
+        if self.options.max_rounds < 1:
+            raise ValueError("IcpOptions.max_rounds must be at least 1")
         if len(contours) != len(self.rig):
             raise ValueError(
                 f"got contours for {len(contours)} cameras, the rig has {len(self.rig)}"

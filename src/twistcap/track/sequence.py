@@ -33,11 +33,13 @@ def predict_constant_velocity(previous: Pose, current: Pose) -> Pose:
 
 
 class TrackingLost(RuntimeError):
-    """The fit of a frame no longer matches the silhouettes; ``frame`` is its index."""
+    """The fit of a frame no longer matches the silhouettes; ``frame`` is its index and
+    ``result`` holds the frames fitted before it."""
 
-    def __init__(self, frame: int, why: str) -> None:
+    def __init__(self, frame: int, why: str, result: SequenceResult | None = None) -> None:
         super().__init__(f"tracking lost at frame {frame}: {why}")
         self.frame = frame
+        self.result = result
 
 
 @dataclass
@@ -73,9 +75,13 @@ def track_sequence(
         count = int(fit.correspondences.sum())
         first_count = count if first_count is None else first_count
         if not fit.residual_px <= lost_px:
-            raise TrackingLost(k, f"mean match distance {fit.residual_px:.1f} px > {lost_px} px")
+            raise TrackingLost(
+                k, f"mean match distance {fit.residual_px:.1f} px > {lost_px} px", out
+            )
         if count < lost_fraction * first_count:
-            raise TrackingLost(k, f"{count} correspondences, the first frame had {first_count}")
+            raise TrackingLost(
+                k, f"{count} correspondences, the first frame had {first_count}", out
+            )
         out.fits.append(fit)
         if on_frame is not None:
             on_frame(k, fit)
