@@ -39,8 +39,9 @@ Convergence: stop when the largest entry of ``Delta`` (radians or metres) is bel
 or the mean point-to-line distance is below ``error_tol`` metres, or after ``max_iterations``.
 Levenberg-Marquardt also stops when no damped step lowers the sum of squares; that counts as
 converged only if ``|A^T b|`` is below ``gradient_tol`` relative to ``max |A^T A|``.
-With joint limits, a limited angle at its bound that the step would push further out is held
-fixed for that step (an active set), so the other parameters' step is the constrained one.
+With joint limits, a limited angle at its bound that the unconstrained step would push further
+out is held fixed for that step (an active set), so the other parameters' step is computed
+without it; the stepped angles are then clamped.
 """
 
 from __future__ import annotations
@@ -178,16 +179,16 @@ def _angle_slots(skeleton: Skeleton):
     return out or None
 
 
-def _pushing_on_limit(skeleton: Skeleton, pose: Pose, Atb: Array) -> NDArray[np.bool_]:
-    """``(n_dof,)``: limited angles at a bound (within 1e-12 rad) that the descent direction
-    ``A^T b`` pushes beyond it."""
+def _pushing_on_limit(skeleton: Skeleton, pose: Pose, step: Array) -> NDArray[np.bool_]:
+    """``(n_dof,)``: limited angles at a bound (within 1e-12 rad) that ``step`` pushes beyond
+    it."""
     out = np.zeros(skeleton.n_dof, dtype=bool)
     slots = _angle_slots(skeleton)
     if slots:
         rows, cols, lo, hi = slots
         dofs = skeleton.dof_offsets[rows] + cols
         a = pose.angles[rows, cols]
-        out[dofs] = ((a <= lo + 1e-12) & (Atb[dofs] < 0)) | ((a >= hi - 1e-12) & (Atb[dofs] > 0))
+        out[dofs] = ((a <= lo + 1e-12) & (step[dofs] < 0)) | ((a >= hi - 1e-12) & (step[dofs] > 0))
     return out
 
 
@@ -235,9 +236,14 @@ def _iterate(
     while not converged and iterations < max_iterations:
         sel = free_sel
         if opt.joint_limits:
-            # active set: a limited angle at its bound whose descent direction points outward
-            # is held fixed for this step, so the other parameters' step is the right one
-            sel = free_sel[~_pushing_on_limit(skeleton, pose, ne.Atb)[free_sel]]
+            # active set: a limited angle at its bound that the unconstrained (lightly damped)
+            # step would push further out is held fixed for this step, so that the other
+            # parameters' step is computed without it
+            A0 = ne.AtA[np.ix_(free_sel, free_sel)]
+            probe = np.zeros(skeleton.n_dof)
+            eps = 1e-9 * max(float(np.abs(A0).max()), 1e-300)
+            probe[free_sel] = np.linalg.solve(A0 + eps * np.eye(free_sel.size), ne.Atb[free_sel])
+            sel = free_sel[~_pushing_on_limit(skeleton, pose, probe)[free_sel]]
         AtA, Atb = ne.AtA[np.ix_(sel, sel)], ne.Atb[sel]
         delta = np.zeros(skeleton.n_dof)
         if opt.step == "gauss-newton":
