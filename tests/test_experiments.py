@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from twistcap import lie
+from twistcap.body.baseline import mirrored_angles, revolute_rotation
 from twistcap.experiments.convergence import (
     TARGET_RIGHT_SHOULDER,
     convergence_poses,
     run_convergence,
 )
 from twistcap.experiments.grid import grid_angles, grid_starts, grid_target, run_grid
-from twistcap.experiments.setup import make_setup, mirrored, section4_lines, shoulder_rotation
+from twistcap.experiments.setup import make_setup, section4_lines
 from twistcap.solve.system import point_line_distances
 
 
@@ -31,16 +32,16 @@ def test_shoulder_rotation_is_the_revolute_model(setup):
     pose = variant.model.rest_pose()
     ang = pose.angles.copy()
     ang[list(variant.triples["RightArm"]), 0] = theta
-    ang[list(variant.triples["LeftArm"]), 0] = mirrored(theta)
+    ang[list(variant.triples["LeftArm"]), 0] = mirrored_angles(theta)
     ball = variant.to_ball_pose(pose.replace(angles=ang))
     np.testing.assert_allclose(
-        ball.rotations[setup.ball.skeleton.index("RightArm")], shoulder_rotation(theta), atol=1e-14
+        ball.rotations[setup.ball.skeleton.index("RightArm")], revolute_rotation(theta), atol=1e-14
     )
     # the mirrored left arm is the mirror image of the right arm
     M = np.diag([-1.0, 1.0, 1.0])
     np.testing.assert_allclose(
         ball.rotations[setup.ball.skeleton.index("LeftArm")],
-        M @ shoulder_rotation(theta) @ M,
+        M @ revolute_rotation(theta) @ M,
         atol=1e-14,
     )
     assert sk.n_dof == setup.ball.skeleton.n_dof
@@ -80,7 +81,7 @@ def test_convergence_experiment_reports_what_it_measured(tmp_path, setup):
     assert len(sh["ball_scaled_axis"]) == on_disk["models"]["ball"]["iterations"] + 1
     # the ball joint's last scaled axis is the target's
     np.testing.assert_allclose(
-        lie.so3_exp(sh["ball_scaled_axis"][-1]), shoulder_rotation(TARGET_RIGHT_SHOULDER), atol=1e-6
+        lie.so3_exp(sh["ball_scaled_axis"][-1]), revolute_rotation(TARGET_RIGHT_SHOULDER), atol=1e-6
     )
     for f in (
         "error_vs_iterations.png",
@@ -98,7 +99,7 @@ def test_grid_targets_follow_the_grid(setup):
     t = grid_target(setup, 123, angles[123])
     sk = setup.ball.skeleton
     np.testing.assert_allclose(
-        t.rotations[sk.index("RightArm")], shoulder_rotation(angles[123]), atol=1e-15
+        t.rotations[sk.index("RightArm")], revolute_rotation(angles[123]), atol=1e-15
     )
     # reproducible, and different per target in the other parameters
     t2 = grid_target(setup, 123, angles[123])

@@ -37,6 +37,23 @@ def axes_from_order(axis_order: str) -> Array:
     return np.array([_BASIS[c] for c in order])
 
 
+def revolute_rotation(theta: ArrayLike, axis_order: str = "xyz") -> Array:
+    """``exp(t1 a1) exp(t2 a2) exp(t3 a3)`` for the world axes of ``axis_order`` (Eq. 17): the
+    rotation of three concatenated revolute joints with the default axes."""
+    t = np.asarray(theta, dtype=np.float64)
+    R = np.eye(3)
+    for angle, axis in zip(t, axes_from_order(axis_order), strict=True):
+        R = R @ lie.so3_exp(angle * axis)
+    return R
+
+
+def mirrored_angles(theta: ArrayLike) -> Array:
+    """Three-revolute angles (x, y, z axes) mirrored through the sagittal plane (x -> -x): a
+    rotation about x keeps its angle, those about y and z change sign. Left arm from right arm."""
+    t = np.asarray(theta, dtype=np.float64)
+    return np.array([t[0], -t[1], -t[2]])
+
+
 @dataclass(frozen=True)
 class RevoluteVariant:
     """The baseline model and how its joints map to the ball-joint model's.

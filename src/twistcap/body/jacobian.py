@@ -20,20 +20,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from twistcap.body.kinematics import Kinematics
 from twistcap.body.skeleton import JointKind, Skeleton
+from twistcap.lie import hat_so3
 
 Array = NDArray[np.float64]
-
-
-def _skew_rows(X: Array) -> Array:
-    """``hat(X)`` for ``(N, 3)`` points, ``(N, 3, 3)``."""
-    out = np.zeros((X.shape[0], 3, 3))
-    out[:, 0, 1] = -X[:, 2]
-    out[:, 0, 2] = X[:, 1]
-    out[:, 1, 0] = X[:, 2]
-    out[:, 1, 2] = -X[:, 0]
-    out[:, 2, 0] = -X[:, 1]
-    out[:, 2, 1] = X[:, 0]
-    return out
 
 
 def point_jacobian(
@@ -57,7 +46,7 @@ def point_jacobian(
     N = X.shape[0]
     out = np.zeros((N, 3, skeleton.n_dof))
     mask = skeleton.chain_mask[s]  # (N, J)
-    Xhat = _skew_rows(X)
+    Xhat = hat_so3(X)
     offsets = skeleton.dof_offsets
     for j, kind in enumerate(skeleton.kinds):
         rows = np.flatnonzero(mask[:, j])
@@ -69,7 +58,7 @@ def point_jacobian(
             out[rows, :, o : o + 3] = np.eye(3)
             out[rows, :, o + 3 : o + 6] = -Xhat[rows]
         elif k is JointKind.BALL:
-            qhat = _skew_rows(kin.centres_world[j][None])[0]
+            qhat = hat_so3(kin.centres_world[j])
             out[rows, :, o : o + 3] = qhat - Xhat[rows]
         else:
             n_ax = 2 if k is JointKind.SADDLE else 1

@@ -26,14 +26,9 @@ import numpy as np
 
 from twistcap import lie
 from twistcap.body import Pose
+from twistcap.body.baseline import revolute_rotation
 from twistcap.body.poses import reach_pose, walk_pose
-from twistcap.experiments.setup import (
-    PAPER_SOLVER,
-    Setup,
-    make_setup,
-    section4_lines,
-    shoulder_rotation,
-)
+from twistcap.experiments.setup import PAPER_SOLVER, Setup, make_setup, section4_lines
 from twistcap.solve import SolverOptions, solve_pose
 
 TARGET_RIGHT_SHOULDER = np.array([0.7, np.pi / 2 - 0.1, -0.9])  # (theta1, theta2, theta3), rad
@@ -46,7 +41,7 @@ def convergence_poses(setup: Setup) -> tuple[Pose, Pose]:
     start = walk_pose(ball)
     target = reach_pose(ball)
     rot = target.rotations.copy()
-    rot[ball.skeleton.index("RightArm")] = shoulder_rotation(TARGET_RIGHT_SHOULDER)
+    rot[ball.skeleton.index("RightArm")] = revolute_rotation(TARGET_RIGHT_SHOULDER)
     return start, target.replace(rotations=rot)
 
 

@@ -44,15 +44,9 @@ import numpy as np
 
 from twistcap import lie
 from twistcap.body import Pose
+from twistcap.body.baseline import mirrored_angles, revolute_rotation
 from twistcap.body.poses import rest_pose, t_pose
-from twistcap.experiments.setup import (
-    PAPER_SOLVER,
-    Setup,
-    make_setup,
-    mirrored,
-    section4_lines,
-    shoulder_rotation,
-)
+from twistcap.experiments.setup import PAPER_SOLVER, Setup, make_setup, section4_lines
 from twistcap.solve import SolverOptions, solve_pose
 
 GRID_N = 10
@@ -89,8 +83,8 @@ def grid_target(setup: Setup, index: int, angles: np.ndarray) -> Pose:
     pose = rest_pose(setup.ball)
     rot = pose.rotations.copy()
     ang = pose.angles.copy()
-    rot[sk.index("RightArm")] = shoulder_rotation(angles)
-    rot[sk.index("LeftArm")] = shoulder_rotation(mirrored(angles))
+    rot[sk.index("RightArm")] = revolute_rotation(angles)
+    rot[sk.index("LeftArm")] = revolute_rotation(mirrored_angles(angles))
     c = OTHER_CHANGES
     for name in ("Spine", "LeftUpLeg", "RightUpLeg"):
         rot[sk.index(name)] = _random_rotation(rng, c["spine_and_hip_rotation_rad"])

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from twistcap.body import (
     BodyModel,
     Pose,
@@ -71,18 +69,3 @@ def section4_lines(setup: Setup, target_ball: Pose) -> tuple[LineConstraints, Li
         lines_b.camera,
     )
     return lines_b, lines_r
-
-
-def shoulder_rotation(theta: np.ndarray) -> np.ndarray:
-    """``exp(t1 x) exp(t2 y) exp(t3 z)``: the rotation of three revolute joints with the default
-    axes (Eq. 17)."""
-    from twistcap import lie
-
-    t1, t2, t3 = theta
-    return lie.so3_exp([t1, 0.0, 0.0]) @ lie.so3_exp([0.0, t2, 0.0]) @ lie.so3_exp([0.0, 0.0, t3])
-
-
-def mirrored(theta: np.ndarray) -> np.ndarray:
-    """The left-arm angles that mirror right-arm angles through the body's sagittal plane
-    (x -> -x): a rotation about x keeps its angle, those about y and z change sign."""
-    return np.array([theta[0], -theta[1], -theta[2]])

@@ -5,13 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from twistcap import lie
+from twistcap.body.baseline import mirrored_angles, revolute_rotation
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
-
-
-def _shoulder(theta1: float, theta2: float, theta3: float) -> np.ndarray:
-    """``exp(t1 x) exp(t2 y) exp(t3 z)``: the three-revolute parametrisation (Eq. 17)."""
-    return lie.so3_exp([theta1, 0, 0]) @ lie.so3_exp([0, theta2, 0]) @ lie.so3_exp([0, 0, theta3])
 
 
 def fast_arm_rotations(model: BodyModel, n_frames: int = 240, fps: float = 60.0) -> list[Pose]:
@@ -34,15 +30,16 @@ def fast_arm_rotations(model: BodyModel, n_frames: int = 240, fps: float = 60.0)
         rot = rest.rotations.copy()
         ang = rest.angles.copy()
         w = 2 * np.pi * ti
-        rot[iR] = _shoulder(
-            1.1 * np.sin(0.50 * w), 1.75 * np.sin(0.37 * w), 1.3 * np.sin(0.29 * w + 1.0)
+        rot[iR] = revolute_rotation(
+            [1.1 * np.sin(0.50 * w), 1.75 * np.sin(0.37 * w), 1.3 * np.sin(0.29 * w + 1.0)]
         )
-        # the left arm mirrors a phase-shifted right arm (x -> -x: theta1 kept, theta2, theta3 negated)
-        rot[iL] = _shoulder(
+        # the left arm mirrors a phase-shifted right arm
+        left = [
             1.1 * np.sin(0.50 * w + 2.0),
-            -1.75 * np.sin(0.37 * w + 1.3),
-            -1.3 * np.sin(0.29 * w + 2.5),
-        )
+            1.75 * np.sin(0.37 * w + 1.3),
+            1.3 * np.sin(0.29 * w + 2.5),
+        ]
+        rot[iL] = revolute_rotation(mirrored_angles(left))
         ang[eR, 0] = 0.5 + 0.5 * np.sin(0.43 * w)
         ang[eL, 0] = 0.5 + 0.5 * np.sin(0.43 * w + 1.7)
         rot[spine] = lie.so3_exp([0.05 * np.sin(0.23 * w), 0.0, 0.25 * np.sin(0.31 * w)])
