@@ -41,7 +41,7 @@ def cmd_model_show(args: argparse.Namespace) -> int:
     from twistcap.body import three_revolute_variant
     from twistcap.body.poses import EXAMPLE_POSES
     from twistcap.camera import studio_ring
-    from twistcap.render import draw_skeleton, render_shaded, segment_palette
+    from twistcap.render import draw_skeleton, render_shaded, segment_face_colours
 
     model = _load_model(args.model, args.mesh)
     poses = [p.strip() for p in args.poses.split(",") if p.strip()]
@@ -69,9 +69,7 @@ def cmd_model_show(args: argparse.Namespace) -> int:
     if args.variant == "revolute3":
         variant = three_revolute_variant(model)
         shown = variant.model
-    palette = segment_palette(shown.skeleton.n_joints)
-    face_seg = shown.mesh.dominant_segment[shown.mesh.faces[:, 0]]
-    colours = palette[face_seg]
+    colours = segment_face_colours(shown.mesh)
     for name in poses:
         pose = EXAMPLE_POSES[name](model)
         if variant is not None:

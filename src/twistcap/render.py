@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from twistcap.body.skinning import SkinnedMesh
 from twistcap.camera import Camera
 
 Array = NDArray[np.float64]
@@ -22,6 +23,12 @@ def segment_palette(n: int) -> Array:
     hsv = np.stack([hues * 179, np.full(n, 110), np.full(n, 235)], axis=-1).astype(np.uint8)
     bgr = cv2.cvtColor(hsv[None], cv2.COLOR_HSV2BGR)[0]
     return bgr.astype(np.float64) / 255.0
+
+
+def segment_face_colours(mesh: SkinnedMesh) -> Array:
+    """``(F, 3)`` colour of each face: the palette colour of its first vertex's main segment."""
+    palette = segment_palette(mesh.weights.shape[1])
+    return palette[mesh.dominant_segment[mesh.faces[:, 0]]]
 
 
 def render_shaded(

@@ -73,11 +73,10 @@ def render_pose_pair(setup: Any, start: Any, target: Any, path: Path) -> None:
     """Start and target poses from two studio cameras (cf. Fig. 5a)."""
     import cv2
 
-    from twistcap.render import render_shaded, segment_palette
+    from twistcap.render import render_shaded, segment_face_colours
 
     model = setup.ball
-    palette = segment_palette(model.skeleton.n_joints)
-    colours = palette[model.mesh.dominant_segment[model.mesh.faces[:, 0]]]
+    colours = segment_face_colours(model.mesh)
     tiles = []
     for pose, label in ((start, "start"), (target, "target")):
         verts = model.vertices(pose)

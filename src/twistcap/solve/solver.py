@@ -247,7 +247,10 @@ def _iterate(
         AtA, Atb = ne.AtA[np.ix_(sel, sel)], ne.Atb[sel]
         delta = np.zeros(skeleton.n_dof)
         if opt.step == "gauss-newton":
-            d, cond = _solve_plain(AtA, Atb, opt.rcond)
+            if opt.linear_solver == "qr":
+                cond = _condition(AtA)
+            else:
+                d, cond = _solve_plain(AtA, Atb, opt.rcond)
             use_qr = opt.linear_solver == "qr" or (
                 opt.linear_solver == "auto" and not cond < opt.qr_above_cond
             )

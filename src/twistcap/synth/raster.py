@@ -48,6 +48,20 @@ class Raster:
 
 
 @numba.njit(cache=True)
+def _edge_run(lo, hi, umin, w, s):
+    """Narrow the run ``[lo, hi]`` of a row to where the edge function ``w + s (u - umin)`` can
+    be non-negative, widened by one pixel for rounding (the exact test stays in the pixel loop).
+    An edge parallel to the row that excludes it makes the run empty."""
+    if s > 0.0:
+        lo = max(lo, umin + math.floor(-w / s) - 1)
+    elif s < 0.0:
+        hi = min(hi, umin + math.floor(w / -s) + 1)
+    elif w < 0.0:
+        hi = lo - 1
+    return lo, hi
+
+
+@numba.njit(cache=True)
 def _raster_kernel(px, z, faces, near, sub, depth, face_out):
     H, W = depth.shape
     limit = 2.0**25  # snapped units: products of differences stay below 2^53
@@ -108,27 +122,10 @@ def _raster_kernel(px, z, faces, near, sub, depth, face_out):
             w2 = dx2 * (py - ay2) - dy2 * (pu0 - ax2)
             lo = umin
             hi = umax
-            if umax - umin < 16:
-                pass  # narrow: testing every pixel is cheaper than bounding the run
-            else:
-                if s0 > 0.0:
-                    lo = max(lo, umin + math.floor(-w0 / s0) - 1)
-                elif s0 < 0.0:
-                    hi = min(hi, umin + math.floor(w0 / -s0) + 1)
-                elif w0 < 0.0:
-                    continue
-                if s1 > 0.0:
-                    lo = max(lo, umin + math.floor(-w1 / s1) - 1)
-                elif s1 < 0.0:
-                    hi = min(hi, umin + math.floor(w1 / -s1) + 1)
-                elif w1 < 0.0:
-                    continue
-                if s2 > 0.0:
-                    lo = max(lo, umin + math.floor(-w2 / s2) - 1)
-                elif s2 < 0.0:
-                    hi = min(hi, umin + math.floor(w2 / -s2) + 1)
-                elif w2 < 0.0:
-                    continue
+            if umax - umin >= 16:  # narrow triangles: testing every pixel is cheaper
+                lo, hi = _edge_run(lo, hi, umin, w0, s0)
+                lo, hi = _edge_run(lo, hi, umin, w1, s1)
+                lo, hi = _edge_run(lo, hi, umin, w2, s2)
             if lo > hi:
                 continue
             k = lo - umin
