@@ -110,6 +110,8 @@ def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe, Xou
     """
     K = segs.shape[1]
     Xk = np.empty((K, 3))
+    H = np.empty((3, 3))
+    HP = np.empty((3, 3))
     for u in range(uid.shape[0]):
         p = uid[u]
         X0 = 0.0
@@ -129,8 +131,9 @@ def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe, Xou
         Xout[u, 0] = X0
         Xout[u, 1] = X1
         Xout[u, 2] = X2
-        P00, P01, P02 = Pbar[u, 0, 0], Pbar[u, 0, 1], Pbar[u, 0, 2]
-        P11, P12, P22 = Pbar[u, 1, 1], Pbar[u, 1, 2], Pbar[u, 2, 2]
+        P = Pbar[u]
+        P00, P01, P02 = P[0, 0], P[0, 1], P[0, 2]
+        P11, P12, P22 = P[1, 1], P[1, 2], P[2, 2]
         e0 = P00 * X0 + P01 * X1 + P02 * X2 - cbar[u, 0]
         e1 = P01 * X0 + P11 * X1 + P12 * X2 - cbar[u, 1]
         e2 = P02 * X0 + P12 * X1 + P22 * X2 - cbar[u, 2]
@@ -146,52 +149,39 @@ def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe, Xou
             mxe[sk, 0] += wk * (xb * e2 - xc * e1)
             mxe[sk, 1] += wk * (xc * e0 - xa * e2)
             mxe[sk, 2] += wk * (xa * e1 - xb * e0)
-            # hat(X_k)^T P = -hat(X_k) P  (rows of hat(X_k): [0,-z,y],[z,0,-x],[-y,x,0])
-            HP00 = -(-xc * P01 + xb * P02)
-            HP01 = -(-xc * P11 + xb * P12)
-            HP02 = -(-xc * P12 + xb * P22)
-            HP10 = -(xc * P00 - xa * P02)
-            HP11 = -(xc * P01 - xa * P12)
-            HP12 = -(xc * P02 - xa * P22)
-            HP20 = -(-xb * P00 + xa * P01)
-            HP21 = -(-xb * P01 + xa * P11)
-            HP22 = -(-xb * P02 + xa * P12)
+            _hat(Xk[k], H)
+            # hat(X_k)^T P = -hat(X_k) P
+            for a in range(3):
+                for b in range(3):
+                    HP[a, b] = -(H[a, 0] * P[0, b] + H[a, 1] * P[1, b] + H[a, 2] * P[2, b])
             for l in range(K):
                 wl = wts[p, l]
                 if wl == 0.0:
                     continue
                 sl = segs[p, l]
                 c = wk * wl
-                ya, yb, yc = Xk[l, 0], Xk[l, 1], Xk[l, 2]
-                M0[sk, 0, sl, 0] += c * P00
-                M0[sk, 0, sl, 1] += c * P01
-                M0[sk, 0, sl, 2] += c * P02
-                M0[sk, 1, sl, 0] += c * P01
-                M0[sk, 1, sl, 1] += c * P11
-                M0[sk, 1, sl, 2] += c * P12
-                M0[sk, 2, sl, 0] += c * P02
-                M0[sk, 2, sl, 1] += c * P12
-                M0[sk, 2, sl, 2] += c * P22
-                # P hat(Y): columns of hat(Y) are (0, yc, -yb), (-yc, 0, ya), (yb, -ya, 0)
-                M1[sk, 0, sl, 0] += c * (P01 * yc - P02 * yb)
-                M1[sk, 0, sl, 1] += c * (-P00 * yc + P02 * ya)
-                M1[sk, 0, sl, 2] += c * (P00 * yb - P01 * ya)
-                M1[sk, 1, sl, 0] += c * (P11 * yc - P12 * yb)
-                M1[sk, 1, sl, 1] += c * (-P01 * yc + P12 * ya)
-                M1[sk, 1, sl, 2] += c * (P01 * yb - P11 * ya)
-                M1[sk, 2, sl, 0] += c * (P12 * yc - P22 * yb)
-                M1[sk, 2, sl, 1] += c * (-P02 * yc + P22 * ya)
-                M1[sk, 2, sl, 2] += c * (P02 * yb - P12 * ya)
-                # hat(X)^T P hat(Y) = HP hat(Y)
-                M2[sk, 0, sl, 0] += c * (HP01 * yc - HP02 * yb)
-                M2[sk, 0, sl, 1] += c * (-HP00 * yc + HP02 * ya)
-                M2[sk, 0, sl, 2] += c * (HP00 * yb - HP01 * ya)
-                M2[sk, 1, sl, 0] += c * (HP11 * yc - HP12 * yb)
-                M2[sk, 1, sl, 1] += c * (-HP10 * yc + HP12 * ya)
-                M2[sk, 1, sl, 2] += c * (HP10 * yb - HP11 * ya)
-                M2[sk, 2, sl, 0] += c * (HP21 * yc - HP22 * yb)
-                M2[sk, 2, sl, 1] += c * (-HP20 * yc + HP22 * ya)
-                M2[sk, 2, sl, 2] += c * (HP20 * yb - HP21 * ya)
+                _hat(Xk[l], H)
+                for a in range(3):
+                    for b in range(3):
+                        PY = P[a, 0] * H[0, b] + P[a, 1] * H[1, b] + P[a, 2] * H[2, b]
+                        HPY = HP[a, 0] * H[0, b] + HP[a, 1] * H[1, b] + HP[a, 2] * H[2, b]
+                        M0[sk, a, sl, b] += c * P[a, b]
+                        M1[sk, a, sl, b] += c * PY  # P hat(X_l)
+                        M2[sk, a, sl, b] += c * HPY  # hat(X_k)^T P hat(X_l)
+
+
+@numba.njit(cache=True)
+def _hat(x, out):
+    """``out = hat(x)`` for a 3-vector, in place."""
+    out[0, 0] = 0.0
+    out[0, 1] = -x[2]
+    out[0, 2] = x[1]
+    out[1, 0] = x[2]
+    out[1, 1] = 0.0
+    out[1, 2] = -x[0]
+    out[2, 0] = -x[1]
+    out[2, 1] = x[0]
+    out[2, 2] = 0.0
 
 
 @dataclass(frozen=True)
