@@ -55,6 +55,18 @@ class JointSpec:
 
 
 @dataclass(frozen=True)
+class LimitedAngles:
+    """Angles with limits: ``pose.angles[joint, column]`` is parameter ``dof`` and lies in
+    ``[lo, hi]``; each field ``(L,)``."""
+
+    joint: NDArray[np.int64]
+    column: NDArray[np.int64]
+    dof: NDArray[np.int64]
+    lo: Array
+    hi: Array
+
+
+@dataclass(frozen=True)
 class Skeleton:
     """A validated joint tree as arrays (``J`` joints, topological order, root at 0).
 
@@ -117,6 +129,27 @@ class Skeleton:
                 mask[s, j] = True
                 j = int(self.parents[j])
         return mask
+
+    @cached_property
+    def limited_angles(self) -> LimitedAngles:
+        """The saddle and revolute angles that have a limit (empty arrays when none do)."""
+        rows, cols, dofs = [], [], []
+        for j, (kind, o) in enumerate(zip(self.kinds, self.dof_offsets, strict=True)):
+            n = 2 if kind == JointKind.SADDLE else 1 if kind == JointKind.REVOLUTE else 0
+            for a in range(n):
+                rows.append(j)
+                cols.append(a)
+                dofs.append(o + a)
+        d = np.array(dofs, dtype=np.int64)
+        lim = self.limits[d] if d.size else np.zeros((0, 2))
+        keep = np.any(np.isfinite(lim), axis=1)
+        return LimitedAngles(
+            np.array(rows, dtype=np.int64)[keep],
+            np.array(cols, dtype=np.int64)[keep],
+            d[keep],
+            lim[keep, 0],
+            lim[keep, 1],
+        )
 
     def dof_labels(self) -> list[str]:
         """One readable label per entry of the flat parameter vector."""

@@ -55,7 +55,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.kinematics import apply_update, forward_kinematics
 from twistcap.body.pose import Pose
-from twistcap.body.skeleton import JointKind, Skeleton
+from twistcap.body.skeleton import Skeleton
 from twistcap.solve.constraints import CorrespondenceError, LineConstraints
 from twistcap.solve.system import dense_system, normal_equations, point_line_distances
 
@@ -148,58 +148,30 @@ def _condition(AtA: Array) -> float:
 
 def clamp_to_limits(skeleton: Skeleton, pose: Pose) -> Pose:
     """``pose`` with its saddle and revolute angles clamped into the skeleton's limits."""
-    idx = _angle_slots(skeleton)
-    if idx is None:
+    la = skeleton.limited_angles
+    if la.dof.size == 0:
         return pose
-    rows, cols, lo, hi = idx
     ang = pose.angles.copy()
-    ang[rows, cols] = np.clip(ang[rows, cols], lo, hi)
+    ang[la.joint, la.column] = np.clip(ang[la.joint, la.column], la.lo, la.hi)
     return pose.replace(angles=ang)
-
-
-def _angle_slots(skeleton: Skeleton):
-    cached = skeleton.__dict__.get("_angle_slots")
-    if cached is not None:
-        return cached or None
-    rows, cols, dofs = [], [], []
-    for j, (kind, o) in enumerate(zip(skeleton.kinds, skeleton.dof_offsets, strict=True)):
-        n = 2 if kind == JointKind.SADDLE else 1 if kind == JointKind.REVOLUTE else 0
-        for a in range(n):
-            rows.append(j)
-            cols.append(a)
-            dofs.append(o + a)
-    lim = skeleton.limits[np.array(dofs, dtype=np.int64)] if dofs else np.zeros((0, 2))
-    finite = np.any(np.isfinite(lim), axis=1)
-    out = (
-        (np.array(rows)[finite], np.array(cols)[finite], lim[finite, 0], lim[finite, 1])
-        if np.any(finite)
-        else ()
-    )
-    skeleton.__dict__["_angle_slots"] = out
-    return out or None
 
 
 def _pushing_on_limit(skeleton: Skeleton, pose: Pose, step: Array) -> NDArray[np.bool_]:
     """``(n_dof,)``: limited angles at a bound (within 1e-12 rad) that ``step`` pushes beyond
     it."""
     out = np.zeros(skeleton.n_dof, dtype=bool)
-    slots = _angle_slots(skeleton)
-    if slots:
-        rows, cols, lo, hi = slots
-        dofs = skeleton.dof_offsets[rows] + cols
-        a = pose.angles[rows, cols]
-        out[dofs] = ((a <= lo + 1e-12) & (step[dofs] < 0)) | ((a >= hi - 1e-12) & (step[dofs] > 0))
+    la = skeleton.limited_angles
+    a = pose.angles[la.joint, la.column]
+    d = step[la.dof]
+    out[la.dof] = ((a <= la.lo + 1e-12) & (d < 0)) | ((a >= la.hi - 1e-12) & (d > 0))
     return out
 
 
 def _effective_step(skeleton: Skeleton, old: Pose, new: Pose, delta: Array) -> Array:
     """``delta`` with its angle entries replaced by the change that survived clamping."""
     d = delta.copy()
-    slots = _angle_slots(skeleton)
-    if slots:
-        rows, cols, _, _ = slots
-        dofs = skeleton.dof_offsets[rows] + cols
-        d[dofs] = new.angles[rows, cols] - old.angles[rows, cols]
+    la = skeleton.limited_angles
+    d[la.dof] = new.angles[la.joint, la.column] - old.angles[la.joint, la.column]
     return d
 
 
