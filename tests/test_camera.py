@@ -126,3 +126,16 @@ def test_camera_validation_messages():
     assert cam.dist.shape == (5,)
     with pytest.raises(ValueError, match="camera names must be unique; repeated: c"):
         CameraRig((cam, cam))
+
+
+def test_scaled_camera_maps_pixel_centres(rng):
+    cam = studio_ring(8, dist=(-0.1, 0.02, 0.001, -0.002, 0.0))[3]
+    X = rng.uniform([-1, -1, 0], [1, 1, 2], size=(50, 3))
+    u, _ = cam.project(X)
+    for f in (0.5, 0.25, 2.0):
+        small = cam.scaled(f)
+        us, _ = small.project(X)
+        np.testing.assert_allclose(us, f * (u + 0.5) - 0.5, atol=1e-9)
+        assert (small.width, small.height) == (round(1000 * f), round(1000 * f))
+    with pytest.raises(ValueError, match="scale factor must be positive"):
+        cam.scaled(0.0)

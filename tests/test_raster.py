@@ -116,3 +116,22 @@ def test_vertices_far_outside_or_nan_are_skipped_not_drawn():
     for far in (1e16, 1e17, 1e300, np.nan):
         verts = np.array([[5.0, 5.0, 1.0], [far, 5.0, 1.0], [5.0, 30.0, 1.0]])
         assert rasterize(cam, verts, np.array([[0, 1, 2]])).mask.sum() == 0
+
+
+def test_cropped_rendering_is_the_same_pixels(human):
+    """``crop=True`` renders only the projected vertices' bounding box: the same depth and faces
+    there, nothing outside it; also for a body cut by the image border."""
+    from twistcap.camera import studio_ring
+
+    rig = studio_ring(8)
+    verts = human.vertices(human.rest_pose())
+    for cam in (rig[0], rig[5]):
+        for shift in (0.0, 1.4):  # 1.4 m sideways: part of the body leaves the image
+            v = verts + [shift, 0.0, 0.0]
+            full = rasterize(cam, v, human.mesh.faces)
+            crop = rasterize(cam, v, human.mesh.faces, crop=True)
+            (u0, v0), (h, w) = crop.origin, crop.face.shape
+            assert h * w < full.face.size
+            np.testing.assert_array_equal(crop.face, full.face[v0 : v0 + h, u0 : u0 + w])
+            np.testing.assert_array_equal(crop.depth, full.depth[v0 : v0 + h, u0 : u0 + w])
+            np.testing.assert_array_equal(crop.full_mask(), full.mask)

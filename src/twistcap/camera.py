@@ -111,6 +111,19 @@ class Camera:
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
 
+    def scaled(self, factor: float) -> Camera:
+        """The same camera at ``factor`` times the resolution (image size rounded): pixel
+        ``(u, v)`` here sees what ``((u + 0.5) / factor - 0.5, ...)`` sees in this camera, since
+        pixel centres sit at integer coordinates."""
+        if not factor > 0:
+            raise ValueError(f"camera {self.name!r}: scale factor must be positive, got {factor}")
+        S = np.array([[factor, 0.0, 0.5 * factor - 0.5], [0.0, factor, 0.5 * factor - 0.5]])
+        K = self.K.copy()
+        K[:2] = S @ K
+        w = max(1, round(self.width * factor))
+        h = max(1, round(self.height * factor))
+        return Camera(self.name, K, self.dist, self.R_cam_world, self.t_cam_world, w, h)
+
     @property
     def centre_world(self) -> Array:
         """Camera centre ``(3,)`` in world coordinates, ``-R^T t``."""

@@ -141,6 +141,34 @@ def cmd_experiment_grid(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_demo(args: argparse.Namespace) -> int:
+    import time
+
+    from twistcap.demo import DemoOptions, run_demo, summary_table
+    from twistcap.synth.noise import NoiseSpec
+
+    opts = DemoOptions(
+        out=Path(args.out),
+        motion=Path(args.motion) if args.motion else None,
+        frames=args.frames,
+        cameras=args.cameras,
+        noise=NoiseSpec.parse(args.noise) if args.noise else NoiseSpec(),
+        models=tuple(m.strip() for m in args.models.split(",") if m.strip()),
+        workers=args.workers,
+        progress=not args.quiet,
+        resume=args.resume,
+        overlay_video=args.video,
+    )
+    t0 = time.perf_counter()
+    summary = run_demo(opts)
+    print(summary_table(summary))
+    print(
+        f"wrote {opts.out / 'summary.json'} and the run folders in {opts.out} "
+        f"({time.perf_counter() - t0:.0f} s)"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="twistcap",
@@ -215,6 +243,53 @@ def build_parser() -> argparse.ArgumentParser:
         help="do not draw joint centres and bones",
     )
     show.set_defaults(func=cmd_model_show)
+
+    demo = sub.add_parser(
+        "demo",
+        help="render the default human in the synthetic studio and track it (main job)",
+        description="The synthetic studio end to end: the default human moved by a real CMU "
+        "clip (retargeted) and by generated fast arm rotations, rendered as silhouettes in the "
+        "camera ring, tracked from the first frame with ball joints and with three revolute "
+        "joints. Writes DIR/summary.json (runs.ball, runs.revolute3) and one run folder per "
+        "model and motion (DIR/<model>/<motion>/: summary.json, joints.csv, poses.npz, "
+        "motion.bvh, diagnostics.csv, plots/, overlays/).",
+    )
+    demo.add_argument(
+        "--out", default="twistcap-out/demo", help="output folder (default: %(default)s)"
+    )
+    demo.add_argument(
+        "--motion",
+        default=None,
+        help="a BVH file with CMU-style joint names instead of the embedded CMU clip 131_01",
+    )
+    demo.add_argument(
+        "--frames", type=int, default=120, help="frames per motion at 60 fps (default: %(default)s)"
+    )
+    demo.add_argument(
+        "--cameras", type=int, default=8, help="cameras on the studio ring (default: %(default)s)"
+    )
+    demo.add_argument(
+        "--noise",
+        default="",
+        help="named noise, e.g. 'erosion', 'blobs_holes', "
+        "'calibration', 'body_model', or levels such as 'mask_px=2,blobs=3' "
+        "(default: clean)",
+    )
+    demo.add_argument(
+        "--models", default="ball,revolute3", help="models to track with (default: %(default)s)"
+    )
+    demo.add_argument(
+        "--workers", type=int, default=2, help="processes: one model each (default: %(default)s)"
+    )
+    demo.add_argument("--resume", action="store_true", help="continue interrupted run folders")
+    demo.add_argument(
+        "--no-video",
+        dest="video",
+        action="store_false",
+        help="skip the overlay MP4s (PNG overlays are still written)",
+    )
+    demo.add_argument("--quiet", action="store_true", help="no progress bars")
+    demo.set_defaults(func=cmd_demo)
 
     exp = sub.add_parser(
         "experiment",

@@ -47,20 +47,33 @@ def model_outline(
     vertices_world: Array,
     faces: NDArray[np.int64],
     raster: Raster | None = None,
+    raster_camera: Camera | None = None,
 ) -> tuple[NDArray[np.int64], Array]:
     """The mesh vertices on the boundary of the rendered silhouette.
 
     For every boundary pixel of the rendering, the visible triangle there (the z-buffer's) gives
-    the candidate vertices; the one whose projection is nearest to the pixel is taken. Returns
-    ``(vertex_ids (K,), pixels (K, 2))``: unique vertices and their projections.
+    the candidate vertices; the one whose projection is nearest to the pixel is taken. The
+    rendering may come from ``raster_camera`` (e.g. ``camera.scaled(0.5)``: a cheaper outline)
+    instead of ``camera``. Boundary pixels on the image border are left out (there the image,
+    not the body, ends the silhouette). Returns ``(vertex_ids (K,), pixels (K, 2))``: unique
+    vertices and their projections in ``camera``.
     """
-    r = rasterize(camera, vertices_world, faces) if raster is None else raster
-    bp = boundary_pixels(r.mask)
-    if bp.size == 0:
+    rcam = camera if raster_camera is None else raster_camera
+    r = rasterize(rcam, vertices_world, faces, crop=True) if raster is None else raster
+    local = boundary_pixels(r.mask)  # in the raster's region
+    if local.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros((0, 2))
     px, _ = camera.project(vertices_world)
-    tri = faces[r.face[bp[:, 1], bp[:, 0]]]  # (N, 3) vertex ids of the visible triangle
-    d = np.linalg.norm(px[tri] - bp[:, None, :], axis=2)
+    rpx = px if rcam is camera else rcam.project(vertices_world)[0]
+    tri = faces[r.face[local[:, 1], local[:, 0]]]  # (N, 3) vertex ids of the visible triangle
+    bp = local + np.asarray(r.origin)
+    # where the image border cuts the rendering, its boundary is not the body's outline
+    inner = (bp[:, 0] > 0) & (bp[:, 1] > 0) & (bp[:, 0] < rcam.width - 1)
+    inner &= bp[:, 1] < rcam.height - 1
+    tri, bp = tri[inner], bp[inner]
+    if bp.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 2))
+    d = np.linalg.norm(rpx[tri] - bp[:, None, :], axis=2)
     chosen = tri[np.arange(tri.shape[0]), np.argmin(d, axis=1)]
     ids = np.unique(chosen)
     return ids, px[ids]

@@ -35,16 +35,31 @@ SUBPIXEL = 256.0
 
 @dataclass(frozen=True)
 class Raster:
-    """A rendering: ``depth`` ``(H, W)`` float64 (``inf`` where nothing is seen) and ``face``
-    ``(H, W)`` int32 (the visible triangle, ``-1`` for background)."""
+    """A rendering of a region of the image: ``depth`` ``(h, w)`` float64 (``inf`` where nothing
+    is seen) and ``face`` ``(h, w)`` int32 (the visible triangle, ``-1`` for background) for the
+    pixels ``u0 <= u < u0 + w``, ``v0 <= v < v0 + h`` of an image of ``image_size`` ``(W, H)``.
+    The region is the whole image unless the rendering was cropped (``rasterize(crop=True)``)."""
 
     depth: Array
     face: NDArray[np.int32]
+    origin: tuple[int, int] = (0, 0)  # (u0, v0)
+    image_size: tuple[int, int] | None = None  # (W, H); None: the region is the image
 
     @property
     def mask(self) -> NDArray[np.bool_]:
-        """``(H, W)`` silhouette."""
+        """``(h, w)`` silhouette of the region."""
         return self.face >= 0
+
+    def full_mask(self) -> NDArray[np.bool_]:
+        """``(H, W)`` silhouette of the whole image."""
+        if self.image_size is None:
+            return self.mask
+        W, H = self.image_size
+        out = np.zeros((H, W), dtype=bool)
+        u0, v0 = self.origin
+        h, w = self.face.shape
+        out[v0 : v0 + h, u0 : u0 + w] = self.face >= 0
+        return out
 
 
 @numba.njit(cache=True)
@@ -62,7 +77,8 @@ def _edge_run(lo, hi, umin, w, s):
 
 
 @numba.njit(cache=True)
-def _raster_kernel(px, z, faces, near, sub, depth, face_out):
+def _raster_kernel(px, z, faces, near, sub, u0, v0, depth, face_out):
+    # the region rendered: pixels u0..u0 + W - 1, v0..v0 + H - 1 of the image
     H, W = depth.shape
     limit = 2.0**25  # snapped units: products of differences stay below 2^53
     for f in range(faces.shape[0]):
@@ -89,10 +105,10 @@ def _raster_kernel(px, z, faces, near, sub, depth, face_out):
             x1, y1, x2, y2 = x2, y2, x1, y1
             z1, z2 = z2, z1
             area = -area
-        umin = max(0, math.ceil(min(x0, x1, x2) / sub))
-        umax = min(W - 1, math.floor(max(x0, x1, x2) / sub))
-        vmin = max(0, math.ceil(min(y0, y1, y2) / sub))
-        vmax = min(H - 1, math.floor(max(y0, y1, y2) / sub))
+        umin = max(u0, math.ceil(min(x0, x1, x2) / sub))
+        umax = min(u0 + W - 1, math.floor(max(x0, x1, x2) / sub))
+        vmin = max(v0, math.ceil(min(y0, y1, y2) / sub))
+        vmax = min(v0 + H - 1, math.floor(max(y0, y1, y2) / sub))
         if umin > umax or vmin > vmax:
             continue
         # edge e_k opposite vertex k: w_k(p) = cross(b - a, p - a) for the edge a -> b
@@ -140,18 +156,25 @@ def _raster_kernel(px, z, faces, near, sub, depth, face_out):
                 ):
                     inv_z = (w0 * iz0 + w1 * iz1 + w2 * iz2) * inv_area
                     d = 1.0 / inv_z
-                    if d < depth[v, u]:
-                        depth[v, u] = d
-                        face_out[v, u] = f
+                    if d < depth[v - v0, u - u0]:
+                        depth[v - v0, u - u0] = d
+                        face_out[v - v0, u - u0] = f
                 w0 += s0
                 w1 += s1
                 w2 += s2
 
 
 def rasterize(
-    camera: Camera, vertices_world: Array, faces: NDArray[np.int64], near: float = NEAR_M
+    camera: Camera,
+    vertices_world: Array,
+    faces: NDArray[np.int64],
+    near: float = NEAR_M,
+    crop: bool = False,
 ) -> Raster:
-    """Render the mesh ``vertices_world`` ``(V, 3)``, ``faces`` ``(F, 3)`` from ``camera``."""
+    """Render the mesh ``vertices_world`` ``(V, 3)``, ``faces`` ``(F, 3)`` from ``camera``.
+
+    With ``crop`` the rendering covers only the bounding box of the projected vertices (in the
+    image), which saves clearing and scanning the whole image: the same pixels, cheaper."""
     V = np.asarray(vertices_world, dtype=np.float64)
     F = np.ascontiguousarray(faces, dtype=np.int64)
     if V.ndim != 2 or V.shape[1] != 3:
@@ -161,9 +184,21 @@ def rasterize(
     if F.size and (F.min() < 0 or F.max() >= V.shape[0]):
         raise ValueError(f"faces index vertices outside [0, {V.shape[0]})")
     px, z = camera.project(V)
-    depth = np.full((camera.height, camera.width), np.inf)
-    face = np.full((camera.height, camera.width), -1, dtype=np.int32)
+    W, H = camera.width, camera.height
+    u0, v0, u1, v1 = 0, 0, W, H
+    if crop:
+        front = px[(z > near) & np.all(np.isfinite(px), axis=1)]
+        if front.shape[0] == 0:
+            u1 = v1 = 0
+        else:
+            lo = np.floor(front.min(axis=0))
+            hi = np.ceil(front.max(axis=0)) + 1
+            u0, v0 = (int(np.clip(x, 0, n)) for x, n in zip(lo, (W, H), strict=True))
+            u1, v1 = (int(np.clip(x, 0, n)) for x, n in zip(hi, (W, H), strict=True))
+            u1, v1 = max(u1, u0), max(v1, v0)
+    depth = np.full((v1 - v0, u1 - u0), np.inf)
+    face = np.full((v1 - v0, u1 - u0), -1, dtype=np.int32)
     _raster_kernel(
-        np.ascontiguousarray(px), np.ascontiguousarray(z), F, near, SUBPIXEL, depth, face
+        np.ascontiguousarray(px), np.ascontiguousarray(z), F, near, SUBPIXEL, u0, v0, depth, face
     )
-    return Raster(depth, face)
+    return Raster(depth, face, (u0, v0), (W, H) if crop else None)

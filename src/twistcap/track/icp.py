@@ -32,6 +32,9 @@ class IcpOptions:
     """
 
     max_rounds: int = 15
+    # the model's outline is rendered at this fraction of the images' resolution (cheaper; the
+    # matched pixels and the lines stay at full resolution)
+    outline_scale: float = 1.0
     min_rounds: int = 3
     pose_tol: float = 2e-4
     residual_rtol: float = 0.01
@@ -67,11 +70,15 @@ class SilhouetteFitter:
         self.rig = rig
         self.options = options or IcpOptions()
         self.points = ModelPoints.from_mesh(model.mesh)
+        s = self.options.outline_scale
+        self.outline_cameras = tuple(c if s == 1.0 else c.scaled(s) for c in rig)
         # seconds spent per stage over the fitter's lifetime (for benchmarks and diagnostics)
         self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0}
 
-    def fit(self, contours: Sequence[ContourIndex], start: Pose) -> FrameFit:
-        """Fit one frame from ``start``; ``contours[c]`` is camera ``c``'s image contour."""
+    def fit(self, contours: Sequence[ContourIndex | None], start: Pose) -> FrameFit:
+        """Fit one frame from ``start``; ``contours[c]`` is camera ``c``'s image contour, or
+        ``None`` for a camera that sits the frame out. Raises ``ValueError`` when no camera gives
+        a correspondence."""
         if self.options.max_rounds < 1:
             raise ValueError("IcpOptions.max_rounds must be at least 1")
         if len(contours) != len(self.rig):
@@ -91,10 +98,14 @@ class SilhouetteFitter:
             verts = self.model.vertices(pose)
             vid, cam, pix, wts, dist = [], [], [], [], []
             for c, camera in enumerate(self.rig):
+                if contours[c] is None:
+                    counts[c] = 0
+                    continue
                 t0 = time.perf_counter()
-                r = rasterize(camera, verts, mesh.faces)
+                rcam = self.outline_cameras[c]
+                r = rasterize(rcam, verts, mesh.faces, crop=True)
                 t1 = time.perf_counter()
-                m = match_outline(camera, verts, mesh.faces, contours[c], r, opt.match)
+                m = match_outline(camera, verts, mesh.faces, contours[c], r, opt.match, rcam)
                 self.timings["render"] += t1 - t0
                 self.timings["outline_and_match"] += time.perf_counter() - t1
                 vid.append(m.vertex)

@@ -3,12 +3,23 @@ overlap."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twistcap import lie
 
 Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """Per-frame truth: ``joints_world`` ``(N, J, 3)`` metres and ``rotations_world``
+    ``(N, J, 3, 3)`` segment rotations from the rest pose, in a model's joint order."""
+
+    joints_world: Array
+    rotations_world: Array
 
 
 def joint_errors_mm(estimated: ArrayLike, truth: ArrayLike) -> Array:

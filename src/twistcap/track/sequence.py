@@ -53,6 +53,20 @@ class SequenceResult:
         return [f.pose for f in self.fits]
 
 
+def lost_reason(
+    fit: FrameFit, reference_count: int, lost_px: float = 10.0, lost_fraction: float = 0.25
+) -> str | None:
+    """Why ``fit`` has lost the person, or ``None``: its mean match distance is above
+    ``lost_px``, or it has fewer than ``lost_fraction`` of ``reference_count`` correspondences
+    (those of the first frame)."""
+    if not fit.residual_px <= lost_px:
+        return f"mean match distance {fit.residual_px:.1f} px > {lost_px} px"
+    count = int(fit.correspondences.sum())
+    if count < lost_fraction * reference_count:
+        return f"{count} correspondences, the first frame had {reference_count}"
+    return None
+
+
 def track_sequence(
     fitter: SilhouetteFitter,
     contours: Iterable[Sequence[ContourIndex]],
@@ -72,16 +86,11 @@ def track_sequence(
     first_count = None
     for k, frame in enumerate(contours):
         fit = fitter.fit(frame, start)
-        count = int(fit.correspondences.sum())
-        first_count = count if first_count is None else first_count
-        if not fit.residual_px <= lost_px:
-            raise TrackingLost(
-                k, f"mean match distance {fit.residual_px:.1f} px > {lost_px} px", out
-            )
-        if count < lost_fraction * first_count:
-            raise TrackingLost(
-                k, f"{count} correspondences, the first frame had {first_count}", out
-            )
+        if first_count is None:
+            first_count = int(fit.correspondences.sum())
+        why = lost_reason(fit, first_count, lost_px, lost_fraction)
+        if why is not None:
+            raise TrackingLost(k, why, out)
         out.fits.append(fit)
         if on_frame is not None:
             on_frame(k, fit)

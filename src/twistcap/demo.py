@@ -1,0 +1,208 @@
+"""``twistcap demo``: the synthetic studio end to end.
+
+The default human is moved by two motions — a real CMU capture (subject 131, "start, walk,
+stop", retargeted, at 60 fps) and the generated fast arm rotations — rendered as silhouettes in
+the studio ring, and tracked from the first frame's pose with the ball-joint model and with the
+three-revolute model. Each (model, motion) pair gets a run folder ``DIR/<model>/<motion>/``;
+``DIR/summary.json`` holds, under ``runs.ball`` and ``runs.revolute3``, the figures over both
+motions (``mpjpe_mm``, ``max_joint_error_mm``, ``mean_iterations``, ``fps``, ``frames``) and per
+motion. The two models run in parallel processes when ``workers >= 2``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twistcap.body.pose import Pose
+from twistcap.synth.noise import NoiseSpec
+
+MODELS = ("ball", "revolute3")
+DEFAULT_CLIP = "cmu_131_01.bvh"
+TARGET_FPS = 60.0
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    """Options of :func:`run_demo`."""
+
+    out: Path = Path("twistcap-out/demo")
+    motion: Path | None = None  # a BVH file instead of the embedded CMU clip
+    frames: int = 120  # per motion
+    cameras: int = 8
+    noise: NoiseSpec = field(default_factory=NoiseSpec)
+    models: tuple[str, ...] = MODELS
+    workers: int = 2
+    progress: bool = True
+    resume: bool = False
+    overlay_video: bool = True
+    outline_scale: float = 0.5
+
+
+def default_clip_path() -> Path:
+    return Path(str(resources.files("twistcap") / "data" / "motions" / DEFAULT_CLIP))
+
+
+def demo_motions(opts: DemoOptions) -> dict[str, tuple[list[Pose], float]]:
+    """The demo's motions of the default human: name -> (poses, fps), ``opts.frames`` each."""
+    from twistcap.body import load_default_human
+    from twistcap.synth.bvh import load_bvh
+    from twistcap.synth.motions import fast_arm_rotations
+    from twistcap.synth.retarget import retarget_bvh
+
+    model = load_default_human("decimated")
+    path = opts.motion or default_clip_path()
+    bvh = load_bvh(path)
+    stride = max(1, round(bvh.fps / TARGET_FPS))
+    # only the frames used are retargeted
+    rt = retarget_bvh(bvh, model, frames=slice(0, opts.frames * stride), stride=stride)
+    name = Path(path).stem
+    return {
+        name: (rt.poses[: opts.frames], rt.fps),
+        "fast_arm_rotations": (fast_arm_rotations(model, opts.frames, TARGET_FPS), TARGET_FPS),
+    }
+
+
+def _run_model(kind: str, opts: DemoOptions) -> dict[str, Any]:
+    """Track every demo motion with one model; returns the per-motion summaries."""
+    from threadpoolctl import threadpool_limits
+
+    from twistcap.body import load_default_human, three_revolute_variant
+    from twistcap.camera import studio_ring
+    from twistcap.pipeline import RunOptions, run_tracking
+    from twistcap.synth.noise import apply_to_model, apply_to_rig
+    from twistcap.synth.studio import StudioSource
+    from twistcap.track.icp import IcpOptions
+
+    with threadpool_limits(1):  # small dense algebra; BLAS threads only contend here
+        rendered = load_default_human("decimated")
+        rig = studio_ring(opts.cameras)
+        tracked_ball = apply_to_model(rendered, opts.noise)  # a body that may differ
+        tracker_rig = apply_to_rig(rig, opts.noise)  # a calibration that may be off
+        variant = three_revolute_variant(tracked_ball) if kind == "revolute3" else None
+        model = variant.model if variant else tracked_ball
+        to_export = variant.to_ball_pose if variant else None
+        icp = IcpOptions(outline_scale=opts.outline_scale)
+        run_opts = RunOptions(
+            icp=icp,
+            progress=opts.progress,
+            progress_position=opts.models.index(kind),
+            overlay_video=opts.overlay_video,
+        )
+        out: dict[str, Any] = {}
+        for name, (poses, fps) in demo_motions(opts).items():
+            source = StudioSource(rendered, rig, poses, opts.noise)
+            initial = variant.from_ball_pose(poses[0]) if variant else poses[0]
+            settings = {
+                "model": kind,
+                "motion": name,
+                "cameras": opts.cameras,
+                "frames": len(poses),
+                "noise": str(opts.noise) or "clean",
+                "icp": asdict(icp),
+            }
+            out[name] = run_tracking(
+                model, tracker_rig, source, initial, opts.out / kind / name, fps,
+                run_opts, export_model=tracked_ball, to_export=to_export,
+                truth=source.truth(), resume=opts.resume, settings=settings,
+                label=f"{kind} {name}",
+            )  # fmt: skip
+        return out
+
+
+def _combine(per_motion: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Figures over all motions of one model (frame-weighted means, maxima)."""
+    runs = [r for r in per_motion.values() if r.get("frames")]
+    n = np.array([r["frames"] for r in runs], dtype=float)
+    fit_s = sum(r["frames"] / r["fps"] for r in runs if r.get("fps"))
+
+    def wmean(key: str) -> float | None:
+        vals = [r.get(key) for r in runs]
+        if not runs or any(v is None for v in vals):
+            return None
+        return float(np.dot(n, vals) / n.sum())
+
+    return {
+        "mpjpe_mm": wmean("mpjpe_mm"),
+        "max_joint_error_mm": max(
+            (r.get("max_joint_error_mm", np.nan) for r in runs), default=None
+        ),
+        "mean_iterations": wmean("mean_iterations"),
+        "mean_rounds": wmean("mean_rounds"),
+        "fps": float(n.sum() / fit_s) if fit_s > 0 else None,
+        "frames": int(n.sum()),
+        "frames_over_100mm": int(sum(len(r.get("frames_over_100mm", [])) for r in runs)),
+        "lost_frames": int(sum(len(r.get("lost_frames", [])) for r in runs)),
+        "status": {k: r["status"] for k, r in per_motion.items()},
+        "motions": per_motion,
+    }
+
+
+def run_demo(opts: DemoOptions) -> dict[str, Any]:
+    """Run the demo (see the module docstring); writes and returns ``DIR/summary.json``."""
+    from twistcap.io.run_folder import versions, write_json
+
+    bad = [m for m in opts.models if m not in MODELS]
+    if bad:
+        raise ValueError(f"unknown model(s) {bad}; choose from {list(MODELS)}")
+    if opts.frames < 1:
+        raise ValueError(f"--frames must be at least 1, got {opts.frames}")
+    if opts.cameras < 1:
+        raise ValueError(f"--cameras must be at least 1, got {opts.cameras}")
+    opts.out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict[str, Any]] = {}
+    if opts.workers >= 2 and len(opts.models) > 1:
+        method = "fork" if sys.platform.startswith("linux") else "spawn"
+        ctx = multiprocessing.get_context(method)
+        with ProcessPoolExecutor(min(opts.workers, len(opts.models)), mp_context=ctx) as pool:
+            futures = {m: pool.submit(_run_model, m, opts) for m in opts.models}
+            results = {m: f.result() for m, f in futures.items()}
+    else:
+        results = {m: _run_model(m, opts) for m in opts.models}
+    summary = {
+        "demo": "synthetic studio: default human, CMU clip and fast arm rotations",
+        "settings": {
+            "frames_per_motion": opts.frames,
+            "cameras": opts.cameras,
+            "motion": str(opts.motion) if opts.motion else f"embedded {DEFAULT_CLIP}",
+            "noise": str(opts.noise) or "clean",
+            "outline_scale": opts.outline_scale,
+        },
+        "versions": versions(),
+        "runs": {m: _combine(r) for m, r in results.items()},
+    }
+    write_json(opts.out / "summary.json", summary)
+    return summary
+
+
+def summary_table(summary: dict[str, Any]) -> str:
+    """The demo's figures as a text table (one row per model and motion, one per model)."""
+
+    def fmt(v: Any, spec: str) -> str:
+        return "-" if v is None else format(v, spec)
+
+    head = f"{'model':<10} {'motion':<20} {'frames':>6} {'MPJPE mm':>9} {'worst mm':>9} "
+    head += f"{'>100mm':>6} {'iters':>6} {'fps':>6} {'IoU':>6}"
+    lines = [head, "-" * len(head)]
+    for m, run in summary["runs"].items():
+        for name, r in run["motions"].items():
+            lines.append(
+                f"{m:<10} {name:<20} {r.get('frames', 0):>6} {fmt(r.get('mpjpe_mm'), '9.1f')} "
+                f"{fmt(r.get('max_joint_error_mm'), '9.1f')} "
+                f"{len(r.get('frames_over_100mm', [])):>6} "
+                f"{fmt(r.get('mean_iterations'), '6.1f')} {fmt(r.get('fps'), '6.2f')} "
+                f"{fmt((r.get('iou') or {}).get('mean'), '6.3f')}"
+            )
+        lines.append(
+            f"{m:<10} {'all':<20} {run['frames']:>6} {fmt(run['mpjpe_mm'], '9.1f')} "
+            f"{fmt(run['max_joint_error_mm'], '9.1f')} {run['frames_over_100mm']:>6} "
+            f"{fmt(run['mean_iterations'], '6.1f')} {fmt(run['fps'], '6.2f')}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Reading and writing results in the formats of other tools."""

@@ -1,0 +1,188 @@
+"""Pictures of a run: per-frame plots (matplotlib PNG) and overlays of the projected model on the
+silhouettes or video frames (like the paper's Fig. 2c and 9), as PNGs and an MP4.
+
+Overlay colours: the image (or, without one, the observed silhouette in grey), the model's
+rendered silhouette tinted green where it agrees with the observed one and red where it sticks
+out, the observed silhouette's uncovered part tinted blue, the model's outline in yellow and its
+skeleton in white with red joints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.camera import Camera
+from twistcap.render import draw_skeleton
+from twistcap.synth.raster import rasterize
+
+Array = NDArray[np.float64]
+Image = NDArray[np.uint8]
+
+
+def overlay_view(
+    camera: Camera,
+    vertices_world: Array,
+    faces: NDArray[np.int64],
+    joints_world: Array,
+    parents: NDArray[np.int64],
+    mask: NDArray[np.bool_] | None,
+    image: Image | None = None,
+    label: str = "",
+    crop: bool = False,
+) -> Image:
+    """``(H, W, 3)`` BGR overlay of the model ``vertices_world`` ``(V, 3)`` in ``camera`` over the
+    observed ``mask`` ``(H, W)`` (``None``: the camera had none) and/or ``image``; with ``crop``
+    only the square around the person."""
+    H, W = camera.height, camera.width
+    if image is not None:
+        out = np.ascontiguousarray(image, dtype=np.uint8).copy()
+        if out.ndim == 2:
+            out = cv2.cvtColor(out, cv2.COLOR_GRAY2BGR)
+    else:
+        out = np.full((H, W, 3), 30, dtype=np.uint8)
+        if mask is not None:
+            out[mask] = 110
+    model = rasterize(camera, vertices_world, faces, crop=True).full_mask()
+    seen = mask if mask is not None else np.zeros((H, W), dtype=bool)
+    tint = np.zeros_like(out)
+    tint[model & seen] = (60, 200, 60)
+    tint[model & ~seen] = (50, 50, 230)
+    tint[~model & seen] = (220, 120, 40)
+    sel = model | seen
+    out[sel] = (0.45 * out[sel] + 0.55 * tint[sel]).astype(np.uint8)
+    contours, _ = cv2.findContours(model.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(out, contours, -1, (0, 230, 255), 1, cv2.LINE_AA)
+    draw_skeleton(out, camera, joints_world, parents)
+    if crop:
+        out = _crop_square(out, model | seen)
+    if label:
+        scale = out.shape[1] / 700
+        cv2.putText(
+            out, label, (10, int(30 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.8 * scale,
+            (255, 255, 255), max(1, round(1.5 * scale)), cv2.LINE_AA,
+        )  # fmt: skip
+    return out
+
+
+def _crop_square(img: Image, region: NDArray[np.bool_], margin: float = 0.12) -> Image:
+    """The square of ``img`` around ``region`` (with a margin), inside the image."""
+    rows = np.flatnonzero(region.any(axis=1))
+    if rows.size == 0:
+        return img
+    cols = np.flatnonzero(region.any(axis=0))
+    H, W = region.shape
+    cu, cv = (cols[0] + cols[-1]) / 2, (rows[0] + rows[-1]) / 2
+    side = (1 + 2 * margin) * max(cols[-1] - cols[0], rows[-1] - rows[0], 16)
+    side = int(min(side, H, W))
+    u0 = int(np.clip(round(cu - side / 2), 0, W - side))
+    v0 = int(np.clip(round(cv - side / 2), 0, H - side))
+    return img[v0 : v0 + side, u0 : u0 + side]
+
+
+def tile(views: Sequence[Image], size: int = 400, columns: int = 2) -> Image:
+    """Views resized to ``size`` x ``size`` and laid out in a grid of ``columns``."""
+    if not views:
+        raise ValueError("no views to tile")
+    small = [cv2.resize(v, (size, size), interpolation=cv2.INTER_AREA) for v in views]
+    rows = -(-len(small) // columns)
+    blank = np.zeros_like(small[0])
+    small += [blank] * (rows * columns - len(small))
+    return np.concatenate(
+        [np.concatenate(small[r * columns : (r + 1) * columns], axis=1) for r in range(rows)], 0
+    )
+
+
+class VideoWriter:
+    """An MP4 (``mp4v``) written frame by frame; the size is fixed by the first frame."""
+
+    def __init__(self, path: str | Path, fps: float) -> None:
+        self.path = Path(path)
+        self.fps = float(fps)
+        self._writer: cv2.VideoWriter | None = None
+
+    def write(self, frame: Image) -> None:
+        if self._writer is None:
+            h, w = frame.shape[:2]
+            self._writer = cv2.VideoWriter(
+                str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h)
+            )
+            if not self._writer.isOpened():
+                raise OSError(f"{self.path}: OpenCV cannot write an MP4 video here")
+        self._writer.write(frame)
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+
+
+def plot_per_frame(
+    out_dir: Path,
+    frames: NDArray[np.int64],
+    iterations: NDArray[np.int64],
+    rounds: NDArray[np.int64],
+    residual_px: Array,
+    iou: Array,
+    camera_names: Sequence[str],
+    mpjpe_mm: Array | None = None,
+    max_joint_mm: Array | None = None,
+    title: str = "",
+) -> list[Path]:
+    """``error_per_frame.png``, ``iterations_per_frame.png`` and ``iou_per_frame.png`` in
+    ``out_dir``; ``iou`` is ``(N, C)``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    if mpjpe_mm is not None and max_joint_mm is not None:
+        ax.plot(frames, mpjpe_mm, color="tab:blue", label="mean joint error (MPJPE)")
+        ax.plot(frames, max_joint_mm, color="tab:red", lw=0.8, label="worst joint")
+        ax.axhline(100, color="grey", ls=":", lw=0.8, label="100 mm")
+        ax.set_ylabel("error against ground truth [mm]")
+    else:
+        ax.plot(frames, residual_px, color="tab:blue", label="mean match distance")
+        ax.set_ylabel("silhouette match distance [px]")
+    ax.set_xlabel("frame")
+    ax.set_title(f"{title} error per frame".strip())
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out_dir / "error_per_frame.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    ax.plot(frames, iterations, color="tab:purple", label="solver iterations")
+    ax.plot(frames, rounds, color="tab:green", label="ICP matching rounds")
+    ax.set_xlabel("frame")
+    ax.set_ylabel("count")
+    ax.set_title(f"{title} iterations per frame".strip())
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out_dir / "iterations_per_frame.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    for c, name in enumerate(camera_names):
+        ax.plot(frames, iou[:, c], lw=0.9, label=name)
+    ax.set_ylim(min(0.5, float(np.nanmin(iou)) if np.isfinite(iou).any() else 0.5), 1.0)
+    ax.set_xlabel("frame")
+    ax.set_ylabel("silhouette IoU")
+    ax.set_title(f"{title} model silhouette against the observed one".strip())
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=4)
+    fig.tight_layout()
+    paths.append(out_dir / "iou_per_frame.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,313 @@
+"""The run folder: what one tracking run leaves for users and scripts, written frame by frame.
+
+Layout (``DIR/``):
+
+* ``summary.json``: settings, versions, metrics, timings and the run's ``status`` (``running``,
+  ``complete``, ``interrupted`` or ``lost``); rewritten at the start and the end of a run.
+* ``joints.csv``: ``frame,joint,x,y,z``, metres, world frame (z up), one row per joint and frame.
+* ``poses.npz``: the absolute pose of every frame done: ``root`` ``(N, 4, 4)``, ``rotations``
+  ``(N, J, 3, 3)``, ``angles`` ``(N, J, 2)``, ``params`` ``(N, n_dof)`` (the flat vector: root
+  twist, ball-joint rotation vectors, angles; labels in ``dof_labels``), ``joints_world``
+  ``(N, J, 3)``, ``frame`` ``(N,)``, ``joint_names``, ``fps``; and the per-frame diagnostics as
+  arrays (the columns of ``diagnostics.csv``; ``joint_error_mm`` and ``rotation_error_deg``
+  ``(N, J)`` with ground truth). Rewritten atomically after every frame: it is the record a
+  resumed run continues from.
+* ``diagnostics.csv``: per frame: ICP rounds, solver iterations, mean match distance (px),
+  condition number of A, seconds, correspondences and silhouette IoU per camera, and the errors
+  against ground truth when there is one.
+* ``motion.bvh``: the motion for Blender and other tools (see :mod:`twistcap.io.bvh_export`).
+* ``plots/`` and ``overlays/``: written at the end (see :mod:`twistcap.io.figures`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.body.model import BodyModel
+from twistcap.body.pose import Pose
+
+Array = NDArray[np.float64]
+
+SUMMARY = "summary.json"
+JOINTS = "joints.csv"
+POSES = "poses.npz"
+DIAGNOSTICS = "diagnostics.csv"
+MOTION = "motion.bvh"
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """One tracked frame as the run folder stores it.
+
+    ``correspondences`` and ``iou`` are ``(C,)`` per camera (IoU NaN for a camera that sat the
+    frame out); ``joint_error_mm`` and ``rotation_error_deg`` are ``(J,)`` or ``None`` without
+    ground truth."""
+
+    frame: int
+    pose: Pose
+    joints_world: Array  # (J, 3)
+    rounds: int
+    iterations: int
+    residual_px: float
+    condition: float
+    seconds: float
+    correspondences: NDArray[np.int64]
+    iou: Array
+    joint_error_mm: Array | None = None
+    rotation_error_deg: Array | None = None
+
+
+def versions() -> dict[str, str]:
+    """Versions of the software a run used."""
+    import cv2
+    import scipy
+
+    import twistcap
+
+    return {
+        "twistcap": twistcap.__version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "opencv": cv2.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    """Write ``data`` as indented JSON, atomically (NaN written as null)."""
+
+    def clean(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {str(k): clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, np.ndarray):
+            return clean(x.tolist())
+        if isinstance(x, (np.floating, float)):
+            return None if not np.isfinite(x) else float(x)
+        if isinstance(x, (np.integer,)):
+            return int(x)
+        if isinstance(x, np.bool_):
+            return bool(x)
+        return x
+
+    _atomic_write(path, lambda p: p.write_text(json.dumps(clean(data), indent=2) + "\n"))
+
+
+class RunFolder:
+    """Writes (and, with ``resume``, reopens) one run folder for ``model`` seen by cameras named
+    ``camera_names``; ``ground_truth`` adds the error columns. ``poses.npz`` holds ``model``'s
+    parameters; ``joints.csv`` and ``motion.bvh`` are written for ``export_model`` (default
+    ``model``), whose pose ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a
+    three-revolute pose), and ``FrameRecord.joints_world`` must follow its joint order."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        model: BodyModel,
+        camera_names: Sequence[str],
+        fps: float,
+        ground_truth: bool = False,
+        resume: bool = False,
+        export_model: BodyModel | None = None,
+        to_export: Callable[[Pose], Pose] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.model = model
+        self.export_model = export_model or model
+        self.to_export = to_export or (lambda p: p)
+        self.cameras = tuple(camera_names)
+        self.fps = float(fps)
+        self.ground_truth = ground_truth
+        self.records: list[FrameRecord] = []
+        self.path.mkdir(parents=True, exist_ok=True)
+        (self.path / "plots").mkdir(exist_ok=True)
+        (self.path / "overlays").mkdir(exist_ok=True)
+        self._poses: list[Pose] = []
+        self._frames: list[int] = []
+        if resume and (self.path / POSES).exists():
+            self._reopen()
+        else:
+            for name in (JOINTS, DIAGNOSTICS, POSES, MOTION):
+                (self.path / name).unlink(missing_ok=True)
+            self._write_header(JOINTS, ["frame", "joint", "x", "y", "z"])
+            self._write_header(DIAGNOSTICS, self.diagnostic_columns())
+
+    # --- columns -------------------------------------------------------------------------
+    def diagnostic_columns(self) -> list[str]:
+        cols = ["frame", "rounds", "iterations", "residual_px", "condition", "seconds"]
+        cols += [f"correspondences_{c}" for c in self.cameras]
+        cols += [f"iou_{c}" for c in self.cameras]
+        if self.ground_truth:
+            cols += ["mpjpe_mm", "max_joint_error_mm", "worst_joint", "mean_rotation_error_deg"]
+        return cols
+
+    def _write_header(self, name: str, columns: list[str]) -> None:
+        with open(self.path / name, "w", newline="") as f:
+            csv.writer(f).writerow(columns)
+
+    # --- resume --------------------------------------------------------------------------
+    @property
+    def frames_done(self) -> int:
+        return len(self._frames)
+
+    @property
+    def poses(self) -> list[Pose]:
+        return list(self._poses)
+
+    def _reopen(self) -> None:
+        sk = self.model.skeleton
+        where = self.path / POSES
+        try:
+            with np.load(where) as z:
+                names = [str(n) for n in z["joint_names"]]
+                if names != list(sk.names):
+                    raise RuntimeError(
+                        f"{where}: the run was made with joints {names}, "
+                        f"not this model's {list(sk.names)}"
+                    )
+                cols = {k: z[k] for k in z.files}
+        except RuntimeError as e:
+            raise ValueError(str(e)) from None
+        except (OSError, KeyError, ValueError) as e:
+            raise ValueError(f"{where}: cannot resume from it ({e})") from None
+        gt = "joint_error_mm" in cols
+        if gt != self.ground_truth:
+            raise ValueError(
+                f"{where}: the run was made {'with' if gt else 'without'} ground truth"
+            )
+        for k in range(cols["frame"].size):
+            pose = Pose(cols["root"][k], cols["rotations"][k], cols["angles"][k])
+            self.records.append(
+                FrameRecord(
+                    int(cols["frame"][k]),
+                    pose,
+                    cols["joints_world"][k],
+                    int(cols["rounds"][k]),
+                    int(cols["iterations"][k]),
+                    float(cols["residual_px"][k]),
+                    float(cols["condition"][k]),
+                    float(cols["seconds"][k]),
+                    cols["correspondences"][k],
+                    cols["iou"][k],
+                    cols["joint_error_mm"][k] if gt else None,
+                    cols["rotation_error_deg"][k] if gt else None,
+                )
+            )
+            self._poses.append(pose)
+            self._frames.append(int(cols["frame"][k]))
+        done = set(self._frames)
+        for name in (JOINTS, DIAGNOSTICS):
+            p = self.path / name
+            if not p.exists():
+                raise ValueError(f"{p}: missing, cannot resume this run")
+            with open(p, newline="") as f:
+                rows = list(csv.reader(f))
+            kept = [rows[0]] + [r for r in rows[1:] if r and int(r[0]) in done]
+            with open(p, "w", newline="") as f:
+                csv.writer(f).writerows(kept)
+
+    # --- writing -------------------------------------------------------------------------
+    def write(self, rec: FrameRecord) -> None:
+        """Append one frame to every per-frame file."""
+        names = self.export_model.skeleton.names
+        with open(self.path / JOINTS, "a", newline="") as f:
+            w = csv.writer(f)
+            for name, x in zip(names, rec.joints_world, strict=True):
+                w.writerow([rec.frame, name, f"{x[0]:.6f}", f"{x[1]:.6f}", f"{x[2]:.6f}"])
+        row: list[Any] = [
+            rec.frame,
+            rec.rounds,
+            rec.iterations,
+            f"{rec.residual_px:.4f}",
+            f"{rec.condition:.4g}",
+            f"{rec.seconds:.4f}",
+        ]
+        row += [int(c) for c in rec.correspondences]
+        row += ["" if not np.isfinite(v) else f"{v:.4f}" for v in rec.iou]
+        if self.ground_truth:
+            e = (
+                rec.joint_error_mm
+                if rec.joint_error_mm is not None
+                else np.full(len(names), np.nan)
+            )
+            r = rec.rotation_error_deg
+            row += [
+                f"{np.mean(e):.3f}",
+                f"{np.max(e):.3f}",
+                names[int(np.argmax(e))],
+                "" if r is None else f"{np.mean(r):.3f}",
+            ]
+        with open(self.path / DIAGNOSTICS, "a", newline="") as f:
+            csv.writer(f).writerow(row)
+        self.records.append(rec)
+        self._poses.append(rec.pose)
+        self._frames.append(rec.frame)
+        self._save_poses()
+
+    def _save_poses(self) -> None:
+        sk = self.model.skeleton
+        recs = self.records
+        N, J, C = len(recs), sk.n_joints, len(self.cameras)
+        Je = self.export_model.skeleton.n_joints
+
+        def stack(get, shape, dtype=np.float64):
+            return np.array([get(r) for r in recs], dtype=dtype).reshape(N, *shape)
+
+        arrays = {
+            "frame": stack(lambda r: r.frame, (), np.int64),
+            "root": stack(lambda r: r.pose.root, (4, 4)),
+            "rotations": stack(lambda r: r.pose.rotations, (J, 3, 3)),
+            "angles": stack(lambda r: r.pose.angles, (J, 2)),
+            "params": stack(lambda r: r.pose.to_vector(sk), (sk.n_dof,)),
+            "joints_world": stack(lambda r: r.joints_world, (Je, 3)),
+            "rounds": stack(lambda r: r.rounds, (), np.int64),
+            "iterations": stack(lambda r: r.iterations, (), np.int64),
+            "residual_px": stack(lambda r: r.residual_px, ()),
+            "condition": stack(lambda r: r.condition, ()),
+            "seconds": stack(lambda r: r.seconds, ()),
+            "correspondences": stack(lambda r: r.correspondences, (C,), np.int64),
+            "iou": stack(lambda r: r.iou, (C,)),
+            "joint_names": np.array(sk.names),
+            "dof_labels": np.array(sk.dof_labels()),
+            "camera_names": np.array(self.cameras),
+            "fps": np.float64(self.fps),
+        }
+        if self.ground_truth:
+            arrays["joint_error_mm"] = stack(lambda r: r.joint_error_mm, (Je,))
+            arrays["rotation_error_deg"] = stack(lambda r: r.rotation_error_deg, (Je,))
+            arrays["export_joint_names"] = np.array(self.export_model.skeleton.names)
+
+        def write(p: Path) -> None:
+            with open(p, "wb") as f:
+                np.savez(f, **arrays)
+
+        _atomic_write(self.path / POSES, write)
+
+    def write_motion(self) -> None:
+        """``motion.bvh`` from every frame done."""
+        from twistcap.io.bvh_export import write_bvh
+
+        if self._poses:
+            poses = [self.to_export(p) for p in self._poses]
+            write_bvh(self.path / MOTION, self.export_model, poses, self.fps)
+
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        write_json(self.path / SUMMARY, summary)

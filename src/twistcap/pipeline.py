@@ -1,0 +1,337 @@
+"""A tracking run, from per-frame camera views to a run folder.
+
+:func:`run_tracking` fits every frame of a :class:`FrameSource` from the previous frame's pose
+(the silhouette ICP of :mod:`twistcap.track.icp`), writes each frame to the run folder as it is
+done (:mod:`twistcap.io.run_folder`), measures the silhouette IoU per camera at the fitted pose
+and, when ground truth is given, the joint position and segment rotation errors; at the end (also
+after Ctrl-C) it writes ``motion.bvh``, ``summary.json``, the plots and the overlays. With
+``resume`` it continues a run folder from its last frame; because each frame starts from the
+previous frame's stored pose (exact in ``poses.npz``), a resumed run gives the same result as an
+uninterrupted one.
+
+A frame in which no camera has a usable view keeps the previous pose and is counted in
+``frames_without_views``. A frame judged lost (:func:`twistcap.track.sequence.lost_reason`) is
+counted in ``lost_frames``; with ``stop_when_lost`` the run stops there (status ``lost``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.body.model import BodyModel
+from twistcap.body.pose import Pose
+from twistcap.camera import CameraRig
+from twistcap.io.run_folder import FrameRecord, RunFolder, versions
+from twistcap.silhouette.views import CameraView, CroppedMask, iou
+from twistcap.synth.raster import rasterize
+from twistcap.track.icp import FrameFit, IcpOptions, SilhouetteFitter
+from twistcap.track.metrics import GroundTruth, rotation_errors_deg
+from twistcap.track.sequence import lost_reason
+
+Array = NDArray[np.float64]
+Image = NDArray[np.uint8]
+
+
+class FrameSource(Protocol):
+    """Per-frame camera views of a sequence."""
+
+    def __len__(self) -> int: ...
+
+    def views(self, k: int) -> list[CameraView]:
+        """Frame ``k``'s view in every camera of the rig, in rig order."""
+        ...
+
+    def image(self, k: int, c: int) -> Image | None:
+        """Frame ``k``'s picture in camera ``c`` for overlays, or ``None``."""
+        ...
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Options of :func:`run_tracking`."""
+
+    icp: IcpOptions = field(default_factory=IcpOptions)
+    stop_when_lost: bool = False
+    lost_px: float = 10.0
+    lost_fraction: float = 0.25
+    overlay_every: int = 25  # a PNG overlay every this many frames (and of the worst frame)
+    overlay_video: bool = True
+    overlay_cameras: int = 4  # the first this many cameras appear in the overlays
+    progress: bool = True
+    progress_position: int = 0  # the progress bar's line (parallel runs use one each)
+
+
+def _model_mask(rig: CameraRig, c: int, vertices: Array, faces: NDArray[np.int64]) -> CroppedMask:
+    cam = rig[c]
+    r = rasterize(cam, vertices, faces, crop=True)
+    return CroppedMask(r.mask, r.origin, (cam.width, cam.height))
+
+
+def run_tracking(
+    model: BodyModel,
+    rig: CameraRig,
+    source: FrameSource,
+    initial: Pose,
+    out: str | Path,
+    fps: float,
+    options: RunOptions | None = None,
+    export_model: BodyModel | None = None,
+    to_export: Callable[[Pose], Pose] | None = None,
+    truth: GroundTruth | None = None,
+    resume: bool = False,
+    settings: dict[str, Any] | None = None,
+    label: str = "",
+) -> dict[str, Any]:
+    """Track ``source`` with ``model`` (poses in its parameters, starting from ``initial``) and
+    write the run folder ``out``; returns the summary (also in ``out/summary.json``).
+
+    ``export_model`` and ``to_export`` give the form written to ``joints.csv`` and
+    ``motion.bvh`` and compared with ``truth`` (e.g. the ball-joint model for a three-revolute
+    run); by default ``model`` itself."""
+    from tqdm import tqdm
+
+    opt = options or RunOptions()
+    export_model = export_model or model
+    to_export = to_export or (lambda p: p)
+    n_frames = len(source)
+    if n_frames == 0:
+        raise ValueError("the sequence has no frames")
+    if truth is not None and truth.joints_world.shape[0] < n_frames:
+        raise ValueError(
+            f"ground truth has {truth.joints_world.shape[0]} frames, the sequence {n_frames}"
+        )
+    folder = RunFolder(
+        out, model, rig.names, fps, ground_truth=truth is not None, resume=resume,
+        export_model=export_model, to_export=to_export,
+    )  # fmt: skip
+    fitter = SilhouetteFitter(model, rig, opt.icp)
+    start = folder.frames_done
+    pose = initial if start == 0 else folder.poses[-1]
+    reference = int(folder.records[0].correspondences.sum()) if folder.records else None
+    base = {
+        "label": label,
+        "settings": settings or {},
+        "versions": versions(),
+        "frames_total": n_frames,
+        "resumed_from_frame": start if resume and start else None,
+    }
+    folder.write_summary({**base, "status": "running"})
+    status = "complete"
+    notes: dict[int, dict[str, str]] = {}
+    t_start = time.perf_counter()
+    t_other = 0.0
+    bar = tqdm(
+        total=n_frames, initial=start, disable=not opt.progress, desc=label or "tracking",
+        unit="frame", leave=False, position=opt.progress_position,
+    )  # fmt: skip
+    try:
+        for k in range(start, n_frames):
+            t0 = time.perf_counter()
+            views = source.views(k)
+            if len(views) != len(rig):
+                raise ValueError(f"frame {k}: {len(views)} camera views, the rig has {len(rig)}")
+            sat_out = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
+            if sat_out:
+                notes[k] = sat_out
+            try:
+                fit = fitter.fit([v.contour for v in views], pose)
+            except ValueError:  # no camera gave a correspondence: keep the pose
+                fit = FrameFit(pose, 0, 0, np.nan, np.zeros(len(rig), np.int64), np.nan)
+            seconds = time.perf_counter() - t0
+            t1 = time.perf_counter()
+            if reference is None and fit.correspondences.sum() > 0:
+                reference = int(fit.correspondences.sum())
+            ex = to_export(fit.pose)
+            kin = export_model.kinematics(ex)
+            verts = model.vertices(fit.pose)
+            ious = np.array(
+                [
+                    np.nan if v.mask is None else iou(_model_mask(rig, c, verts, model.mesh.faces), v.mask)
+                    for c, v in enumerate(views)
+                ]
+            )  # fmt: skip
+            err = rot = None
+            if truth is not None:
+                err = 1000.0 * np.linalg.norm(kin.centres_world - truth.joints_world[k], axis=1)
+                rot = rotation_errors_deg(kin.G_world_segment[:, :3, :3], truth.rotations_world[k])
+            folder.write(
+                FrameRecord(
+                    k, fit.pose, kin.centres_world, fit.rounds, fit.iterations, fit.residual_px,
+                    fit.condition, seconds, fit.correspondences, ious, err, rot,
+                )
+            )  # fmt: skip
+            t_other += time.perf_counter() - t1
+            bar.update(1)
+            lost = reference is not None and lost_reason(
+                fit, reference, opt.lost_px, opt.lost_fraction
+            )
+            pose = fit.pose
+            if lost and opt.stop_when_lost:
+                status = "lost"
+                break
+    except KeyboardInterrupt:
+        status = "interrupted"
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t_start
+    folder.write_motion()
+    summary = {
+        **base,
+        "status": status,
+        **summarise(folder.records, export_model.skeleton.names, rig.names, opt, reference),
+        "cameras_sat_out": {str(k): v for k, v in notes.items()},
+        "timings": {
+            "wall_s": wall,
+            "tracking_s_per_stage": dict(fitter.timings),
+            "metrics_and_writing_s": t_other,
+        },
+    }
+    done = len(folder.records) - start
+    fit_s = sum(r.seconds for r in folder.records[start:])
+    summary["fps"] = done / fit_s if fit_s > 0 else None
+    folder.write_summary(summary)
+    _figures(folder, model, rig, source, opt, label)
+    return summary
+
+
+def summarise(
+    records: Sequence[FrameRecord],
+    joint_names: Sequence[str],
+    camera_names: Sequence[str],
+    opt: RunOptions,
+    reference: int | None,
+) -> dict[str, Any]:
+    """The run's figures from its frame records (see ``summary.json`` in the README)."""
+    if not records:
+        return {"frames": 0}
+    iters = np.array([r.iterations for r in records])
+    rounds = np.array([r.rounds for r in records])
+    res = np.array([r.residual_px for r in records])
+    ious = np.array([r.iou for r in records])
+    lost = []
+    for r in records:
+        fit = FrameFit(r.pose, r.rounds, r.iterations, r.residual_px, r.correspondences, 0.0)
+        if r.rounds == 0 or (
+            reference is not None and lost_reason(fit, reference, opt.lost_px, opt.lost_fraction)
+        ):
+            lost.append(r.frame)
+    out: dict[str, Any] = {
+        "frames": len(records),
+        "mean_iterations": float(iters.mean()),
+        "mean_rounds": float(rounds.mean()),
+        "mean_residual_px": float(np.nanmean(res)) if np.isfinite(res).any() else None,
+        "lost_frames": lost,
+        "frames_without_views": [r.frame for r in records if r.rounds == 0],
+        "iou": {
+            "mean": float(np.nanmean(ious)) if np.isfinite(ious).any() else None,
+            "min": float(np.nanmin(ious)) if np.isfinite(ious).any() else None,
+            "per_camera_mean": {
+                c: (float(np.nanmean(ious[:, i])) if np.isfinite(ious[:, i]).any() else None)
+                for i, c in enumerate(camera_names)
+            },
+        },
+    }
+    if records[0].joint_error_mm is not None:
+        E = np.array([r.joint_error_mm for r in records])  # (N, J)
+        R = np.array([r.rotation_error_deg for r in records])
+        worst = E.max(axis=1)
+        k, j = np.unravel_index(int(np.argmax(E)), E.shape)
+        out.update(
+            {
+                "mpjpe_mm": float(E.mean()),
+                "max_joint_error_mm": float(E.max()),
+                "worst": {"frame": int(records[k].frame), "joint": joint_names[j]},
+                "frames_over_100mm": [int(records[i].frame) for i in np.flatnonzero(worst > 100)],
+                "per_joint_mpjpe_mm": {n: float(E[:, i].mean()) for i, n in enumerate(joint_names)},
+                "mean_rotation_error_deg": float(R.mean()),
+                "per_joint_rotation_error_deg": {
+                    n: float(R[:, i].mean()) for i, n in enumerate(joint_names)
+                },
+            }
+        )
+    return out
+
+
+def _figures(
+    folder: RunFolder,
+    model: BodyModel,
+    rig: CameraRig,
+    source: FrameSource,
+    opt: RunOptions,
+    label: str,
+) -> None:
+    import cv2
+
+    from twistcap.io.figures import VideoWriter, overlay_view, plot_per_frame, tile
+
+    recs = folder.records
+    if not recs:
+        return
+    frames = np.array([r.frame for r in recs])
+    gt = recs[0].joint_error_mm is not None
+    E = np.array([r.joint_error_mm for r in recs]) if gt else None
+    plot_per_frame(
+        folder.path / "plots",
+        frames,
+        np.array([r.iterations for r in recs]),
+        np.array([r.rounds for r in recs]),
+        np.array([r.residual_px for r in recs]),
+        np.array([r.iou for r in recs]),
+        rig.names,
+        None if E is None else E.mean(axis=1),
+        None if E is None else E.max(axis=1),
+        label,
+    )
+    cams = list(range(min(opt.overlay_cameras, len(rig))))
+    small = [rig[c].scaled(0.5) for c in cams]
+    worst = int(np.argmax(E.max(axis=1))) if E is not None else int(np.nanargmax(
+        [r.residual_px if np.isfinite(r.residual_px) else -1 for r in recs]
+    ))  # fmt: skip
+    stills = set(range(0, len(recs), max(1, opt.overlay_every))) | {worst}
+    video = (
+        VideoWriter(folder.path / "overlays" / "overlay.mp4", folder.fps)
+        if opt.overlay_video
+        else None
+    )
+    parents = model.skeleton.parents
+    try:
+        for i, r in enumerate(recs):
+            if video is None and i not in stills:
+                continue
+            views = source.views(r.frame)
+            verts = model.vertices(r.pose)
+            centres = model.joint_centres(r.pose)
+            tiles = []
+            for c, cam in zip(cams, small, strict=True):
+                m = views[c].mask
+                mask = None
+                if m is not None:
+                    mask = cv2.resize(
+                        m.full().astype(np.uint8), (cam.width, cam.height),
+                        interpolation=cv2.INTER_NEAREST,
+                    ).astype(bool)  # fmt: skip
+                img = source.image(r.frame, c)
+                if img is not None:
+                    img = cv2.resize(img, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
+                text = f"{label} frame {r.frame} / {cam.name}".strip()
+                tiles.append(
+                    overlay_view(
+                        cam, verts, model.mesh.faces, centres, parents, mask, img, text, crop=True
+                    )
+                )
+            picture = tile(tiles, size=400)
+            if video is not None:
+                video.write(picture)
+            if i in stills:
+                name = f"frame_{r.frame:05d}{'_worst' if i == worst else ''}.png"
+                cv2.imwrite(str(folder.path / "overlays" / name), picture)
+    finally:
+        if video is not None:
+            video.close()

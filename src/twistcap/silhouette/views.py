@@ -1,0 +1,119 @@
+"""What one camera contributes to one frame: its silhouette (kept as a crop, cheap to hold for
+many frames), the contour the ICP matches against, or the reason it sits the frame out.
+
+A camera sits a frame out (``CameraView.contour is None``) when its mask is missing or unreadable,
+empty (the person left the view), or covers nearly the whole image (a failed background model);
+the tracker then solves from the other cameras. Contour pixels on the image border are dropped:
+there the silhouette is cut by the image, not by the person's outline.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.silhouette.correspondences import ContourIndex
+from twistcap.silhouette.outline import boundary_pixels
+
+Mask = NDArray[np.bool_]
+
+FULL_FRACTION = 0.9  # a mask covering more of the image than this is not a person
+MIN_CONTOUR_PX = 20  # fewer contour pixels than this: too little to match against
+
+
+@dataclass(frozen=True)
+class CroppedMask:
+    """A silhouette stored as its bounding box: ``bits`` ``(h, w)`` at ``origin`` ``(u0, v0)`` of
+    an image of ``image_size`` ``(W, H)``."""
+
+    bits: Mask
+    origin: tuple[int, int]
+    image_size: tuple[int, int]
+
+    @classmethod
+    def from_full(cls, mask: Mask) -> CroppedMask:
+        m = np.asarray(mask, dtype=bool)
+        if m.ndim != 2:
+            raise ValueError(f"a mask must be (H, W), got shape {m.shape}")
+        H, W = m.shape
+        rows = np.flatnonzero(m.any(axis=1))
+        if rows.size == 0:
+            return cls(np.zeros((0, 0), dtype=bool), (0, 0), (W, H))
+        cols = np.flatnonzero(m.any(axis=0))
+        v0, v1, u0, u1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        return cls(m[v0:v1, u0:u1].copy(), (int(u0), int(v0)), (W, H))
+
+    def tight(self) -> CroppedMask:
+        """The same mask cropped to its own bounding box."""
+        rows = np.flatnonzero(self.bits.any(axis=1))
+        if rows.size == 0:
+            return CroppedMask(np.zeros((0, 0), dtype=bool), (0, 0), self.image_size)
+        cols = np.flatnonzero(self.bits.any(axis=0))
+        v0, v1, u0, u1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        o = (self.origin[0] + int(u0), self.origin[1] + int(v0))
+        return CroppedMask(self.bits[v0:v1, u0:u1].copy(), o, self.image_size)
+
+    @property
+    def area(self) -> int:
+        return int(self.bits.sum())
+
+    def full(self) -> Mask:
+        """``(H, W)`` the whole mask."""
+        W, H = self.image_size
+        out = np.zeros((H, W), dtype=bool)
+        u0, v0 = self.origin
+        h, w = self.bits.shape
+        out[v0 : v0 + h, u0 : u0 + w] = self.bits
+        return out
+
+
+def iou(a: CroppedMask, b: CroppedMask) -> float:
+    """Intersection over union of two cropped masks of the same image (1.0 when both are
+    empty), computed on the union of their boxes."""
+    if a.image_size != b.image_size:
+        raise ValueError(f"masks of different images: {a.image_size} and {b.image_size}")
+    boxes = [(m.origin, m.bits.shape) for m in (a, b) if m.bits.size]
+    if not boxes:
+        return 1.0
+    u0 = min(o[0] for o, _ in boxes)
+    v0 = min(o[1] for o, _ in boxes)
+    u1 = max(o[0] + s[1] for o, s in boxes)
+    v1 = max(o[1] + s[0] for o, s in boxes)
+    canvas = np.zeros((2, v1 - v0, u1 - u0), dtype=bool)
+    for i, m in enumerate((a, b)):
+        h, w = m.bits.shape
+        du, dv = m.origin[0] - u0, m.origin[1] - v0
+        canvas[i, dv : dv + h, du : du + w] = m.bits
+    union = np.logical_or(canvas[0], canvas[1]).sum()
+    return 1.0 if union == 0 else float(np.logical_and(canvas[0], canvas[1]).sum() / union)
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """One camera in one frame: the observed silhouette (``None`` if there is none), the contour
+    to match (``None``: the camera sits this frame out, ``note`` says why)."""
+
+    mask: CroppedMask | None
+    contour: ContourIndex | None
+    note: str = ""
+
+
+def observe(mask: Mask | CroppedMask | None, note: str = "") -> CameraView:
+    """The view of a camera from its silhouette ``(H, W)`` (see the module docstring)."""
+    if mask is None:
+        return CameraView(None, None, note or "no mask")
+    m = mask if isinstance(mask, CroppedMask) else CroppedMask.from_full(mask)
+    W, H = m.image_size
+    area = m.area
+    if area == 0:
+        return CameraView(m, None, "empty mask (the person is not in view)")
+    if area > FULL_FRACTION * W * H:
+        return CameraView(m, None, f"the mask covers {100 * area / (W * H):.0f}% of the image")
+    px = boundary_pixels(m.bits) + np.asarray(m.origin)
+    inner = (px[:, 0] > 0) & (px[:, 0] < W - 1) & (px[:, 1] > 0) & (px[:, 1] < H - 1)
+    px = px[inner]
+    if px.shape[0] < MIN_CONTOUR_PX:
+        return CameraView(m, None, f"only {px.shape[0]} contour pixels inside the image")
+    return CameraView(m, ContourIndex.build(px))

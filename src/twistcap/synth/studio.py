@@ -1,0 +1,99 @@
+"""The synthetic studio as a frame source: a motion of a body model rendered as exact silhouettes
+in every camera of a rig, with the named noises of :mod:`twistcap.synth.noise` applied to the
+masks, and the ground truth of every frame.
+
+The silhouettes are rendered when a frame is first asked for and kept as crops (a few tens of kB
+per camera and frame). Mask noise for frame ``k`` and camera ``c`` draws from a generator seeded
+by ``(seed, k, c)``, so a frame's views do not depend on the order in which frames are visited
+(a resumed run sees the same silhouettes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.body.model import BodyModel
+from twistcap.body.pose import Pose
+from twistcap.camera import CameraRig
+from twistcap.silhouette.views import CameraView, CroppedMask, observe
+from twistcap.synth.noise import NoiseSpec, blobs_and_holes, erode_dilate
+from twistcap.synth.raster import rasterize
+from twistcap.track.metrics import GroundTruth
+
+Image = NDArray[np.uint8]
+
+
+class StudioSource:
+    """Silhouettes of ``poses`` of ``model`` seen by ``rig`` (the true calibration), with the
+    mask noises of ``noise`` (``mask_px``, ``blobs``, ``holes``)."""
+
+    def __init__(
+        self,
+        model: BodyModel,
+        rig: CameraRig,
+        poses: Sequence[Pose],
+        noise: NoiseSpec | None = None,
+    ) -> None:
+        if len(poses) == 0:
+            raise ValueError("the studio needs at least one pose")
+        self.model = model
+        self.rig = rig
+        self.poses = list(poses)
+        self.noise = noise or NoiseSpec()
+        self._views: dict[int, list[CameraView]] = {}
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    def render(self, k: int) -> list[CroppedMask]:
+        """Frame ``k``'s exact silhouettes, before noise."""
+        verts = self.model.vertices(self.poses[k])
+        out = []
+        for cam in self.rig:
+            r = rasterize(cam, verts, self.model.mesh.faces, crop=True)
+            out.append(CroppedMask(r.mask, r.origin, (cam.width, cam.height)))
+        return out
+
+    def _noisy(self, m: CroppedMask, k: int, c: int) -> CroppedMask:
+        n = self.noise
+        if n.mask_px == 0 and n.blobs == 0 and n.holes == 0:
+            return m
+        # work on the crop grown by what the noise can reach, clipped to the image
+        W, H = m.image_size
+        reach = abs(n.mask_px) + int(np.ceil(4 * n.blob_radius_px)) + 2
+        if m.bits.size == 0:
+            return m
+        u0, v0 = max(0, m.origin[0] - reach), max(0, m.origin[1] - reach)
+        h, w = m.bits.shape
+        u1, v1 = min(W, m.origin[0] + w + reach), min(H, m.origin[1] + h + reach)
+        win = np.zeros((v1 - v0, u1 - u0), dtype=bool)
+        du, dv = m.origin[0] - u0, m.origin[1] - v0
+        win[dv : dv + h, du : du + w] = m.bits
+        if n.mask_px:
+            win = erode_dilate(win, n.mask_px)
+        if n.blobs or n.holes:
+            rng = np.random.default_rng([n.seed, k, c])
+            win = blobs_and_holes(win, rng, n.blobs, n.holes, n.blob_radius_px)
+        return CroppedMask(win, (u0, v0), (W, H)).tight()
+
+    def views(self, k: int) -> list[CameraView]:
+        if not 0 <= k < len(self.poses):
+            raise IndexError(f"frame {k} is outside the sequence (0..{len(self.poses) - 1})")
+        if k not in self._views:
+            masks = self.render(k)
+            self._views[k] = [observe(self._noisy(m, k, c)) for c, m in enumerate(masks)]
+        return self._views[k]
+
+    def image(self, k: int, c: int) -> Image | None:
+        return None
+
+    def truth(self) -> GroundTruth:
+        """Joint centres and segment rotations of every frame (the rendered model's)."""
+        kins = [self.model.kinematics(p) for p in self.poses]
+        return GroundTruth(
+            np.array([k.centres_world for k in kins]),
+            np.array([k.G_world_segment[:, :3, :3] for k in kins]),
+        )
