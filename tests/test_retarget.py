@@ -136,7 +136,7 @@ def test_joint_limits_hold_after_retargeting(clip, human):
 
 def test_bad_maps_and_selections_name_the_problem(clip, human):
     bad = dict(CMU_TO_DEFAULT_HUMAN, LeftArm="NoSuchJoint")
-    with pytest.raises(ValueError, match="no joint 'NoSuchJoint'.*'LeftArm'"):
+    with pytest.raises(ValueError, match=r"no joint 'NoSuchJoint'.*'LeftArm'"):
         retarget_bvh(clip, human, bad)
     partial = {k: v for k, v in CMU_TO_DEFAULT_HUMAN.items() if k != "Neck"}
     with pytest.raises(ValueError, match=r"does not map the model joints \['Neck'\]"):

@@ -24,6 +24,8 @@ UNDISTORT_TOLERANCE = 1e-15
 
 def _distort(xy: Array, dist: Array) -> Array:
     """Apply OpenCV's radial-tangential model to normalised points ``(N, 2)``."""
+    if not np.any(dist):
+        return xy
     k1, k2, p1, p2, k3 = dist
     x, y = xy[:, 0], xy[:, 1]
     r2 = x * x + y * y

@@ -169,6 +169,22 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_track(args: argparse.Namespace) -> int:
+    from twistcap.config import run_config
+
+    summary = run_config(args.config, args.out, resume=args.resume, progress=not args.quiet)
+    keys = ("status", "frames", "mean_iterations", "fps", "mpjpe_mm", "max_joint_error_mm")
+    for k in keys:
+        if summary.get(k) is not None:
+            v = summary[k]
+            print(f"{k:>20}: {v:.3f}" if isinstance(v, float) else f"{k:>20}: {v}")
+    iou = summary.get("iou", {}).get("mean")
+    if iou is not None:
+        print(f"{'mean IoU':>20}: {iou:.3f}")
+    print(f"wrote the run folder {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="twistcap",
@@ -263,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a BVH file with CMU-style joint names instead of the embedded CMU clip 131_01",
     )
     demo.add_argument(
-        "--frames", type=int, default=120, help="frames per motion at 60 fps (default: %(default)s)"
+        "--frames", type=int, default=90, help="frames per motion at 60 fps (default: %(default)s)"
     )
     demo.add_argument(
         "--cameras", type=int, default=8, help="cameras on the studio ring (default: %(default)s)"
@@ -290,6 +306,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)
+
+    track = sub.add_parser(
+        "track",
+        help="track a person in your own silhouettes or videos (a TOML config)",
+        description="Track the sequence a TOML config describes: the calibration (OpenCV-style "
+        "JSON), per-camera silhouette folders or videos with a background, the body model, the "
+        "first frame's pose and options. A commented example that runs as it is: "
+        "examples/studio/track.toml (in the repository). Writes a run folder: summary.json, "
+        "joints.csv, poses.npz, motion.bvh, diagnostics.csv, plots/, overlays/.",
+    )
+    track.add_argument("config", help="the TOML config (see examples/studio/track.toml)")
+    track.add_argument("--out", required=True, help="the run folder to write")
+    track.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    track.add_argument("--quiet", action="store_true", help="no progress bar")
+    track.set_defaults(func=cmd_track)
 
     exp = sub.add_parser(
         "experiment",

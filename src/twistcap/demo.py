@@ -35,7 +35,7 @@ class DemoOptions:
 
     out: Path = Path("twistcap-out/demo")
     motion: Path | None = None  # a BVH file instead of the embedded CMU clip
-    frames: int = 120  # per motion
+    frames: int = 90  # per motion (the default demo stays under 3 minutes on 2 cores)
     cameras: int = 8
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     models: tuple[str, ...] = MODELS
@@ -43,7 +43,7 @@ class DemoOptions:
     progress: bool = True
     resume: bool = False
     overlay_video: bool = True
-    outline_scale: float = 0.5
+    outline_scale: float = 1.0
 
 
 def default_clip_path() -> Path:

@@ -160,7 +160,13 @@ def run_tracking(
             err = rot = None
             if truth is not None:
                 err = 1000.0 * np.linalg.norm(kin.centres_world - truth.joints_world[k], axis=1)
-                rot = rotation_errors_deg(kin.G_world_segment[:, :3, :3], truth.rotations_world[k])
+                rot = (
+                    np.full(kin.centres_world.shape[0], np.nan)
+                    if truth.rotations_world is None
+                    else rotation_errors_deg(
+                        kin.G_world_segment[:, :3, :3], truth.rotations_world[k]
+                    )
+                )
             folder.write(
                 FrameRecord(
                     k, fit.pose, kin.centres_world, fit.rounds, fit.iterations, fit.residual_px,

@@ -213,25 +213,22 @@ class RunFolder:
             )
             self._poses.append(pose)
             self._frames.append(int(cols["frame"][k]))
-        done = set(self._frames)
-        for name in (JOINTS, DIAGNOSTICS):
-            p = self.path / name
-            if not p.exists():
-                raise ValueError(f"{p}: missing, cannot resume this run")
-            with open(p, newline="") as f:
-                rows = list(csv.reader(f))
-            kept = [rows[0]] + [r for r in rows[1:] if r and int(r[0]) in done]
-            with open(p, "w", newline="") as f:
-                csv.writer(f).writerows(kept)
+        # the CSV files are rewritten from the records: whatever a killed run left half-written
+        # in them is replaced by exactly what poses.npz holds
+        self._write_header(JOINTS, ["frame", "joint", "x", "y", "z"])
+        self._write_header(DIAGNOSTICS, self.diagnostic_columns())
+        self._append_csv(self.records)
 
     # --- writing -------------------------------------------------------------------------
-    def write(self, rec: FrameRecord) -> None:
-        """Append one frame to every per-frame file."""
+    def _joint_rows(self, rec: FrameRecord) -> list[list[Any]]:
         names = self.export_model.skeleton.names
-        with open(self.path / JOINTS, "a", newline="") as f:
-            w = csv.writer(f)
-            for name, x in zip(names, rec.joints_world, strict=True):
-                w.writerow([rec.frame, name, f"{x[0]:.6f}", f"{x[1]:.6f}", f"{x[2]:.6f}"])
+        return [
+            [rec.frame, name, f"{x[0]:.6f}", f"{x[1]:.6f}", f"{x[2]:.6f}"]
+            for name, x in zip(names, rec.joints_world, strict=True)
+        ]
+
+    def _diagnostic_row(self, rec: FrameRecord) -> list[Any]:
+        names = self.export_model.skeleton.names
         row: list[Any] = [
             rec.frame,
             rec.rounds,
@@ -243,11 +240,8 @@ class RunFolder:
         row += [int(c) for c in rec.correspondences]
         row += ["" if not np.isfinite(v) else f"{v:.4f}" for v in rec.iou]
         if self.ground_truth:
-            e = (
-                rec.joint_error_mm
-                if rec.joint_error_mm is not None
-                else np.full(len(names), np.nan)
-            )
+            e = rec.joint_error_mm
+            e = e if e is not None else np.full(len(names), np.nan)
             r = rec.rotation_error_deg
             row += [
                 f"{np.mean(e):.3f}",
@@ -255,8 +249,19 @@ class RunFolder:
                 names[int(np.argmax(e))],
                 "" if r is None else f"{np.mean(r):.3f}",
             ]
+        return row
+
+    def _append_csv(self, recs: Sequence[FrameRecord]) -> None:
+        with open(self.path / JOINTS, "a", newline="") as f:
+            w = csv.writer(f)
+            for rec in recs:
+                w.writerows(self._joint_rows(rec))
         with open(self.path / DIAGNOSTICS, "a", newline="") as f:
-            csv.writer(f).writerow(row)
+            csv.writer(f).writerows([self._diagnostic_row(rec) for rec in recs])
+
+    def write(self, rec: FrameRecord) -> None:
+        """Append one frame to every per-frame file."""
+        self._append_csv([rec])
         self.records.append(rec)
         self._poses.append(rec.pose)
         self._frames.append(rec.frame)

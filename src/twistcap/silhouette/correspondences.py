@@ -69,11 +69,15 @@ def match_outline(
     raster: Raster | None = None,
     options: MatchOptions | None = None,
     raster_camera: Camera | None = None,
+    pixels: Array | None = None,
+    raster_pixels: Array | None = None,
 ) -> Matches:
     """Correspondences in one camera (see the module docstring); ``raster`` (from
-    ``raster_camera``, by default ``camera``) as in :func:`model_outline`."""
+    ``raster_camera``, by default ``camera``) and the projections as in :func:`model_outline`."""
     opt = options or MatchOptions()
-    ids, px = model_outline(camera, vertices_world, faces, raster, raster_camera)
+    ids, px = model_outline(
+        camera, vertices_world, faces, raster, raster_camera, pixels, raster_pixels
+    )
     if ids.size == 0:
         return Matches(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
     d_fw, j_fw = contour.tree.query(px)

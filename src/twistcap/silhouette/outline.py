@@ -48,6 +48,8 @@ def model_outline(
     faces: NDArray[np.int64],
     raster: Raster | None = None,
     raster_camera: Camera | None = None,
+    pixels: Array | None = None,
+    raster_pixels: Array | None = None,
 ) -> tuple[NDArray[np.int64], Array]:
     """The mesh vertices on the boundary of the rendered silhouette.
 
@@ -55,7 +57,9 @@ def model_outline(
     the candidate vertices; the one whose projection is nearest to the pixel is taken. The
     rendering may come from ``raster_camera`` (e.g. ``camera.scaled(0.5)``: a cheaper outline)
     instead of ``camera``. Boundary pixels on the image border are left out (there the image,
-    not the body, ends the silhouette). Returns ``(vertex_ids (K,), pixels (K, 2))``: unique
+    not the body, ends the silhouette). ``pixels`` and ``raster_pixels`` ``(V, 2)``, if given,
+    are the vertices' projections in ``camera`` and ``raster_camera`` (saves projecting again).
+    Returns ``(vertex_ids (K,), pixels (K, 2))``: unique
     vertices and their projections in ``camera``.
     """
     rcam = camera if raster_camera is None else raster_camera
@@ -63,8 +67,11 @@ def model_outline(
     local = boundary_pixels(r.mask)  # in the raster's region
     if local.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros((0, 2))
-    px, _ = camera.project(vertices_world)
-    rpx = px if rcam is camera else rcam.project(vertices_world)[0]
+    px = camera.project(vertices_world)[0] if pixels is None else pixels
+    if raster_pixels is not None:
+        rpx = raster_pixels
+    else:
+        rpx = px if rcam is camera else rcam.project(vertices_world)[0]
     tri = faces[r.face[local[:, 1], local[:, 0]]]  # (N, 3) vertex ids of the visible triangle
     bp = local + np.asarray(r.origin)
     # where the image border cuts the rendering, its boundary is not the body's outline

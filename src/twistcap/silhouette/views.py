@@ -83,6 +83,8 @@ def iou(a: CroppedMask, b: CroppedMask) -> float:
     v1 = max(o[1] + s[0] for o, s in boxes)
     canvas = np.zeros((2, v1 - v0, u1 - u0), dtype=bool)
     for i, m in enumerate((a, b)):
+        if m.bits.size == 0:
+            continue
         h, w = m.bits.shape
         du, dv = m.origin[0] - u0, m.origin[1] - v0
         canvas[i, dv : dv + h, du : du + w] = m.bits

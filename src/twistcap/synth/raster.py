@@ -35,15 +35,22 @@ SUBPIXEL = 256.0
 
 @dataclass(frozen=True)
 class Raster:
-    """A rendering of a region of the image: ``depth`` ``(h, w)`` float64 (``inf`` where nothing
-    is seen) and ``face`` ``(h, w)`` int32 (the visible triangle, ``-1`` for background) for the
-    pixels ``u0 <= u < u0 + w``, ``v0 <= v < v0 + h`` of an image of ``image_size`` ``(W, H)``.
-    The region is the whole image unless the rendering was cropped (``rasterize(crop=True)``)."""
+    """A rendering of a region of the image: ``inv_depth`` ``(h, w)`` float64 (1 / depth, ``0``
+    where nothing is seen; :attr:`depth` gives the depth) and ``face`` ``(h, w)`` int32 (the
+    visible triangle, ``-1`` for background) for the pixels ``u0 <= u < u0 + w``,
+    ``v0 <= v < v0 + h`` of an image of ``image_size`` ``(W, H)``. The region is the whole image
+    unless the rendering was cropped (``rasterize(crop=True)``)."""
 
-    depth: Array
+    inv_depth: Array  # 1 / depth, 0 where nothing is seen
     face: NDArray[np.int32]
     origin: tuple[int, int] = (0, 0)  # (u0, v0)
     image_size: tuple[int, int] | None = None  # (W, H); None: the region is the image
+
+    @property
+    def depth(self) -> Array:
+        """``(h, w)`` camera-frame depth of the visible surface, ``inf`` where nothing is."""
+        with np.errstate(divide="ignore"):
+            return np.where(self.face >= 0, 1.0 / self.inv_depth, np.inf)
 
     @property
     def mask(self) -> NDArray[np.bool_]:
@@ -77,9 +84,10 @@ def _edge_run(lo, hi, umin, w, s):
 
 
 @numba.njit(cache=True)
-def _raster_kernel(px, z, faces, near, sub, u0, v0, depth, face_out):
-    # the region rendered: pixels u0..u0 + W - 1, v0..v0 + H - 1 of the image
-    H, W = depth.shape
+def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
+    # the region rendered: pixels u0..u0 + W - 1, v0..v0 + H - 1 of the image; inv_depth holds
+    # 1 / z of the nearest triangle (0: nothing)
+    H, W = inv_depth.shape
     limit = 2.0**25  # snapped units: products of differences stay below 2^53
     for f in range(faces.shape[0]):
         i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
@@ -101,6 +109,8 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, depth, face_out):
         area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
         if area == 0.0 or not math.isfinite(area):
             continue
+        if cull and area > 0.0:
+            continue  # back-facing (faces are counter-clockwise seen from outside)
         if area < 0.0:  # make the triangle counter-clockwise in (x right, y down) terms
             x1, y1, x2, y2 = x2, y2, x1, y1
             z1, z2 = z2, z1
@@ -122,6 +132,9 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, depth, face_out):
         tl0 = (dy0 < 0.0) or (dy0 == 0.0 and dx0 > 0.0)
         tl1 = (dy1 < 0.0) or (dy1 == 0.0 and dx1 > 0.0)
         tl2 = (dy2 < 0.0) or (dy2 == 0.0 and dx2 > 0.0)
+        b0 = -0.5 if tl0 else 0.5
+        b1 = -0.5 if tl1 else 0.5
+        b2 = -0.5 if tl2 else 0.5
         iz0, iz1, iz2 = 1.0 / z0, 1.0 / z1, 1.0 / z2
         inv_area = 1.0 / area
         # Edge functions are affine in (u, v) and exact integers here. Per row, each edge bounds
@@ -148,17 +161,16 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, depth, face_out):
             w0 += s0 * k
             w1 += s1 * k
             w2 += s2 * k
+            drow = inv_depth[v - v0]
+            frow = face_out[v - v0]
             for u in range(lo, hi + 1):
-                if (
-                    (w0 > 0.0 or (w0 == 0.0 and tl0))
-                    and (w1 > 0.0 or (w1 == 0.0 and tl1))
-                    and (w2 > 0.0 or (w2 == 0.0 and tl2))
-                ):
+                # the edge functions are integers: "w > 0, or w == 0 on a top-left edge" is
+                # one comparison with a threshold of -0.5 or 0.5
+                if w0 > b0 and w1 > b1 and w2 > b2:
                     inv_z = (w0 * iz0 + w1 * iz1 + w2 * iz2) * inv_area
-                    d = 1.0 / inv_z
-                    if d < depth[v - v0, u - u0]:
-                        depth[v - v0, u - u0] = d
-                        face_out[v - v0, u - u0] = f
+                    if inv_z > drow[u - u0]:  # nearer (1/z is larger)
+                        drow[u - u0] = inv_z
+                        frow[u - u0] = f
                 w0 += s0
                 w1 += s1
                 w2 += s2
@@ -170,21 +182,45 @@ def rasterize(
     faces: NDArray[np.int64],
     near: float = NEAR_M,
     crop: bool = False,
+    cull_back_faces: bool = False,
 ) -> Raster:
     """Render the mesh ``vertices_world`` ``(V, 3)``, ``faces`` ``(F, 3)`` from ``camera``.
 
     With ``crop`` the rendering covers only the bounding box of the projected vertices (in the
-    image), which saves clearing and scanning the whole image: the same pixels, cheaper."""
+    image), which saves clearing and scanning the whole image: the same pixels, cheaper. With
+    ``cull_back_faces`` triangles facing away from the camera are skipped: for a closed mesh whose
+    faces are counter-clockwise seen from outside, the same silhouette and visible faces at about
+    half the work."""
     V = np.asarray(vertices_world, dtype=np.float64)
-    F = np.ascontiguousarray(faces, dtype=np.int64)
     if V.ndim != 2 or V.shape[1] != 3:
         raise ValueError(f"vertices_world must be (V, 3), got {V.shape}")
+    px, z = camera.project(V)
+    return rasterize_projected(
+        px, z, faces, (camera.width, camera.height), near, crop, cull_back_faces
+    )
+
+
+def rasterize_projected(
+    pixels: Array,
+    depth: Array,
+    faces: NDArray[np.int64],
+    image_size: tuple[int, int],
+    near: float = NEAR_M,
+    crop: bool = False,
+    cull_back_faces: bool = False,
+) -> Raster:
+    """:func:`rasterize` from vertices already projected: ``pixels`` ``(V, 2)`` and camera-frame
+    ``depth`` ``(V,)`` in an image of ``image_size`` ``(W, H)``."""
+    px = np.ascontiguousarray(pixels, dtype=np.float64)
+    z = np.ascontiguousarray(depth, dtype=np.float64)
+    F = np.ascontiguousarray(faces, dtype=np.int64)
+    if px.ndim != 2 or px.shape[1] != 2 or z.shape != (px.shape[0],):
+        raise ValueError(f"pixels must be (V, 2) and depth (V,), got {px.shape} and {z.shape}")
     if F.ndim != 2 or F.shape[1] != 3:
         raise ValueError(f"faces must be (F, 3), got {F.shape}")
-    if F.size and (F.min() < 0 or F.max() >= V.shape[0]):
-        raise ValueError(f"faces index vertices outside [0, {V.shape[0]})")
-    px, z = camera.project(V)
-    W, H = camera.width, camera.height
+    if F.size and (F.min() < 0 or F.max() >= px.shape[0]):
+        raise ValueError(f"faces index vertices outside [0, {px.shape[0]})")
+    W, H = image_size
     u0, v0, u1, v1 = 0, 0, W, H
     if crop:
         front = px[(z > near) & np.all(np.isfinite(px), axis=1)]
@@ -196,9 +232,7 @@ def rasterize(
             u0, v0 = (int(np.clip(x, 0, n)) for x, n in zip(lo, (W, H), strict=True))
             u1, v1 = (int(np.clip(x, 0, n)) for x, n in zip(hi, (W, H), strict=True))
             u1, v1 = max(u1, u0), max(v1, v0)
-    depth = np.full((v1 - v0, u1 - u0), np.inf)
+    inv_depth = np.zeros((v1 - v0, u1 - u0))
     face = np.full((v1 - v0, u1 - u0), -1, dtype=np.int32)
-    _raster_kernel(
-        np.ascontiguousarray(px), np.ascontiguousarray(z), F, near, SUBPIXEL, u0, v0, depth, face
-    )
-    return Raster(depth, face, (u0, v0), (W, H) if crop else None)
+    _raster_kernel(px, z, F, near, SUBPIXEL, u0, v0, bool(cull_back_faces), inv_depth, face)
+    return Raster(inv_depth, face, (u0, v0), (W, H) if crop else None)

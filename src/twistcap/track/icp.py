@@ -16,7 +16,7 @@ from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
 from twistcap.silhouette.correspondences import ContourIndex, MatchOptions, match_outline
 from twistcap.solve import ModelPoints, SolverOptions, lines_from_pixels, solve_pose
-from twistcap.synth.raster import rasterize
+from twistcap.synth.raster import rasterize_projected
 
 Array = NDArray[np.float64]
 
@@ -32,9 +32,15 @@ class IcpOptions:
     """
 
     max_rounds: int = 15
-    # the model's outline is rendered at this fraction of the images' resolution (cheaper; the
-    # matched pixels and the lines stay at full resolution)
+    # The model's outline may be rendered at a fraction of the images' resolution (the matched
+    # pixels and the lines stay at full resolution), and back faces may be skipped. Both are
+    # cheaper and both are off by default: at half resolution the gap between walking legs
+    # closes (CMU 131_01 frames 60-100: worst joint 216 mm against 30 mm at full resolution);
+    # culling is exact for a closed mesh, but skinning folds the mesh at the shoulders in fast arm
+    # rotations and culled folds open holes (worst joint 268 mm against 86 mm). Measured
+    # 2026-12-15.
     outline_scale: float = 1.0
+    cull_back_faces: bool = False
     min_rounds: int = 3
     pose_tol: float = 2e-4
     residual_rtol: float = 0.01
@@ -103,9 +109,17 @@ class SilhouetteFitter:
                     continue
                 t0 = time.perf_counter()
                 rcam = self.outline_cameras[c]
-                r = rasterize(rcam, verts, mesh.faces, crop=True)
+                px, depth = camera.project(verts)
+                s = opt.outline_scale
+                rpx = px if rcam is camera else s * (px + 0.5) - 0.5  # as Camera.scaled
+                r = rasterize_projected(
+                    rpx, depth, mesh.faces, (rcam.width, rcam.height), crop=True,
+                    cull_back_faces=opt.cull_back_faces,
+                )  # fmt: skip
                 t1 = time.perf_counter()
-                m = match_outline(camera, verts, mesh.faces, contours[c], r, opt.match, rcam)
+                m = match_outline(
+                    camera, verts, mesh.faces, contours[c], r, opt.match, rcam, px, rpx
+                )
                 self.timings["render"] += t1 - t0
                 self.timings["outline_and_match"] += time.perf_counter() - t1
                 vid.append(m.vertex)

@@ -19,7 +19,7 @@ class GroundTruth:
     ``(N, J, 3, 3)`` segment rotations from the rest pose, in a model's joint order."""
 
     joints_world: Array
-    rotations_world: Array
+    rotations_world: Array | None  # None: positions only
 
 
 def joint_errors_mm(estimated: ArrayLike, truth: ArrayLike) -> Array:

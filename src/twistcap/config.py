@@ -1,0 +1,258 @@
+"""``twistcap track CONFIG.toml``: the tracker on user data described by a TOML file.
+
+The commented example is ``examples/studio/track.toml``; every key is described there. Paths in
+a config are relative to the config file. Errors name the config file and the key.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from twistcap.body.model import BodyModel
+from twistcap.body.pose import Pose
+from twistcap.camera import CameraRig
+
+EXAMPLE = "examples/studio/track.toml"
+
+
+class ConfigError(ValueError):
+    """A config that cannot be used; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    path: Path
+    calibration: Path
+    model_file: Path | None
+    model_kind: str
+    initial_pose: str  # a file path or a preset name
+    input_kind: str
+    cameras: dict[str, dict[str, str]]
+    fps: float
+    first: int
+    end: int | None
+    stride: int
+    lengths: str
+    threshold: float
+    truth_joints: Path | None
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def _get(table: dict[str, Any], key: str, where: str, kind: type, default: Any = ...) -> Any:
+    if key not in table:
+        if default is ...:
+            raise ConfigError(f"{where}: missing key {key!r}")
+        return default
+    value = table[key]
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise ConfigError(f"{where}: {key!r} must be a {kind.__name__}, got {value!r}")
+    return value
+
+
+def load_config(path: str | Path) -> TrackConfig:
+    """Read and check a tracking config (see the example for the keys)."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: config file not found (an example: {EXAMPLE})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: not valid TOML ({e})") from None
+    base = p.parent
+
+    def rel(s: str) -> Path:
+        q = Path(s)
+        return q if q.is_absolute() else base / q
+
+    where = str(p)
+    calib = rel(_get(data, "calibration", where, str))
+    model = data.get("model", {})
+    mfile = _get(model, "file", f"{where} [model]", str, "")
+    kind = _get(model, "kind", f"{where} [model]", str, "ball")
+    if kind not in ("ball", "revolute3"):
+        raise ConfigError(f"{where} [model]: kind must be 'ball' or 'revolute3', got {kind!r}")
+    init = _get(data.get("initial_pose", {}), "file", f"{where} [initial_pose]", str, "rest")
+    inp = data.get("input")
+    if not isinstance(inp, dict):
+        raise ConfigError(f"{where}: missing table [input]")
+    w_in = f"{where} [input]"
+    ikind = _get(inp, "kind", w_in, str)
+    if ikind not in ("masks", "video"):
+        raise ConfigError(f"{w_in}: kind must be 'masks' or 'video', got {ikind!r}")
+    cams = inp.get("cameras")
+    if not isinstance(cams, dict) or not cams:
+        raise ConfigError(f"{w_in}: needs a [input.cameras.<name>] table per camera")
+    cameras: dict[str, dict[str, str]] = {}
+    for name, t in cams.items():
+        w_c = f"{where} [input.cameras.{name}]"
+        if ikind == "masks":
+            cameras[name] = {"masks": str(rel(_get(t, "masks", w_c, str)))}
+        else:
+            bg = _get(t, "background", w_c, str, "median")
+            cameras[name] = {
+                "video": str(rel(_get(t, "video", w_c, str))),
+                "background": bg if bg in ("median", "mog2") else str(rel(bg)),
+            }
+    frames = _get(inp, "frames", w_in, list, [0, 0])
+    if len(frames) != 2 or not all(isinstance(v, int) for v in frames):
+        raise ConfigError(f"{w_in}: frames must be [first, end] (end 0: to the last frame)")
+    lengths = _get(inp, "lengths", w_in, str, "error")
+    if lengths not in ("error", "shortest"):
+        raise ConfigError(f"{w_in}: lengths must be 'error' or 'shortest', got {lengths!r}")
+    truth = data.get("truth", {})
+    tj = _get(truth, "joints", f"{where} [truth]", str, "")
+    return TrackConfig(
+        path=p,
+        calibration=calib,
+        model_file=rel(mfile) if mfile else None,
+        model_kind=kind,
+        initial_pose=init if init in ("rest", "t") else str(rel(init)),
+        input_kind=ikind,
+        cameras=cameras,
+        fps=_get(inp, "fps", w_in, float, 60.0),
+        first=frames[0],
+        end=frames[1] or None,
+        stride=_get(inp, "stride", w_in, int, 1),
+        lengths=lengths,
+        threshold=_get(inp, "threshold", w_in, float, 25.0),
+        truth_joints=rel(tj) if tj else None,
+        options=dict(data.get("options", {})),
+    )
+
+
+def load_pose_json(path: str | Path, model: BodyModel) -> Pose:
+    """A pose file: ``{"params": [...]}`` (the flat vector of ``Pose.to_vector``), optionally
+    with ``"dof_labels"``, which must then match the model's."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: initial pose file not found") from None
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    labels = data.get("dof_labels")
+    if labels is not None and list(labels) != model.skeleton.dof_labels():
+        raise ConfigError(f"{p}: its dof_labels are not those of model {model.name!r}")
+    try:
+        return Pose.from_vector(model.skeleton, np.asarray(data["params"], dtype=np.float64))
+    except KeyError:
+        raise ConfigError(f"{p}: missing 'params'") from None
+    except ValueError as e:
+        raise ConfigError(f"{p}: {e}") from None
+
+
+def save_pose_json(path: str | Path, model: BodyModel, pose: Pose) -> None:
+    Path(path).write_text(
+        json.dumps(
+            {
+                "model": model.name,
+                "dof_labels": model.skeleton.dof_labels(),
+                "params": pose.to_vector(model.skeleton).tolist(),
+            },
+            indent=1,
+        )
+        + "\n"
+    )
+
+
+def _read_joints_csv(path: Path, names: tuple[str, ...]) -> np.ndarray:
+    import csv
+
+    rows: dict[int, dict[str, list[float]]] = {}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            rows.setdefault(int(r["frame"]), {})[r["joint"]] = [
+                float(r["x"]), float(r["y"]), float(r["z"]),
+            ]  # fmt: skip
+    out = np.full((max(rows) + 1, len(names), 3), np.nan)
+    for k, joints in rows.items():
+        for j, n in enumerate(names):
+            if n in joints:
+                out[k, j] = joints[n]
+    return out
+
+
+def run_config(
+    path: str | Path, out: str | Path, resume: bool = False, progress: bool = True
+) -> dict[str, Any]:
+    """Track what the config describes into the run folder ``out``; returns the summary."""
+    from twistcap.body import load_default_human, three_revolute_variant
+    from twistcap.body.model_file import load_model
+    from twistcap.body.poses import t_pose
+    from twistcap.calibration import load_rig_json
+    from twistcap.io.sources import MaskFolderSource, VideoSource
+    from twistcap.pipeline import RunOptions, run_tracking
+    from twistcap.track.icp import IcpOptions
+    from twistcap.track.metrics import GroundTruth
+
+    cfg = load_config(path)
+    rig: CameraRig = load_rig_json(cfg.calibration)
+    unknown = sorted(set(cfg.cameras) - set(rig.names))
+    if unknown:
+        raise ConfigError(
+            f"{cfg.path} [input.cameras]: {unknown} are not in {cfg.calibration} "
+            f"(its cameras: {list(rig.names)})"
+        )
+    missing = [c for c in rig.names if c not in cfg.cameras]
+    if missing:
+        raise ConfigError(f"{cfg.path} [input.cameras]: no input for camera(s) {missing}")
+    ball = load_model(cfg.model_file) if cfg.model_file else load_default_human("decimated")
+    if cfg.initial_pose == "rest":
+        start = ball.rest_pose()
+    elif cfg.initial_pose == "t":
+        start = t_pose(ball)
+    else:
+        start = load_pose_json(cfg.initial_pose, ball)
+    variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
+    model = variant.model if variant else ball
+    if cfg.input_kind == "masks":
+        source: Any = MaskFolderSource(
+            rig, {c: v["masks"] for c, v in cfg.cameras.items()}, cfg.first, cfg.end,
+            cfg.stride, cfg.lengths,
+        )  # fmt: skip
+    else:
+        source = VideoSource(
+            rig, {c: v["video"] for c, v in cfg.cameras.items()},
+            {c: v["background"] for c, v in cfg.cameras.items()}, cfg.first, cfg.end,
+            cfg.stride, cfg.lengths, cfg.threshold,
+        )  # fmt: skip
+    truth = None
+    if cfg.truth_joints is not None:
+        J = _read_joints_csv(cfg.truth_joints, ball.skeleton.names)[source.frames]
+        truth = GroundTruth(J, None)
+    known = {"outline_scale", "stop_when_lost", "overlay_video", "overlay_every", "max_rounds"}
+    bad = sorted(set(cfg.options) - known)
+    if bad:
+        raise ConfigError(f"{cfg.path} [options]: unknown key(s) {bad}; known: {sorted(known)}")
+    o = cfg.options
+    icp = IcpOptions(
+        outline_scale=float(o.get("outline_scale", 1.0)), max_rounds=int(o.get("max_rounds", 15))
+    )
+    opts = RunOptions(
+        icp=icp,
+        stop_when_lost=bool(o.get("stop_when_lost", False)),
+        overlay_video=bool(o.get("overlay_video", True)),
+        overlay_every=int(o.get("overlay_every", 25)),
+        progress=progress,
+    )
+    settings = {"config": str(cfg.path), "model": cfg.model_kind, "input": cfg.input_kind,
+                "frames": [cfg.first, cfg.end], "stride": cfg.stride}  # fmt: skip
+    initial = variant.from_ball_pose(start) if variant else start
+    return run_tracking(
+        model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,
+        to_export=variant.to_ball_pose if variant else None, truth=truth, resume=resume,
+        settings=settings, label=f"{cfg.model_kind} {cfg.path.stem}",
+    )  # fmt: skip

@@ -1,0 +1,211 @@
+"""Frame sources from files: per-camera folders of silhouette images, or per-camera videos with a
+background (an image, the temporal median of the video, or OpenCV's MOG2 subtractor).
+
+Both read frames lazily and in step across cameras. A frame that cannot be read makes that
+camera sit the frame out (its view says why); the run goes on with the other cameras. Cameras
+with different frame counts are an error naming them, unless ``lengths="shortest"`` is asked
+for, which uses the frames all cameras have.
+"""
+
+from __future__ import annotations
+
+import glob
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.camera import CameraRig
+from twistcap.silhouette.masks import clean_mask, difference_mask, median_background
+from twistcap.silhouette.views import CameraView, observe
+
+Image = NDArray[np.uint8]
+
+
+def _frame_range(n: int, first: int, end: int | None, stride: int) -> list[int]:
+    if stride < 1:
+        raise ValueError(f"stride must be at least 1, got {stride}")
+    end = n if end is None or end <= 0 else min(end, n)
+    if not 0 <= first < end:
+        raise ValueError(f"frame range [{first}, {end}) is empty (the input has {n} frames)")
+    return list(range(first, end, stride))
+
+
+def _common_length(counts: dict[str, int], lengths: str, what: str) -> int:
+    if len(set(counts.values())) > 1:
+        if lengths != "shortest":
+            detail = ", ".join(f"{c}: {n}" for c, n in counts.items())
+            raise ValueError(
+                f"the cameras have different numbers of {what} ({detail}); "
+                'set lengths = "shortest" to use the frames they all have'
+            )
+    return min(counts.values())
+
+
+class MaskFolderSource:
+    """Silhouettes as image files, one sorted list (a glob pattern) per camera; pixels above 127
+    are foreground."""
+
+    def __init__(
+        self,
+        rig: CameraRig,
+        patterns: dict[str, str],
+        first: int = 0,
+        end: int | None = None,
+        stride: int = 1,
+        lengths: str = "error",
+    ) -> None:
+        missing = [c for c in rig.names if c not in patterns]
+        if missing:
+            raise ValueError(f"no silhouette folder for camera(s) {missing}")
+        self.rig = rig
+        self.files = {c: sorted(glob.glob(patterns[c])) for c in rig.names}
+        empty = [c for c, f in self.files.items() if not f]
+        if empty:
+            raise ValueError(
+                "no silhouette files for " + ", ".join(f"{c} ({patterns[c]!r})" for c in empty)
+            )
+        n = _common_length({c: len(f) for c, f in self.files.items()}, lengths, "mask files")
+        self.frames = _frame_range(n, first, end, stride)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def _mask(self, k: int, c: int) -> tuple[NDArray[np.bool_] | None, str]:
+        cam = self.rig[c]
+        path = self.files[cam.name][self.frames[k]]
+        img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            return None, f"unreadable mask file {path}"
+        if img.shape != (cam.height, cam.width):
+            raise ValueError(
+                f"{path}: mask is {img.shape[1]}x{img.shape[0]}, camera {cam.name!r} is "
+                f"calibrated for {cam.width}x{cam.height}"
+            )
+        return img > 127, ""
+
+    def views(self, k: int) -> list[CameraView]:
+        out = []
+        for c in range(len(self.rig)):
+            mask, note = self._mask(k, c)
+            out.append(observe(mask, note))
+        return out
+
+    def image(self, k: int, c: int) -> Image | None:
+        return None
+
+
+class VideoSource:
+    """One video per camera and a background per camera: an image file, ``"median"`` (the
+    per-pixel median of up to ``model_frames`` frames spread over the video) or ``"mog2"``
+    (OpenCV's Gaussian-mixture subtractor, trained on the same frames, then applied without
+    learning so that a frame's mask does not depend on the order frames are read).
+    ``threshold`` is the colour distance (0-255) for image and median backgrounds."""
+
+    def __init__(
+        self,
+        rig: CameraRig,
+        videos: dict[str, str],
+        backgrounds: dict[str, str],
+        first: int = 0,
+        end: int | None = None,
+        stride: int = 1,
+        lengths: str = "error",
+        threshold: float = 25.0,
+        model_frames: int = 50,
+    ) -> None:
+        missing = [c for c in rig.names if c not in videos]
+        if missing:
+            raise ValueError(f"no video for camera(s) {missing}")
+        self.rig = rig
+        self.paths = {c: videos[c] for c in rig.names}
+        self.threshold = threshold
+        self._caps: dict[str, cv2.VideoCapture] = {}
+        self._pos: dict[str, int] = {}
+        counts = {}
+        for c, p in self.paths.items():
+            cap = cv2.VideoCapture(p)
+            if not cap.isOpened():
+                raise ValueError(f"camera {c!r}: cannot open video {p}")
+            n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+            ok, frame = cap.read()
+            if not ok or n <= 0:
+                raise ValueError(f"camera {c!r}: {p} has no readable frames (corrupt video?)")
+            cam = rig[c]
+            if frame.shape[:2] != (cam.height, cam.width):
+                raise ValueError(
+                    f"camera {c!r}: {p} is {frame.shape[1]}x{frame.shape[0]}, the calibration "
+                    f"says {cam.width}x{cam.height}"
+                )
+            counts[c] = n
+            self._caps[c] = cap
+            self._pos[c] = 1
+        self.n_video = _common_length(counts, lengths, "video frames")
+        self.frames = _frame_range(self.n_video, first, end, stride)
+        self.backgrounds: dict[str, Image | None] = {}
+        self.subtractors: dict[str, cv2.BackgroundSubtractor] = {}
+        for c in rig.names:
+            spec = backgrounds.get(c, "median")
+            samples = np.linspace(0, self.n_video - 1, min(model_frames, self.n_video))
+            if spec in ("median", "mog2"):
+                frames = [f for f in (self._read(c, int(i)) for i in samples) if f is not None]
+                if not frames:
+                    raise ValueError(f"camera {c!r}: no frame could be read to learn a background")
+                if spec == "median":
+                    self.backgrounds[c] = median_background(frames)
+                else:
+                    sub = cv2.createBackgroundSubtractorMOG2(detectShadows=False)
+                    for f in frames:
+                        sub.apply(f)
+                    self.subtractors[c] = sub
+            else:
+                img = cv2.imread(spec, cv2.IMREAD_COLOR)
+                if img is None:
+                    raise ValueError(f"camera {c!r}: cannot read background image {spec}")
+                self.backgrounds[c] = img
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def _read(self, c: str, index: int) -> Image | None:
+        cap = self._caps[c]
+        if self._pos[c] != index:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+        ok, frame = cap.read()
+        self._pos[c] = index + 1 if ok else -1
+        return frame if ok else None
+
+    def image(self, k: int, c: int) -> Image | None:
+        return self._read(self.rig[c].name, self.frames[k])
+
+    def views(self, k: int) -> list[CameraView]:
+        out = []
+        for name in self.rig.names:
+            frame = self._read(name, self.frames[k])
+            if frame is None:
+                out.append(observe(None, f"unreadable video frame {self.frames[k]}"))
+                continue
+            if name in self.subtractors:
+                raw = self.subtractors[name].apply(frame, learningRate=0) > 127
+            else:
+                raw = difference_mask(frame, self.backgrounds[name], self.threshold)
+            out.append(observe(clean_mask(raw)))
+        return out
+
+    def close(self) -> None:
+        for cap in self._caps.values():
+            cap.release()
+
+
+def write_masks(folder: str | Path, masks: Sequence[NDArray[np.bool_]]) -> list[Path]:
+    """Write masks as ``folder/000000.png`` ... (0/255 PNG); returns the paths."""
+    d = Path(folder)
+    d.mkdir(parents=True, exist_ok=True)
+    out = []
+    for i, m in enumerate(masks):
+        p = d / f"{i:06d}.png"
+        cv2.imwrite(str(p), np.asarray(m, dtype=np.uint8) * 255, [cv2.IMWRITE_PNG_BILEVEL, 1])
+        out.append(p)
+    return out

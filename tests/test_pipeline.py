@@ -1,0 +1,226 @@
+"""Tracking runs into run folders: contents checked against independent computations, resume
+after an interruption, cameras that sit frames out."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from twistcap.body import three_revolute_variant
+from twistcap.camera import studio_ring
+from twistcap.io.bvh_export import BVH_FROM_OURS
+from twistcap.pipeline import RunOptions, run_tracking
+from twistcap.silhouette.views import CameraView, CroppedMask, iou, observe
+from twistcap.synth.bvh import load_bvh
+from twistcap.synth.motions import fast_arm_rotations
+from twistcap.synth.studio import StudioSource
+
+RIG = studio_ring(4)
+FAST = RunOptions(progress=False, overlay_video=False, overlay_every=100)
+
+
+@pytest.fixture(scope="module")
+def motion(human):
+    return fast_arm_rotations(human, 6)
+
+
+def _run(human, poses, out, source=None, **kw):
+    source = source or StudioSource(human, RIG, poses)
+    opts = kw.pop("options", FAST)
+    return run_tracking(human, RIG, source, poses[0], out, 60.0, opts, truth=source.truth(), **kw)
+
+
+def _read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_run_folder_holds_what_the_tracker_found(human, motion, tmp_path):
+    out = tmp_path / "run"
+    summary = _run(human, motion, out, options=RunOptions(progress=False, overlay_every=2))
+    assert summary["status"] == "complete" and summary["frames"] == 6
+    with np.load(out / "poses.npz") as z:
+        names = [str(n) for n in z["joint_names"]]
+        assert names == list(human.skeleton.names)
+        from twistcap.body.pose import Pose
+
+        poses = [
+            Pose(r, R, a) for r, R, a in zip(z["root"], z["rotations"], z["angles"], strict=True)
+        ]
+        params = z["params"]
+        err = z["joint_error_mm"]
+    # joints.csv: the joint centres of the stored poses, one row per joint and frame
+    rows = _read_csv(out / "joints.csv")
+    assert len(rows) == 6 * human.skeleton.n_joints
+    X = np.array([[float(r[c]) for c in "xyz"] for r in rows]).reshape(6, -1, 3)
+    expect = np.array([human.joint_centres(p) for p in poses])
+    np.testing.assert_allclose(X, expect, atol=1e-6)
+    np.testing.assert_allclose(params[3], poses[3].to_vector(human.skeleton), atol=0)
+    # errors: recomputed from the ground truth poses
+    truth = np.array([human.joint_centres(p) for p in motion])
+    np.testing.assert_allclose(err, 1000 * np.linalg.norm(expect - truth, axis=2), atol=1e-9)
+    assert summary["mpjpe_mm"] == pytest.approx(err.mean())
+    assert summary["max_joint_error_mm"] == pytest.approx(err.max())
+    assert summary["mpjpe_mm"] < 20.0
+    # diagnostics.csv: one row per frame; IoU recomputed for one camera and frame
+    diag = _read_csv(out / "diagnostics.csv")
+    assert [int(r["frame"]) for r in diag] == list(range(6))
+    src = StudioSource(human, RIG, motion)
+    seen = src.views(4)[2].mask
+    model = src.render(4)[2]  # the truth; the fitted model is compared below
+    fitted = StudioSource(human, RIG, poses).render(4)[2]
+    assert float(diag[4]["iou_cam02"]) == pytest.approx(iou(fitted, seen), abs=1e-4)
+    assert 0.9 < iou(fitted, model) <= 1.0
+    # motion.bvh: Blender's axes; read back, the joints are those of joints.csv
+    bvh = load_bvh(out / "motion.bvh")
+    P = bvh.world_positions() @ BVH_FROM_OURS  # back to z-up (row vectors)
+    idx = [bvh.index(n) for n in human.skeleton.names]
+    np.testing.assert_allclose(P[:, idx], X, atol=1e-5)
+    # summary.json, plots and overlays
+    saved = json.loads((out / "summary.json").read_text())
+    assert saved["mpjpe_mm"] == pytest.approx(summary["mpjpe_mm"])
+    assert saved["versions"]["numpy"] == np.__version__
+    for name in ("error_per_frame", "iterations_per_frame", "iou_per_frame"):
+        assert (out / "plots" / f"{name}.png").stat().st_size > 1000
+    stills = sorted(p.name for p in (out / "overlays").glob("*.png"))
+    assert "frame_00000.png" in stills[0] or stills[0].startswith("frame_00000")
+    cap = cv2.VideoCapture(str(out / "overlays" / "overlay.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 6
+    cap.release()
+
+
+class _Interrupted:
+    """A source whose frame ``at`` raises KeyboardInterrupt (as Ctrl-C would)."""
+
+    def __init__(self, source, at):
+        self.source, self.at = source, at
+
+    def __len__(self):
+        return len(self.source)
+
+    def views(self, k):
+        if k == self.at:
+            raise KeyboardInterrupt
+        return self.source.views(k)
+
+    def image(self, k, c):
+        return None
+
+    def truth(self):
+        return self.source.truth()
+
+
+def test_resume_gives_the_uninterrupted_result(human, motion, tmp_path):
+    whole = _run(human, motion, tmp_path / "whole")
+    part = _run(human, motion, tmp_path / "part", _Interrupted(StudioSource(human, RIG, motion), 3))
+    assert part["status"] == "interrupted" and part["frames"] == 3
+    # a killed process may leave a half-written row behind: resume must not keep it
+    with open(tmp_path / "part" / "joints.csv", "a") as f:
+        f.write("3,Hips,0.01")
+    again = _run(human, motion, tmp_path / "part", resume=True)
+    assert again["status"] == "complete" and again["resumed_from_frame"] == 3
+    with (
+        np.load(tmp_path / "whole" / "poses.npz") as a,
+        np.load(tmp_path / "part" / "poses.npz") as b,
+    ):
+        for key in ("frame", "root", "rotations", "angles", "params", "joint_error_mm"):
+            np.testing.assert_array_equal(a[key], b[key])
+    for name in ("joints.csv",):
+        assert (tmp_path / "whole" / name).read_text() == (tmp_path / "part" / name).read_text()
+    assert again["mpjpe_mm"] == whole["mpjpe_mm"]
+
+
+def test_revolute_runs_export_the_ball_joint_form(human, motion, tmp_path):
+    variant = three_revolute_variant(human)
+    source = StudioSource(human, RIG, motion)
+    summary = run_tracking(
+        variant.model, RIG, source, variant.from_ball_pose(motion[0]), tmp_path, 60.0, FAST,
+        export_model=human, to_export=variant.to_ball_pose, truth=source.truth(),
+    )  # fmt: skip
+    rows = _read_csv(tmp_path / "joints.csv")
+    assert {r["joint"] for r in rows} == set(human.skeleton.names)
+    with np.load(tmp_path / "poses.npz") as z:
+        assert "RightArm.r2" in [str(n) for n in z["joint_names"]]
+    assert summary["mpjpe_mm"] < 20.0
+
+
+class _Blinded:
+    """Camera ``c``'s view replaced in every frame (an empty or a full mask)."""
+
+    def __init__(self, source, c, view):
+        self.source, self.c, self.view = source, c, view
+
+    def __len__(self):
+        return len(self.source)
+
+    def views(self, k):
+        v = list(self.source.views(k))
+        v[self.c] = self.view
+        return v
+
+    def image(self, k, c):
+        return None
+
+    def truth(self):
+        return self.source.truth()
+
+
+@pytest.mark.parametrize("kind", ["empty", "full"])
+def test_a_camera_without_a_usable_mask_sits_out(human, motion, tmp_path, kind):
+    W, H = RIG[1].width, RIG[1].height
+    mask = np.zeros((H, W), bool) if kind == "empty" else np.ones((H, W), bool)
+    view = observe(mask)
+    assert view.contour is None and view.note
+    src = _Blinded(StudioSource(human, RIG, motion), 1, view)
+    summary = _run(human, motion, tmp_path, src)
+    diag = _read_csv(tmp_path / "diagnostics.csv")
+    assert all(int(r["correspondences_cam01"]) == 0 for r in diag)
+    assert set(summary["cameras_sat_out"]["2"]) == {"cam01"}
+    assert summary["mpjpe_mm"] < 20.0  # three cameras still hold the person
+
+
+def test_no_views_at_all_keeps_the_pose(human, motion, tmp_path):
+    empty = CameraView(None, None, "unreadable frame")
+    src = StudioSource(human, RIG, motion[:3])
+    for c in range(len(RIG)):
+        src = _Blinded(src, c, empty)
+    summary = _run(human, motion[:3], tmp_path, src)
+    assert summary["frames_without_views"] == [0, 1, 2]
+    with np.load(tmp_path / "poses.npz") as z:
+        assert np.all(np.isfinite(z["params"]))
+        np.testing.assert_array_equal(z["params"][2], motion[0].to_vector(human.skeleton))
+
+
+def test_person_leaving_one_view_is_tracked_from_the_others(human, tmp_path):
+    """The body stands at the edge of camera 0's image (and of camera 2's, which faces it) and
+    drifts out of it; the cut silhouettes' border pixels are not matched, and the fit holds."""
+    from twistcap import lie
+
+    base = fast_arm_rotations(human, 6)
+    right = RIG[0].R_cam_world[0]  # camera 0's image x axis in the world
+    poses = [
+        p.replace(root=lie.se3_from_rt(np.eye(3), (1.35 + 0.03 * k) * right) @ p.root)
+        for k, p in enumerate(base)
+    ]
+    src = StudioSource(human, RIG, poses)
+    full = StudioSource(human, RIG, base).views(5)[0].mask.area
+    cut = src.views(5)[0].mask
+    assert cut.area < 0.9 * full and cut.origin[0] + cut.bits.shape[1] == RIG[0].width
+    summary = _run(human, poses, tmp_path, src)
+    assert summary["mpjpe_mm"] < 20.0
+
+
+def test_cropped_masks_iou_matches_full_images(rng):
+    a = rng.random((60, 80)) > 0.7
+    b = rng.random((60, 80)) > 0.6
+    a[:10] = False
+    b[:, :20] = False
+    inter, union = (a & b).sum(), (a | b).sum()
+    assert iou(CroppedMask.from_full(a), CroppedMask.from_full(b)) == pytest.approx(inter / union)
+    np.testing.assert_array_equal(CroppedMask.from_full(a).full(), a)
+    empty = CroppedMask.from_full(np.zeros((60, 80), bool))
+    assert iou(empty, empty) == 1.0 and iou(empty, CroppedMask.from_full(a)) == 0.0

@@ -1,0 +1,204 @@
+"""``twistcap track CONFIG.toml``: the example config end to end, file sources (silhouette folders,
+videos with a background), calibration JSON, and bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from twistcap.calibration import load_rig_json, rig_to_dict, save_rig_json
+from twistcap.camera import studio_ring
+from twistcap.cli import main
+from twistcap.config import ConfigError, load_config, run_config
+from twistcap.io.sources import MaskFolderSource, VideoSource
+from twistcap.render import render_shaded, segment_face_colours
+from twistcap.silhouette.views import CroppedMask, iou
+from twistcap.synth.motions import fast_arm_rotations
+from twistcap.synth.raster import rasterize
+
+EXAMPLE = Path(__file__).parents[1] / "examples" / "studio"
+
+
+@pytest.fixture
+def example(tmp_path):
+    """A copy of the example input, its config cut to the first 5 frames."""
+    d = tmp_path / "studio"
+    shutil.copytree(EXAMPLE, d)
+    cfg = d / "track.toml"
+    text = cfg.read_text().replace("frames = [0, 0]", "frames = [0, 5]")
+    cfg.write_text(text.replace("overlay_video = true", "overlay_video = false"))
+    return d
+
+
+def test_example_config_tracks_the_studio_recording(example, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["track", str(example / "track.toml"), "--out", str(out), "--quiet"]) == 0
+    assert "mpjpe_mm" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete" and summary["frames"] == 5
+
+    # errors recomputed here from joints.csv and the example's truth file
+    def read(p):
+        with open(p, newline="") as f:
+            return {(int(r["frame"]), r["joint"]): np.array([float(r[c]) for c in "xyz"])
+                    for r in csv.DictReader(f)}  # fmt: skip
+
+    est, truth = read(out / "joints.csv"), read(example / "truth_joints.csv")
+    err = [1000 * np.linalg.norm(x - truth[key]) for key, x in est.items()]
+    assert len(err) == 5 * 16
+    assert summary["mpjpe_mm"] == pytest.approx(np.mean(err), abs=1e-3)
+    assert summary["mpjpe_mm"] < 20.0
+
+
+def test_track_help_points_at_the_example(capsys):
+    with pytest.raises(SystemExit):
+        main(["track", "--help"])
+    assert "examples/studio/track.toml" in capsys.readouterr().out
+
+
+def test_calibration_json_round_trip_and_errors(tmp_path):
+    rig = studio_ring(3, dist=(-0.1, 0.01, 0.0, 0.001, 0.0))
+    save_rig_json(tmp_path / "c.json", rig)
+    back = load_rig_json(tmp_path / "c.json")
+    for a, b in zip(rig, back, strict=True):
+        np.testing.assert_array_equal(a.K, b.K)
+        np.testing.assert_array_equal(a.R_cam_world, b.R_cam_world)
+        np.testing.assert_array_equal(a.dist, b.dist)
+    data = rig_to_dict(rig)
+    data["cameras"][1]["K"][0][0] = float("nan")
+    (tmp_path / "nan.json").write_text(json.dumps(data).replace("NaN", "NaN"))
+    with pytest.raises(ValueError, match=r"nan.json: camera 'cam01': 'K' holds NaN"):
+        load_rig_json(tmp_path / "nan.json")
+    data = rig_to_dict(rig)
+    del data["cameras"][2]["t"]
+    (tmp_path / "t.json").write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="camera 'cam02': missing 't'"):
+        load_rig_json(tmp_path / "t.json")
+    data = rig_to_dict(rig)
+    data["cameras"][0]["R"][0][0] = 2.0
+    (tmp_path / "r.json").write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="not a rotation"):
+        load_rig_json(tmp_path / "r.json")
+
+
+def test_config_errors_name_the_file_and_key(example):
+    cfg = example / "track.toml"
+    text = cfg.read_text()
+    cases = {
+        'kind = "ball"': ('kind = "hinge"', r"\[model\]: kind must be 'ball' or 'revolute3'"),
+        'kind = "masks"': ('kind = "pictures"', r"\[input\]: kind must be 'masks' or 'video'"),
+        "[input.cameras.cam07]": ("[input.cameras.cam09]", r"\['cam09'\] are not in"),
+        'lengths = "error"': ('lengths = "longest"', "lengths must be 'error' or 'shortest'"),
+    }
+    for old, (new, message) in cases.items():
+        cfg.write_text(text.replace(old, new, 1))
+        with pytest.raises(ConfigError, match=message):
+            run_config(cfg, example / "out", progress=False)
+    cfg.write_text(text.replace("calibration =", "# calibration ="))
+    with pytest.raises(ConfigError, match="missing key 'calibration'"):
+        load_config(cfg)
+    cfg.write_text("calibration = [")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(cfg)
+    with pytest.raises(ConfigError, match="config file not found"):
+        load_config(example / "nope.toml")
+
+
+def test_mask_folders_of_different_lengths_and_unreadable_frames(example):
+    rig = load_rig_json(example / "cameras.json")
+    patterns = {c: str(example / "masks" / c / "*.png") for c in rig.names}
+    (example / "masks" / "cam03" / "000023.png").unlink()
+    with pytest.raises(ValueError, match=r"different numbers of mask files .*cam03: 23"):
+        MaskFolderSource(rig, patterns)
+    src = MaskFolderSource(rig, patterns, lengths="shortest")
+    assert len(src) == 23
+    (example / "masks" / "cam05" / "000002.png").write_bytes(b"not a png")
+    views = src.views(2)
+    assert views[5].contour is None and "unreadable" in views[5].note
+    assert all(v.contour is not None for i, v in enumerate(views) if i != 5)
+    big = np.zeros((10, 10), np.uint8)
+    cv2.imwrite(str(example / "masks" / "cam01" / "000004.png"), big)
+    with pytest.raises(
+        ValueError, match="mask is 10x10, camera 'cam01' is calibrated for 1000x1000"
+    ):
+        src.views(4)
+
+
+def _write_videos(tmp_path, human, rig, poses):
+    """Rendered people over a textured static background, as MP4 per camera, and the
+    background image; returns the config's camera tables and the true masks."""
+    rng = np.random.default_rng(0)
+    colours = segment_face_colours(human.mesh)
+    tables, truth = {}, []
+    for c, cam in enumerate(rig):
+        bg = cv2.GaussianBlur(rng.integers(0, 255, (cam.height, cam.width, 3), np.uint8), (0, 0), 3)
+        cv2.imwrite(str(tmp_path / f"bg{c}.png"), bg)
+        vw = cv2.VideoWriter(str(tmp_path / f"v{c}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 30,
+                             (cam.width, cam.height))  # fmt: skip
+        masks = []
+        for p in poses:
+            verts = human.vertices(p)
+            img = render_shaded(cam, verts, human.mesh.faces, colours)
+            mask = rasterize(cam, verts, human.mesh.faces).mask
+            frame = bg.copy()
+            frame[mask] = img[mask]
+            vw.write(frame)
+            masks.append(mask)
+        vw.release()
+        truth.append(masks)
+        tables[cam.name] = (str(tmp_path / f"v{c}.mp4"), str(tmp_path / f"bg{c}.png"))
+    return tables, truth
+
+
+def test_video_with_background_gives_the_silhouettes(human, tmp_path):
+    """Masks from a background image, and from the temporal median of a video in which the
+    person walks across (each pixel shows the background in most frames), match the rendered
+    silhouettes to within about a pixel along the outline (IoU 0.95 for a body of ~45,000
+    pixels and ~2,000 outline pixels) despite the MP4 compression."""
+    from twistcap import lie
+
+    rig = studio_ring(3)
+    base = fast_arm_rotations(human, 7)
+    step = rig[0].R_cam_world[0] * 0.45  # across camera 0's image, 0.45 m per frame
+    poses = [p.replace(root=lie.se3_from_rt(np.eye(3), (k - 3) * step) @ p.root)
+             for k, p in enumerate(base)]  # fmt: skip
+    tables, truth = _write_videos(tmp_path, human, rig, poses)
+    for mode in ("image", "median"):
+        bgs = {c: (t[1] if mode == "image" else "median") for c, t in tables.items()}
+        src = VideoSource(rig, {c: t[0] for c, t in tables.items()}, bgs)
+        assert len(src) == 7
+        views = src.views(3)
+        score = iou(views[0].mask, CroppedMask.from_full(truth[0][3]))
+        assert score > 0.95, (mode, score)
+        src.close()
+    (tmp_path / "broken.mp4").write_bytes(b"\x00" * 1000)
+    with pytest.raises(ValueError, match=r"cannot open video|no readable frames"):
+        VideoSource(rig, {c: str(tmp_path / "broken.mp4") for c in rig.names}, {})
+
+
+def test_video_config_tracks(human, tmp_path):
+    rig = studio_ring(4)
+    poses = fast_arm_rotations(human, 4)
+    tables, _ = _write_videos(tmp_path, human, rig, poses)
+    save_rig_json(tmp_path / "cams.json", rig)
+    from twistcap.config import save_pose_json
+
+    save_pose_json(tmp_path / "pose.json", human, poses[0])
+    lines = ['calibration = "cams.json"', "[initial_pose]", 'file = "pose.json"', "[input]",
+             'kind = "video"', "fps = 30", "[options]", "overlay_video = false"]  # fmt: skip
+    for name, (video, bg) in tables.items():
+        lines += [f"[input.cameras.{name}]", f'video = "{video}"', f'background = "{bg}"']
+    (tmp_path / "v.toml").write_text("\n".join(lines) + "\n")
+    summary = run_config(tmp_path / "v.toml", tmp_path / "run", progress=False)
+    assert summary["status"] == "complete" and summary["frames"] == 4
+    with np.load(tmp_path / "run" / "poses.npz") as z:
+        X = z["joints_world"]
+    truth = np.array([human.joint_centres(p) for p in poses])
+    assert 1000 * np.linalg.norm(X - truth, axis=2).mean() < 20.0
+    assert summary["iou"]["mean"] > 0.95
