@@ -14,10 +14,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# Until the tracker lands: the paper's convergence experiment and pictures of the default human.
+# The main job: the synthetic studio rendered and tracked with both models (under 3 minutes).
 demo: install
-	$(BIN)/twistcap experiment convergence --out twistcap-out/convergence
-	$(BIN)/twistcap model show --out twistcap-out/model
+	$(BIN)/twistcap demo --out twistcap-out/demo
 
 test: install
 	$(BIN)/ruff check src tests benchmarks tools

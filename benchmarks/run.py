@@ -187,47 +187,70 @@ def bench_raster() -> None:
     rig = studio_ring()
     verts = model.vertices(reach_pose(model))
     faces = model.mesh.faces
+    results = {}
+    for label, kw in (
+        ("whole image", {}),
+        ("cropped", {"crop": True}),
+        ("cropped, back faces culled", {"crop": True, "cull_back_faces": True}),
+    ):
 
-    def all_cams():
-        for cam in rig:
-            rasterize(cam, verts, faces)
+        def all_cams(kw=kw):
+            for cam in rig:
+                rasterize(cam, verts, faces, **kw)
 
-    best, med = measure(all_cams, repeat=10)
+        results[label] = measure(all_cams, repeat=10)
+    best, med = results["whole image"]
     report(
         f"silhouette + depth raster, decimated ({faces.shape[0]} triangles), 1000x1000, per camera",
         best / len(rig), med / len(rig), "goal: < 2 ms (tracking issue)",
+        note="; ".join(f"{k} {v[0] / len(rig) * 1e3:.2f} ms" for k, v in results.items()),
+    )  # fmt: skip
+
+
+def _studio_views(model, rig, poses):
+    from twistcap.synth.studio import StudioSource
+
+    src = StudioSource(model, rig, poses)
+    return [[v.contour for v in src.views(k)] for k in range(len(poses))]
+
+
+def bench_icp_round() -> None:
+    from twistcap.camera import studio_ring
+    from twistcap.synth.motions import fast_arm_rotations
+    from twistcap.track.icp import IcpOptions, SilhouetteFitter
+
+    model = load_default_human_cached()
+    rig = studio_ring()
+    poses = fast_arm_rotations(model, 2)
+    views = _studio_views(model, rig, poses)
+    fitter = SilhouetteFitter(model, rig, IcpOptions(max_rounds=1, min_rounds=1))
+    best, med = measure(lambda: fitter.fit(views[1], poses[0]), repeat=10)
+    report(
+        "one ICP round, 8 cameras (render, outline, match, lines, 3 solver steps)",
+        best, med, "",
     )  # fmt: skip
 
 
 def bench_tracking() -> None:
     from twistcap.camera import studio_ring
-    from twistcap.silhouette.correspondences import ContourIndex
-    from twistcap.silhouette.outline import boundary_pixels
     from twistcap.synth.motions import fast_arm_rotations
-    from twistcap.synth.raster import rasterize
     from twistcap.track.icp import SilhouetteFitter
     from twistcap.track.sequence import track_sequence
 
     model = load_default_human_cached()
     rig = studio_ring()
     poses = fast_arm_rotations(model, 30)
-
-    def contours(pose):
-        v = model.vertices(pose)
-        return [
-            ContourIndex.build(boundary_pixels(rasterize(c, v, model.mesh.faces).mask)) for c in rig
-        ]
-
-    frames = [contours(p) for p in poses]
+    frames = _studio_views(model, rig, poses)
     fitter = SilhouetteFitter(model, rig)
     t0 = time.perf_counter()
-    track_sequence(fitter, frames, poses[0])
+    result = track_sequence(fitter, frames, poses[0])
     wall = time.perf_counter() - t0
     parts = ", ".join(f"{k} {v / wall * 100:.0f}%" for k, v in fitter.timings.items())
+    rounds = np.mean([f.rounds for f in result.fits])
     report(
         f"silhouette tracking, 8 cameras, {len(frames)} frames of fast arm rotations, per frame",
         wall / len(frames), wall / len(frames), "goal: >= 10 frames/s",
-        note=f"{len(frames) / wall:.2f} frames/s; {parts}",
+        note=f"{len(frames) / wall:.2f} frames/s, {rounds:.1f} ICP rounds per frame; {parts}",
     )  # fmt: skip
 
 
@@ -280,6 +303,7 @@ def main() -> int:
     bench_body()
     bench_solver()
     bench_raster()
+    bench_icp_round()
     bench_tracking()
     if not args.skip_grid:
         bench_grid(args.workers, args.grid_both)

@@ -116,7 +116,9 @@ class _Interrupted:
 
 def test_resume_gives_the_uninterrupted_result(human, motion, tmp_path):
     whole = _run(human, motion, tmp_path / "whole")
-    part = _run(human, motion, tmp_path / "part", _Interrupted(StudioSource(human, RIG, motion), 3))
+    with pytest.raises(KeyboardInterrupt):  # written, then passed on to the caller
+        _run(human, motion, tmp_path / "part", _Interrupted(StudioSource(human, RIG, motion), 3))
+    part = json.loads((tmp_path / "part" / "summary.json").read_text())
     assert part["status"] == "interrupted" and part["frames"] == 3
     # a killed process may leave a half-written row behind: resume must not keep it
     with open(tmp_path / "part" / "joints.csv", "a") as f:

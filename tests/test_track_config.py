@@ -202,3 +202,75 @@ def test_video_config_tracks(human, tmp_path):
     truth = np.array([human.joint_centres(p) for p in poses])
     assert 1000 * np.linalg.norm(X - truth, axis=2).mean() < 20.0
     assert summary["iou"]["mean"] > 0.95
+
+
+def test_killed_run_resumes_to_the_uninterrupted_result(example, tmp_path):
+    """SIGKILL a `twistcap track` process once it has written two frames, rerun with --resume:
+    poses.npz and joints.csv equal those of an uninterrupted run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-m", "twistcap.cli", "track", str(example / "track.toml"), "--quiet"]
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert subprocess.run([*cmd, "--out", str(whole)], capture_output=True).returncode == 0
+    proc = subprocess.Popen([*cmd, "--out", str(part)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.time() + 120
+    done = 0
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            with np.load(part / "poses.npz") as z:
+                done = z["frame"].size
+        except (OSError, ValueError, KeyError):
+            done = 0
+        if done >= 2:
+            os.kill(proc.pid, signal.SIGKILL)
+            break
+        time.sleep(0.05)
+    proc.wait()
+    assert 2 <= done < 5, "the run ended before it could be killed"
+    assert json.loads((part / "summary.json").read_text())["status"] == "running"
+    assert (
+        subprocess.run([*cmd, "--out", str(part), "--resume"], capture_output=True).returncode == 0
+    )
+    with np.load(whole / "poses.npz") as a, np.load(part / "poses.npz") as b:
+        for key in ("frame", "params", "joints_world"):
+            np.testing.assert_array_equal(a[key], b[key])
+    assert (whole / "joints.csv").read_text() == (part / "joints.csv").read_text()
+    assert json.loads((part / "summary.json").read_text())["resumed_from_frame"] >= 2
+
+
+def test_config_options_and_truth_are_checked(example):
+    cfg = example / "track.toml"
+    text = cfg.read_text()
+    for old, new, message in (
+        ("stop_when_lost = false", 'stop_when_lost = "false"', "'stop_when_lost' must be a bool"),
+        ("max_rounds = 15", "max_rounds = 0", "max_rounds >= 1"),
+        (
+            "stride = 1 ",
+            "treshold = 5\nstride = 1 ",
+            r"unknown key\(s\) \['treshold'\] in \[input\]",
+        ),
+        ("frames = [0, 5]", "frames = [0, -3]", "two whole numbers >= 0"),
+        ('masks = "masks/cam00/*.png"', 'mask = "masks/cam00/*.png"', "unknown key"),
+    ):
+        assert old in text, old
+        cfg.write_text(text.replace(old, new, 1))
+        with pytest.raises(ConfigError, match=message):
+            run_config(cfg, example / "out", progress=False)
+    truth = example / "truth_joints.csv"
+    rows = truth.read_text().splitlines()
+    truth.write_text("\n".join(r for r in rows if not r.startswith("3,LeftHand,")) + "\n")
+    cfg.write_text(text)
+    with pytest.raises(ConfigError, match="no row for frame 3, joint 'LeftHand'"):
+        run_config(cfg, example / "out", progress=False)
+
+
+def test_mask_files_sort_naturally(tmp_path):
+    from twistcap.io.sources import _natural_key
+
+    names = ["f_10.png", "f_9.png", "f_100.png", "f_1.png"]
+    assert sorted(names, key=_natural_key) == ["f_1.png", "f_9.png", "f_10.png", "f_100.png"]

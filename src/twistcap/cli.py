@@ -375,6 +375,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
+    except KeyboardInterrupt:
+        print("interrupted: what was done is kept; rerun with --resume to continue",
+              file=sys.stderr)  # fmt: skip
+        return 130
     except (ValueError, KeyError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

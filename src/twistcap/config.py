@@ -62,6 +62,26 @@ def _get(table: dict[str, Any], key: str, where: str, kind: type, default: Any =
     return value
 
 
+_KEYS = {
+    "": {"calibration", "model", "initial_pose", "input", "truth", "options"},
+    "model": {"file", "kind"},
+    "initial_pose": {"file"},
+    "input": {"kind", "fps", "frames", "stride", "lengths", "threshold", "cameras"},
+    "truth": {"joints"},
+    "options": {"outline_scale", "max_rounds", "stop_when_lost", "overlay_video",
+                "overlay_every"},
+}  # fmt: skip
+
+
+def _check_keys(table: Any, name: str, where: str, known: set[str]) -> None:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: [{name}] must be a table")
+    bad = sorted(set(table) - known)
+    if bad:
+        label = f"[{name}]" if name else "the top level"
+        raise ConfigError(f"{where}: unknown key(s) {bad} in {label}; known: {sorted(known)}")
+
+
 def load_config(path: str | Path) -> TrackConfig:
     """Read and check a tracking config (see the example for the keys)."""
     p = Path(path)
@@ -78,6 +98,8 @@ def load_config(path: str | Path) -> TrackConfig:
         return q if q.is_absolute() else base / q
 
     where = str(p)
+    for name, known in _KEYS.items():
+        _check_keys(data if not name else data.get(name, {}), name, where, known)
     calib = rel(_get(data, "calibration", where, str))
     model = data.get("model", {})
     mfile = _get(model, "file", f"{where} [model]", str, "")
@@ -98,6 +120,8 @@ def load_config(path: str | Path) -> TrackConfig:
     cameras: dict[str, dict[str, str]] = {}
     for name, t in cams.items():
         w_c = f"{where} [input.cameras.{name}]"
+        _check_keys(t, f"input.cameras.{name}", where,
+                    {"masks"} if ikind == "masks" else {"video", "background"})  # fmt: skip
         if ikind == "masks":
             cameras[name] = {"masks": str(rel(_get(t, "masks", w_c, str)))}
         else:
@@ -107,8 +131,27 @@ def load_config(path: str | Path) -> TrackConfig:
                 "background": bg if bg in ("median", "mog2") else str(rel(bg)),
             }
     frames = _get(inp, "frames", w_in, list, [0, 0])
-    if len(frames) != 2 or not all(isinstance(v, int) for v in frames):
-        raise ConfigError(f"{w_in}: frames must be [first, end] (end 0: to the last frame)")
+    if len(frames) != 2 or not all(isinstance(v, int) and v >= 0 for v in frames):
+        raise ConfigError(
+            f"{w_in}: frames must be [first, end], two whole numbers >= 0 (end 0: to the last)"
+        )
+    fps = _get(inp, "fps", w_in, float, 60.0)
+    stride = _get(inp, "stride", w_in, int, 1)
+    if not fps > 0 or stride < 1:
+        raise ConfigError(f"{w_in}: fps must be > 0 and stride >= 1, got {fps} and {stride}")
+    w_o = f"{where} [options]"
+    o = data.get("options", {})
+    options = {
+        "outline_scale": _get(o, "outline_scale", w_o, float, 1.0),
+        "max_rounds": _get(o, "max_rounds", w_o, int, 15),
+        "stop_when_lost": _get(o, "stop_when_lost", w_o, bool, False),
+        "overlay_video": _get(o, "overlay_video", w_o, bool, True),
+        "overlay_every": _get(o, "overlay_every", w_o, int, 25),
+    }
+    if not 0 < options["outline_scale"] <= 1 or options["max_rounds"] < 1:
+        raise ConfigError(f"{w_o}: outline_scale must be in (0, 1] and max_rounds >= 1")
+    if options["overlay_every"] < 1:
+        raise ConfigError(f"{w_o}: overlay_every must be >= 1")
     lengths = _get(inp, "lengths", w_in, str, "error")
     if lengths not in ("error", "shortest"):
         raise ConfigError(f"{w_in}: lengths must be 'error' or 'shortest', got {lengths!r}")
@@ -122,14 +165,14 @@ def load_config(path: str | Path) -> TrackConfig:
         initial_pose=init if init in ("rest", "t") else str(rel(init)),
         input_kind=ikind,
         cameras=cameras,
-        fps=_get(inp, "fps", w_in, float, 60.0),
+        fps=fps,
         first=frames[0],
         end=frames[1] or None,
-        stride=_get(inp, "stride", w_in, int, 1),
+        stride=stride,
         lengths=lengths,
         threshold=_get(inp, "threshold", w_in, float, 25.0),
         truth_joints=rel(tj) if tj else None,
-        options=dict(data.get("options", {})),
+        options=options,
     )
 
 
@@ -172,11 +215,21 @@ def _read_joints_csv(path: Path, names: tuple[str, ...]) -> np.ndarray:
     import csv
 
     rows: dict[int, dict[str, list[float]]] = {}
-    with open(path, newline="") as f:
-        for r in csv.DictReader(f):
-            rows.setdefault(int(r["frame"]), {})[r["joint"]] = [
-                float(r["x"]), float(r["y"]), float(r["z"]),
-            ]  # fmt: skip
+    try:
+        with open(path, newline="") as f:
+            for line, r in enumerate(csv.DictReader(f), start=2):
+                try:
+                    rows.setdefault(int(r["frame"]), {})[r["joint"]] = [
+                        float(r["x"]), float(r["y"]), float(r["z"]),
+                    ]  # fmt: skip
+                except (KeyError, TypeError, ValueError):
+                    raise ConfigError(
+                        f"{path}: line {line}: expected columns frame,joint,x,y,z with numbers"
+                    ) from None
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: ground-truth file not found") from None
+    if not rows:
+        raise ConfigError(f"{path}: no rows")
     out = np.full((max(rows) + 1, len(names), 3), np.nan)
     for k, joints in rows.items():
         for j, n in enumerate(names):
@@ -231,21 +284,28 @@ def run_config(
         )  # fmt: skip
     truth = None
     if cfg.truth_joints is not None:
-        J = _read_joints_csv(cfg.truth_joints, ball.skeleton.names)[source.frames]
+        J = _read_joints_csv(cfg.truth_joints, ball.skeleton.names)
+        need = max(source.frames) + 1
+        if J.shape[0] < need:
+            raise ConfigError(
+                f"{cfg.truth_joints}: holds frames up to {J.shape[0] - 1}, the input needs {need - 1}"
+            )
+        J = J[source.frames]
+        gaps = np.argwhere(np.isnan(J[..., 0]))
+        if gaps.size:
+            k, j = gaps[0]
+            raise ConfigError(
+                f"{cfg.truth_joints}: no row for frame {source.frames[k]}, joint "
+                f"{ball.skeleton.names[j]!r} ({len(gaps)} rows missing)"
+            )
         truth = GroundTruth(J, None)
-    known = {"outline_scale", "stop_when_lost", "overlay_video", "overlay_every", "max_rounds"}
-    bad = sorted(set(cfg.options) - known)
-    if bad:
-        raise ConfigError(f"{cfg.path} [options]: unknown key(s) {bad}; known: {sorted(known)}")
     o = cfg.options
-    icp = IcpOptions(
-        outline_scale=float(o.get("outline_scale", 1.0)), max_rounds=int(o.get("max_rounds", 15))
-    )
+    icp = IcpOptions(outline_scale=o["outline_scale"], max_rounds=o["max_rounds"])
     opts = RunOptions(
         icp=icp,
-        stop_when_lost=bool(o.get("stop_when_lost", False)),
-        overlay_video=bool(o.get("overlay_video", True)),
-        overlay_every=int(o.get("overlay_every", 25)),
+        stop_when_lost=o["stop_when_lost"],
+        overlay_video=o["overlay_video"],
+        overlay_every=o["overlay_every"],
         progress=progress,
     )
     settings = {"config": str(cfg.path), "model": cfg.model_kind, "input": cfg.input_kind,

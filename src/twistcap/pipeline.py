@@ -9,13 +9,15 @@ after Ctrl-C) it writes ``motion.bvh``, ``summary.json``, the plots and the over
 previous frame's stored pose (exact in ``poses.npz``), a resumed run gives the same result as an
 uninterrupted one.
 
-A frame in which no camera has a usable view keeps the previous pose and is counted in
-``frames_without_views``. A frame judged lost (:func:`twistcap.track.sequence.lost_reason`) is
-counted in ``lost_frames``; with ``stop_when_lost`` the run stops there (status ``lost``).
+A frame in which no camera has a usable view (or whose fit fails) keeps the previous pose, is
+counted in ``frames_without_views`` and explained in ``cameras_sat_out``. A frame judged lost
+(:func:`twistcap.track.sequence.lost_reason`) is counted in ``lost_frames``; with
+``stop_when_lost`` the run stops there (status ``lost``).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +33,7 @@ from twistcap.camera import CameraRig
 from twistcap.io.run_folder import FrameRecord, RunFolder, versions
 from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
-from twistcap.track.icp import FrameFit, IcpOptions, SilhouetteFitter
+from twistcap.track.icp import FrameFit, IcpOptions, NoCorrespondences, SilhouetteFitter
 from twistcap.track.metrics import GroundTruth, rotation_errors_deg
 from twistcap.track.sequence import lost_reason
 
@@ -107,14 +109,22 @@ def run_tracking(
         raise ValueError(
             f"ground truth has {truth.joints_world.shape[0]} frames, the sequence {n_frames}"
         )
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, got {fps}")
     folder = RunFolder(
         out, model, rig.names, fps, ground_truth=truth is not None, resume=resume,
         export_model=export_model, to_export=to_export,
     )  # fmt: skip
-    fitter = SilhouetteFitter(model, rig, opt.icp)
     start = folder.frames_done
+    if start > n_frames:
+        raise ValueError(
+            f"{folder.path}: the run has {start} frames but the input only {n_frames}; "
+            "resume needs the same input"
+        )
+    fitter = SilhouetteFitter(model, rig, opt.icp)
     pose = initial if start == 0 else folder.poses[-1]
-    reference = int(folder.records[0].correspondences.sum()) if folder.records else None
+    reference = reference_count(folder.records)
+    numbers = list(getattr(source, "frames", range(n_frames)))  # the input's frame numbers
     base = {
         "label": label,
         "settings": settings or {},
@@ -124,7 +134,7 @@ def run_tracking(
     }
     folder.write_summary({**base, "status": "running"})
     status = "complete"
-    notes: dict[int, dict[str, str]] = {}
+    failure: BaseException | None = None
     t_start = time.perf_counter()
     t_other = 0.0
     bar = tqdm(
@@ -137,23 +147,22 @@ def run_tracking(
             views = source.views(k)
             if len(views) != len(rig):
                 raise ValueError(f"frame {k}: {len(views)} camera views, the rig has {len(rig)}")
-            sat_out = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
-            if sat_out:
-                notes[k] = sat_out
+            notes = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
             try:
                 fit = fitter.fit([v.contour for v in views], pose)
-            except ValueError:  # no camera gave a correspondence: keep the pose
+            except NoCorrespondences as e:  # no camera gave a match: keep the pose, say why
                 fit = FrameFit(pose, 0, 0, np.nan, np.zeros(len(rig), np.int64), np.nan)
+                notes["fit"] = str(e)
             seconds = time.perf_counter() - t0
             t1 = time.perf_counter()
             if reference is None and fit.correspondences.sum() > 0:
                 reference = int(fit.correspondences.sum())
-            ex = to_export(fit.pose)
-            kin = export_model.kinematics(ex)
+            kin = export_model.kinematics(to_export(fit.pose))
             verts = model.vertices(fit.pose)
             ious = np.array(
                 [
-                    np.nan if v.mask is None else iou(_model_mask(rig, c, verts, model.mesh.faces), v.mask)
+                    np.nan if v.contour is None
+                    else iou(_model_mask(rig, c, verts, model.mesh.faces), v.mask)
                     for c, v in enumerate(views)
                 ]
             )  # fmt: skip
@@ -169,42 +178,61 @@ def run_tracking(
                 )
             folder.write(
                 FrameRecord(
-                    k, fit.pose, kin.centres_world, fit.rounds, fit.iterations, fit.residual_px,
-                    fit.condition, seconds, fit.correspondences, ious, err, rot,
+                    int(numbers[k]), fit.pose, kin.centres_world, fit.rounds, fit.iterations,
+                    fit.residual_px, fit.condition, seconds, fit.correspondences, ious, err, rot,
+                    index=k, notes=json.dumps(notes) if notes else "",
                 )
             )  # fmt: skip
             t_other += time.perf_counter() - t1
             bar.update(1)
-            lost = reference is not None and lost_reason(
-                fit, reference, opt.lost_px, opt.lost_fraction
-            )
             pose = fit.pose
-            if lost and opt.stop_when_lost:
+            if opt.stop_when_lost and _is_lost(fit, reference, opt):
                 status = "lost"
                 break
-    except KeyboardInterrupt:
-        status = "interrupted"
+    except KeyboardInterrupt as e:
+        status, failure = "interrupted", e
+    except Exception as e:  # keep what is done, say so, then let the error through
+        status, failure = "failed", e
     finally:
         bar.close()
     wall = time.perf_counter() - t_start
     folder.write_motion()
+    recs = folder.records
+    fit_s = sum(r.seconds for r in recs)
     summary = {
         **base,
         "status": status,
-        **summarise(folder.records, export_model.skeleton.names, rig.names, opt, reference),
-        "cameras_sat_out": {str(k): v for k, v in notes.items()},
+        **({"error": str(failure)} if status == "failed" else {}),
+        **summarise(recs, export_model.skeleton.names, rig.names, opt, reference),
+        "fps": len(recs) / fit_s if fit_s > 0 else None,
+        "cameras_sat_out": {str(r.frame): json.loads(r.notes) for r in recs if r.notes},
         "timings": {
-            "wall_s": wall,
-            "tracking_s_per_stage": dict(fitter.timings),
-            "metrics_and_writing_s": t_other,
+            "wall_s_this_session": wall,
+            "tracking_s_per_stage_this_session": dict(fitter.timings),
+            "metrics_and_writing_s_this_session": t_other,
         },
     }
-    done = len(folder.records) - start
-    fit_s = sum(r.seconds for r in folder.records[start:])
-    summary["fps"] = done / fit_s if fit_s > 0 else None
     folder.write_summary(summary)
-    _figures(folder, model, rig, source, opt, label)
+    if status != "failed":
+        _figures(folder, model, rig, source, opt, label)
+    if failure is not None:
+        raise failure
     return summary
+
+
+def reference_count(records: Sequence[FrameRecord]) -> int | None:
+    """The correspondences of the first frame that had any (the lost test compares with it)."""
+    for r in records:
+        if r.correspondences.sum() > 0:
+            return int(r.correspondences.sum())
+    return None
+
+
+def _is_lost(fit: FrameFit, reference: int | None, opt: RunOptions) -> bool:
+    """Lost: a fitted frame (not one without views) that fails the lost test."""
+    if fit.rounds == 0 or reference is None:
+        return False
+    return lost_reason(fit, reference, opt.lost_px, opt.lost_fraction) is not None
 
 
 def summarise(
@@ -221,13 +249,14 @@ def summarise(
     rounds = np.array([r.rounds for r in records])
     res = np.array([r.residual_px for r in records])
     ious = np.array([r.iou for r in records])
-    lost = []
-    for r in records:
-        fit = FrameFit(r.pose, r.rounds, r.iterations, r.residual_px, r.correspondences, 0.0)
-        if r.rounds == 0 or (
-            reference is not None and lost_reason(fit, reference, opt.lost_px, opt.lost_fraction)
-        ):
-            lost.append(r.frame)
+    lost = [
+        r.frame
+        for r in records
+        if _is_lost(
+            FrameFit(r.pose, r.rounds, r.iterations, r.residual_px, r.correspondences, 0.0),
+            reference, opt,
+        )
+    ]  # fmt: skip
     out: dict[str, Any] = {
         "frames": len(records),
         "mean_iterations": float(iters.mean()),
@@ -311,7 +340,7 @@ def _figures(
         for i, r in enumerate(recs):
             if video is None and i not in stills:
                 continue
-            views = source.views(r.frame)
+            views = source.views(r.index)
             verts = model.vertices(r.pose)
             centres = model.joint_centres(r.pose)
             tiles = []
@@ -323,7 +352,7 @@ def _figures(
                         m.full().astype(np.uint8), (cam.width, cam.height),
                         interpolation=cv2.INTER_NEAREST,
                     ).astype(bool)  # fmt: skip
-                img = source.image(r.frame, c)
+                img = source.image(r.index, c)
                 if img is not None:
                     img = cv2.resize(img, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
                 text = f"{label} frame {r.frame} / {cam.name}".strip()

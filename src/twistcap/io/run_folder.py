@@ -7,8 +7,10 @@ Layout (``DIR/``):
 * ``joints.csv``: ``frame,joint,x,y,z``, metres, world frame (z up), one row per joint and frame.
 * ``poses.npz``: the absolute pose of every frame done: ``root`` ``(N, 4, 4)``, ``rotations``
   ``(N, J, 3, 3)``, ``angles`` ``(N, J, 2)``, ``params`` ``(N, n_dof)`` (the flat vector: root
-  twist, ball-joint rotation vectors, angles; labels in ``dof_labels``), ``joints_world``
-  ``(N, J, 3)``, ``frame`` ``(N,)``, ``joint_names``, ``fps``; and the per-frame diagnostics as
+  twist, ball-joint rotation vectors, angles; labels in ``dof_labels``; joints in
+  ``joint_names``), ``joints_world`` ``(N, Je, 3)`` (the export model's joints, named in
+  ``export_joint_names``), ``frame`` ``(N,)`` (the input's frame numbers), ``index`` ``(N,)``
+  (positions in the run's input), ``notes``, ``camera_names``, ``fps``; and the diagnostics as
   arrays (the columns of ``diagnostics.csv``; ``joint_error_mm`` and ``rotation_error_deg``
   ``(N, J)`` with ground truth). Rewritten atomically after every frame: it is the record a
   resumed run continues from.
@@ -50,8 +52,8 @@ class FrameRecord:
     """One tracked frame as the run folder stores it.
 
     ``correspondences`` and ``iou`` are ``(C,)`` per camera (IoU NaN for a camera that sat the
-    frame out); ``joint_error_mm`` and ``rotation_error_deg`` are ``(J,)`` or ``None`` without
-    ground truth."""
+    frame out); ``joint_error_mm`` and ``rotation_error_deg`` are ``(J,)`` (export joints) or
+    ``None`` without ground truth."""
 
     frame: int
     pose: Pose
@@ -65,6 +67,12 @@ class FrameRecord:
     iou: Array
     joint_error_mm: Array | None = None
     rotation_error_deg: Array | None = None
+    index: int = -1  # position in the run's input (``frame`` is the input's own frame number)
+    notes: str = ""  # JSON: camera -> why it sat the frame out ("fit": why the fit failed)
+
+    def __post_init__(self) -> None:
+        if self.index < 0:
+            object.__setattr__(self, "index", self.frame)
 
 
 def versions() -> dict[str, str]:
@@ -142,6 +150,7 @@ class RunFolder:
         (self.path / "overlays").mkdir(exist_ok=True)
         self._poses: list[Pose] = []
         self._frames: list[int] = []
+        self._params: list[Array] = []  # flat parameter vectors, computed once per frame
         if resume and (self.path / POSES).exists():
             self._reopen()
         else:
@@ -186,8 +195,23 @@ class RunFolder:
                 cols = {k: z[k] for k in z.files}
         except RuntimeError as e:
             raise ValueError(str(e)) from None
-        except (OSError, KeyError, ValueError) as e:
-            raise ValueError(f"{where}: cannot resume from it ({e})") from None
+        except Exception as e:  # a truncated or foreign file: say so, whatever numpy raised
+            raise ValueError(f"{where}: cannot resume from it ({type(e).__name__}: {e})") from None
+        needed = {"frame", "root", "rotations", "angles", "joints_world", "rounds", "iterations",
+                  "residual_px", "condition", "seconds", "correspondences", "iou",
+                  "camera_names", "fps"}  # fmt: skip
+        missing = sorted(needed - set(cols))
+        if missing:
+            raise ValueError(f"{where}: cannot resume from it (missing arrays {missing})")
+        cams = [str(c) for c in cols["camera_names"]]
+        if cams != list(self.cameras):
+            raise ValueError(
+                f"{where}: the run was made with cameras {cams}, not {list(self.cameras)}"
+            )
+        if float(cols["fps"]) != self.fps:
+            raise ValueError(
+                f"{where}: the run was made at {float(cols['fps'])} fps, not {self.fps}"
+            )
         gt = "joint_error_mm" in cols
         if gt != self.ground_truth:
             raise ValueError(
@@ -209,8 +233,11 @@ class RunFolder:
                     cols["iou"][k],
                     cols["joint_error_mm"][k] if gt else None,
                     cols["rotation_error_deg"][k] if gt else None,
+                    int(cols["index"][k]) if "index" in cols else k,
+                    str(cols["notes"][k]) if "notes" in cols else "",
                 )
             )
+            self._params.append(pose.to_vector(sk))
             self._poses.append(pose)
             self._frames.append(int(cols["frame"][k]))
         # the CSV files are rewritten from the records: whatever a killed run left half-written
@@ -265,6 +292,7 @@ class RunFolder:
         self.records.append(rec)
         self._poses.append(rec.pose)
         self._frames.append(rec.frame)
+        self._params.append(rec.pose.to_vector(self.model.skeleton))
         self._save_poses()
 
     def _save_poses(self) -> None:
@@ -281,7 +309,10 @@ class RunFolder:
             "root": stack(lambda r: r.pose.root, (4, 4)),
             "rotations": stack(lambda r: r.pose.rotations, (J, 3, 3)),
             "angles": stack(lambda r: r.pose.angles, (J, 2)),
-            "params": stack(lambda r: r.pose.to_vector(sk), (sk.n_dof,)),
+            "params": np.array(self._params).reshape(N, sk.n_dof),
+            "index": stack(lambda r: r.index, (), np.int64),
+            "notes": np.array([r.notes for r in recs], dtype=str),
+            "export_joint_names": np.array(self.export_model.skeleton.names),
             "joints_world": stack(lambda r: r.joints_world, (Je, 3)),
             "rounds": stack(lambda r: r.rounds, (), np.int64),
             "iterations": stack(lambda r: r.iterations, (), np.int64),
@@ -298,7 +329,6 @@ class RunFolder:
         if self.ground_truth:
             arrays["joint_error_mm"] = stack(lambda r: r.joint_error_mm, (Je,))
             arrays["rotation_error_deg"] = stack(lambda r: r.rotation_error_deg, (Je,))
-            arrays["export_joint_names"] = np.array(self.export_model.skeleton.names)
 
         def write(p: Path) -> None:
             with open(p, "wb") as f:

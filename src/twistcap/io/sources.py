@@ -10,6 +10,7 @@ for, which uses the frames all cameras have.
 from __future__ import annotations
 
 import glob
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -24,10 +25,17 @@ from twistcap.silhouette.views import CameraView, observe
 Image = NDArray[np.uint8]
 
 
+def _natural_key(path: str) -> list[object]:
+    """Sort key that puts ``f_9`` before ``f_10``."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path)]
+
+
 def _frame_range(n: int, first: int, end: int | None, stride: int) -> list[int]:
     if stride < 1:
         raise ValueError(f"stride must be at least 1, got {stride}")
-    end = n if end is None or end <= 0 else min(end, n)
+    if first < 0 or (end is not None and end < 0):
+        raise ValueError(f"frame range [{first}, {end}) has a negative bound")
+    end = n if end is None or end == 0 else min(end, n)
     if not 0 <= first < end:
         raise ValueError(f"frame range [{first}, {end}) is empty (the input has {n} frames)")
     return list(range(first, end, stride))
@@ -45,8 +53,9 @@ def _common_length(counts: dict[str, int], lengths: str, what: str) -> int:
 
 
 class MaskFolderSource:
-    """Silhouettes as image files, one sorted list (a glob pattern) per camera; pixels above 127
-    are foreground."""
+    """Silhouettes as image files, one glob pattern per camera (files in natural order: ``f_9``
+    before ``f_10``); pixels above 127 are foreground. The first file of every camera is read
+    at once, so a wrong image size is reported before tracking starts."""
 
     def __init__(
         self,
@@ -61,7 +70,7 @@ class MaskFolderSource:
         if missing:
             raise ValueError(f"no silhouette folder for camera(s) {missing}")
         self.rig = rig
-        self.files = {c: sorted(glob.glob(patterns[c])) for c in rig.names}
+        self.files = {c: sorted(glob.glob(patterns[c]), key=_natural_key) for c in rig.names}
         empty = [c for c, f in self.files.items() if not f]
         if empty:
             raise ValueError(
@@ -69,6 +78,8 @@ class MaskFolderSource:
             )
         n = _common_length({c: len(f) for c, f in self.files.items()}, lengths, "mask files")
         self.frames = _frame_range(n, first, end, stride)
+        for c in range(len(rig)):
+            self._mask(0, c)  # fails now, naming the file, if the size is wrong
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -164,6 +175,12 @@ class VideoSource:
                 img = cv2.imread(spec, cv2.IMREAD_COLOR)
                 if img is None:
                     raise ValueError(f"camera {c!r}: cannot read background image {spec}")
+                cam = rig[c]
+                if img.shape[:2] != (cam.height, cam.width):
+                    raise ValueError(
+                        f"camera {c!r}: background {spec} is {img.shape[1]}x{img.shape[0]}, "
+                        f"the video {cam.width}x{cam.height}"
+                    )
                 self.backgrounds[c] = img
 
     def __len__(self) -> int:

@@ -7,8 +7,8 @@ The method, per frame (all rotations world-frame, relative to the rest pose):
    +z faces -y here, its left stays at +x).
 2. Rest-pose alignment: for each mapped segment, ``Q_j`` is the smallest rotation that turns the
    model's rest bone (joint centre to its mapped child's centre) onto the BVH's rest bone (zero
-   channels: the T- or A-pose of the file). The pelvis aligns two directions (left hip to right
-   hip, and pelvis to chest). A segment without a mapped child (hands, feet, head) takes its
+   channels: the T- or A-pose of the file). The pelvis aligns two directions (right hip to left
+   hip, and pelvis to neck). A segment without a mapped child (hands, feet, head) takes its
    parent's ``Q``, i.e. keeps its rest shape relative to the parent.
 3. The model segment's target world rotation is ``W_j = C B_j C^T Q_j`` with ``B_j`` the BVH
    joint's world rotation at the frame (BVH rest frames are world-aligned).
@@ -44,8 +44,9 @@ Array = NDArray[np.float64]
 # y-up (BVH) to z-up (ours): (x, y, z) -> (x, -z, y).
 Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
-# The default human's joints (MotionBuilder-style names) driven by the CMU files' joints
-# (3dsMax-style names: there ``LeftShoulder`` is the upper arm, ``LeftHip`` the thigh).
+# Keys: the default human's joints (MotionBuilder-style names); values: the CMU files' joints
+# that drive them (3dsMax-style names: there ``LeftShoulder`` is the upper arm, ``LeftHip`` the
+# thigh).
 CMU_TO_DEFAULT_HUMAN: dict[str, str] = {
     "Hips": "Hips",
     "LowerBack": "lowerback",

@@ -2,8 +2,9 @@
 in every camera of a rig, with the named noises of :mod:`twistcap.synth.noise` applied to the
 masks, and the ground truth of every frame.
 
-The silhouettes are rendered when a frame is first asked for and kept as crops (a few tens of kB
-per camera and frame). Mask noise for frame ``k`` and camera ``c`` draws from a generator seeded
+The silhouettes are rendered when a frame is first asked for and kept, as crops with their
+contour search trees (about 1.5 MB per frame with 8 cameras at 1000 x 1000: 135 MB for the
+demo's 90 frames). Mask noise for frame ``k`` and camera ``c`` draws from a generator seeded
 by ``(seed, k, c)``, so a frame's views do not depend on the order in which frames are visited
 (a resumed run sees the same silhouettes).
 """

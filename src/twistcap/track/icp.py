@@ -21,6 +21,10 @@ from twistcap.synth.raster import rasterize_projected
 Array = NDArray[np.float64]
 
 
+class NoCorrespondences(ValueError):
+    """No camera gave a silhouette correspondence in a frame."""
+
+
 @dataclass(frozen=True)
 class IcpOptions:
     """Options of :class:`SilhouetteFitter`.
@@ -129,7 +133,7 @@ class SilhouetteFitter:
                 dist.append(m.distance_px)
                 counts[c] = m.vertex.size
             if counts.sum() == 0:
-                raise ValueError("no silhouette correspondences in any camera")
+                raise NoCorrespondences("no silhouette correspondences in any camera")
             residual = float(np.concatenate(dist).mean())
             t0 = time.perf_counter()
             lines = lines_from_pixels(
