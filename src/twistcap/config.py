@@ -245,14 +245,14 @@ def run_config(
     from twistcap.body import load_default_human, three_revolute_variant
     from twistcap.body.model_file import load_model
     from twistcap.body.poses import t_pose
-    from twistcap.calibration import load_rig_json
+    from twistcap.calibration import load_calibration
     from twistcap.io.sources import MaskFolderSource, VideoSource
     from twistcap.pipeline import RunOptions, run_tracking
     from twistcap.track.icp import IcpOptions
     from twistcap.track.metrics import GroundTruth
 
     cfg = load_config(path)
-    rig: CameraRig = load_rig_json(cfg.calibration)
+    rig: CameraRig = load_calibration(cfg.calibration)
     unknown = sorted(set(cfg.cameras) - set(rig.names))
     if unknown:
         raise ConfigError(
