@@ -65,9 +65,97 @@ def test_format_is_detected_from_the_file(tmp_path):
     (tmp_path / "x.txt").write_text("hello")
     with pytest.raises(ValueError, match=r"x\.txt: unknown calibration format"):
         load_calibration(tmp_path / "x.txt")
-    with pytest.raises(ValueError, match="unknown calibration format 'easymocap'"):
-        load_calibration(QCA, "easymocap")
+    with pytest.raises(ValueError, match="unknown calibration format 'vicon-xcp'"):
+        load_calibration(QCA, "vicon-xcp")
     broken = QCA.read_text().replace('r11="0.5536380477336265"', 'r11="abc"')
     (tmp_path / "b.qca.txt").write_text(broken)
     with pytest.raises(ValueError, match=r"camera 'cam01': <transform> r11='abc' is not a number"):
         load_calibration(tmp_path / "b.qca.txt")
+
+
+@pytest.mark.parametrize(("fmt", "name"), [("opencv-json", "c.json"), ("toml", "c.toml"),
+                                           ("easymocap", "emc")])  # fmt: skip
+def test_every_writable_format_round_trips(tmp_path, rng, fmt, name):
+    from twistcap.calibration import detect_format, save_calibration
+
+    rig = studio_ring(3, dist=(-0.1, 0.02, 0.001, -0.002, 0.003))
+    save_calibration(tmp_path / name, rig, fmt)
+    assert detect_format(tmp_path / name) == fmt
+    back = load_calibration(tmp_path / name)
+    X = rng.uniform(-1, 1, (50, 3)) + [0, 0, 1]
+    for a, b in zip(rig, back, strict=True):
+        assert (a.name, a.width, a.height) == (b.name, b.width, b.height)
+        np.testing.assert_allclose(b.project(X)[0], a.project(X)[0], atol=1e-9)
+
+
+def test_toml_and_easymocap_errors_name_the_camera(tmp_path):
+    from twistcap.calibration import save_calibration
+
+    rig = studio_ring(2)
+    save_calibration(tmp_path / "c.toml", rig, "toml")
+    text = (tmp_path / "c.toml").read_text()
+    (tmp_path / "f.toml").write_text(text.replace("fisheye = false", "fisheye = true", 1))
+    with pytest.raises(ValueError, match=r"\[cam_01\]: fisheye cameras are not supported"):
+        load_calibration(tmp_path / "f.toml")
+    lines = [ln for ln in text.splitlines() if not ln.startswith("rotation")]
+    (tmp_path / "r.toml").write_text("\n".join(lines))
+    with pytest.raises(ValueError, match=r"\[cam_01\]: missing 'rotation'"):
+        load_calibration(tmp_path / "r.toml")
+    save_calibration(tmp_path / "emc", rig, "easymocap")
+    intri = (tmp_path / "emc" / "intri.yml").read_text()
+    import re
+
+    (tmp_path / "emc" / "intri.yml").write_text(re.sub(r"[HW]_cam0[01]: \d+\n", "", intri))
+    with pytest.raises(ValueError, match="camera 'cam00': EasyMocap files carry no image size"):
+        load_calibration(tmp_path / "emc")
+    from twistcap.calibration import load_easymocap
+
+    sized = load_easymocap(tmp_path / "emc", {"cam00": (1000, 1000), "cam01": (1000, 1000)})
+    assert sized.names == ("cam00", "cam01")
+
+
+def test_check_reports_sizes_views_and_lenses():
+    from twistcap.calibration.check import check_rig, common_point, fit_to_video_sizes
+
+    rig = load_qualisys(QCA)
+    assert check_rig(rig) == []  # the lab's calibration is plausible
+    X = common_point(rig)
+    assert 0.0 < X[2] < 1.5  # the cameras look at a point above the floor
+    found = check_rig(rig, {"cam01": (1080, 1920), "cam02": (540, 960)})
+    assert [(f.level, f.camera, f.what) for f in found] == [
+        ("warning", "cam01", "image size"),
+        ("error", "cam02", "image size"),
+    ]
+    fitted = fit_to_video_sizes(rig, {"cam01": (1080, 1920)})
+    assert (fitted["cam01"].width, fitted["cam01"].height) == (1080, 1920)
+    np.testing.assert_array_equal(fitted["cam01"].K, rig["cam01"].K)
+    with pytest.raises(ValueError, match=r"cam02.*a resized video needs a scaled K"):
+        fit_to_video_sizes(rig, {"cam02": (540, 960)})
+    # a camera turned away from the others, and one with a telephoto lens
+    from twistcap import lie
+    from twistcap.camera import Camera, CameraRig
+
+    c = rig["cam03"]
+    away = Camera("away", c.K, c.dist, lie.so3_exp([0, np.pi, 0]) @ c.R_cam_world,
+                  lie.so3_exp([0, np.pi, 0]) @ c.t_cam_world, c.width, c.height)  # fmt: skip
+    K = rig["cam04"].K.copy()
+    K[0, 0] = K[1, 1] = 50000.0
+    tele = Camera("tele", K, rig["cam04"].dist, rig["cam04"].R_cam_world,
+                  rig["cam04"].t_cam_world, 1088, 1920)  # fmt: skip
+    found = check_rig(CameraRig((*rig.cameras, away, tele)))
+    assert ("away", "common volume") in [(f.camera, f.what) for f in found]
+    assert ("tele", "field of view") in [(f.camera, f.what) for f in found]
+
+
+def test_calibration_cli(tmp_path, capsys):
+    from twistcap.cli import main
+
+    assert main(["calibration", "check", str(QCA), "--size", "cam01=1080x1920"]) == 0
+    assert "cam01': image size" in capsys.readouterr().out
+    assert main(["calibration", "check", str(QCA), "--size", "cam02=540x960"]) == 1
+    assert main(["calibration", "convert", str(QCA), str(tmp_path / "c.toml"), "--to", "toml"]) == 0
+    back = load_calibration(tmp_path / "c.toml")
+    X = np.array([0.3, -0.2, 1.2])
+    np.testing.assert_allclose(back["cam01"].project(X)[0], load_qualisys(QCA)["cam01"].project(X)[0],
+                               atol=1e-9)  # fmt: skip
+    assert main(["calibration", "check", str(QCA), "--size", "cam09=10x10"]) == 2

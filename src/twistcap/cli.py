@@ -185,6 +185,60 @@ def cmd_track(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pairs(items: list[str], what: str) -> dict[str, str]:
+    out = {}
+    for it in items:
+        name, sep, value = it.partition("=")
+        if not sep or not name or not value:
+            raise ValueError(f"{what} must be given as NAME=VALUE, got {it!r}")
+        out[name] = value
+    return out
+
+
+def cmd_calibration_check(args: argparse.Namespace) -> int:
+    import cv2
+
+    from twistcap.calibration import load_calibration
+    from twistcap.calibration.check import check_rig
+
+    rig = load_calibration(args.file, args.format)
+    sizes: dict[str, tuple[int, int]] = {}
+    for name, size in _pairs(args.size, "--size").items():
+        try:
+            w, h = (int(v) for v in size.lower().split("x"))
+        except ValueError:
+            raise ValueError(f"--size {name}={size}: expected WIDTHxHEIGHT") from None
+        sizes[name] = (w, h)
+    for name, path in _pairs(args.video, "--video").items():
+        cap = cv2.VideoCapture(path)
+        ok, frame = cap.read()
+        cap.release()
+        if not ok:
+            raise ValueError(f"--video {name}={path}: cannot read a frame")
+        sizes[name] = (frame.shape[1], frame.shape[0])
+    unknown = sorted(set(sizes) - set(rig.names))
+    if unknown:
+        raise ValueError(f"no camera(s) {unknown} in {args.file} (its cameras: {list(rig.names)})")
+    for cam in rig:
+        print(f"{cam.name}: {cam.width}x{cam.height}, f = {cam.K[0, 0]:.1f} px, centre "
+              f"{[round(float(x), 3) for x in cam.centre_world]} m")  # fmt: skip
+    findings = check_rig(rig, sizes)
+    for f in findings:
+        print(f)
+    if not findings:
+        print("no problems found")
+    return 1 if any(f.level == "error" for f in findings) else 0
+
+
+def cmd_calibration_convert(args: argparse.Namespace) -> int:
+    from twistcap.calibration import load_calibration, save_calibration
+
+    rig = load_calibration(args.input, args.format)
+    save_calibration(args.output, rig, args.to)
+    print(f"wrote {args.output} ({args.to}, {len(rig)} cameras)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="twistcap",
@@ -321,6 +375,32 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--resume", action="store_true", help="continue an interrupted run")
     track.add_argument("--quiet", action="store_true", help="no progress bar")
     track.set_defaults(func=cmd_track)
+
+    cal = sub.add_parser(
+        "calibration",
+        help="check and convert calibration files",
+        description="Calibration files: OpenCV-style JSON, Qualisys .qca.txt, Pose2Sim/Anipose "
+        "TOML, EasyMocap intri.yml/extri.yml (a folder); the format is detected from the file.",
+    )
+    csub = cal.add_subparsers(dest="calibration_command", metavar="ACTION")
+    csub.required = True
+    chk = csub.add_parser("check", help="report implausible calibrations",
+                          description="Print each camera and every finding: image sizes that "
+                          "differ from the videos', odd fields of view, strong distortion, "
+                          "cameras that do not see a common volume. Exit status 1 on errors.")  # fmt: skip
+    chk.add_argument("file", help="calibration file (or EasyMocap folder)")
+    chk.add_argument("--format", default=None, help="the format, if detection fails")
+    chk.add_argument("--video", action="append", default=[], metavar="NAME=PATH",
+                     help="a camera's video, to compare image sizes (repeatable)")  # fmt: skip
+    chk.add_argument("--size", action="append", default=[], metavar="NAME=WxH",
+                     help="a camera's video size (repeatable)")  # fmt: skip
+    chk.set_defaults(func=cmd_calibration_check)
+    conv_cal = csub.add_parser("convert", help="convert between calibration formats")
+    conv_cal.add_argument("input")
+    conv_cal.add_argument("output")
+    conv_cal.add_argument("--to", required=True, choices=["opencv-json", "toml", "easymocap"])
+    conv_cal.add_argument("--format", default=None, help="the input's format, if detection fails")
+    conv_cal.set_defaults(func=cmd_calibration_convert)
 
     exp = sub.add_parser(
         "experiment",

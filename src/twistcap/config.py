@@ -271,12 +271,26 @@ def run_config(
         start = load_pose_json(cfg.initial_pose, ball)
     variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
     model = variant.model if variant else ball
+    findings: list[str] = []
     if cfg.input_kind == "masks":
         source: Any = MaskFolderSource(
             rig, {c: v["masks"] for c, v in cfg.cameras.items()}, cfg.first, cfg.end,
             cfg.stride, cfg.lengths,
         )  # fmt: skip
     else:
+        import cv2
+
+        from twistcap.calibration.check import check_rig, fit_to_video_sizes
+
+        sizes = {}
+        for c, v in cfg.cameras.items():
+            cap = cv2.VideoCapture(v["video"])
+            ok, frame = cap.read()
+            cap.release()
+            if ok:
+                sizes[c] = (frame.shape[1], frame.shape[0])
+        findings = [str(f) for f in check_rig(rig, sizes)]
+        rig = fit_to_video_sizes(rig, sizes)  # a few pixels off: K kept, the video's size used
         source = VideoSource(
             rig, {c: v["video"] for c, v in cfg.cameras.items()},
             {c: v["background"] for c, v in cfg.cameras.items()}, cfg.first, cfg.end,
@@ -309,7 +323,8 @@ def run_config(
         progress=progress,
     )
     settings = {"config": str(cfg.path), "model": cfg.model_kind, "input": cfg.input_kind,
-                "frames": [cfg.first, cfg.end], "stride": cfg.stride}  # fmt: skip
+                "frames": [cfg.first, cfg.end], "stride": cfg.stride,
+                "calibration_findings": findings}  # fmt: skip
     initial = variant.from_ball_pose(start) if variant else start
     return run_tracking(
         model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,

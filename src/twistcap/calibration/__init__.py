@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from twistcap.calibration.easymocap import load_easymocap, save_easymocap
 from twistcap.calibration.opencv_json import (
     load_rig_json,
     rig_from_dict,
@@ -12,23 +13,45 @@ from twistcap.calibration.opencv_json import (
     save_rig_json,
 )
 from twistcap.calibration.qualisys import load_qualisys
+from twistcap.calibration.toml_anipose import load_toml_calibration, save_toml_calibration
 from twistcap.camera import CameraRig
 
-FORMATS = {"opencv-json": load_rig_json, "qualisys": load_qualisys}
+FORMATS = {
+    "opencv-json": load_rig_json,
+    "qualisys": load_qualisys,
+    "toml": load_toml_calibration,
+    "easymocap": load_easymocap,
+}
+WRITERS = {"opencv-json": save_rig_json, "toml": save_toml_calibration, "easymocap": save_easymocap}
 
 
 def detect_format(path: str | Path) -> str:
-    """``"opencv-json"`` or ``"qualisys"`` from the file's first bytes."""
+    """The format of a calibration from the file's first bytes: ``"opencv-json"``,
+    ``"qualisys"`` (XML), ``"toml"`` (Pose2Sim / Anipose) or ``"easymocap"`` (a folder with
+    ``intri.yml``, or that file)."""
     p = Path(path)
+    if p.is_dir() or p.name in ("intri.yml", "extri.yml"):
+        if (p if p.is_dir() else p.parent).joinpath("intri.yml").exists():
+            return "easymocap"
     try:
-        head = p.read_bytes()[:512].lstrip()
-    except FileNotFoundError:
+        data = p.read_bytes()[:4096]
+    except (FileNotFoundError, IsADirectoryError):
         raise ValueError(f"{p}: calibration file not found") from None
+    head = data.lstrip()
     if head.startswith(b"{"):
         return "opencv-json"
-    if head.startswith(b"<") and b"<calibration" in p.read_bytes()[:4096]:
+    if head.startswith(b"<") and b"<calibration" in data:
         return "qualisys"
+    if b"matrix" in data and (head.startswith(b"[") or b"\n[" in data):
+        return "toml"
     raise ValueError(f"{p}: unknown calibration format (known: {sorted(FORMATS)})")
+
+
+def save_calibration(path: str | Path, rig: CameraRig, fmt: str) -> None:
+    """Write ``rig`` in ``fmt`` (``opencv-json``, ``toml`` or ``easymocap``: a folder)."""
+    if fmt not in WRITERS:
+        raise ValueError(f"cannot write calibration format {fmt!r} (writable: {sorted(WRITERS)})")
+    WRITERS[fmt](path, rig)
 
 
 def load_calibration(path: str | Path, fmt: str | None = None) -> CameraRig:
@@ -41,11 +64,17 @@ def load_calibration(path: str | Path, fmt: str | None = None) -> CameraRig:
 
 __all__ = [
     "FORMATS",
+    "WRITERS",
     "detect_format",
     "load_calibration",
+    "load_easymocap",
     "load_qualisys",
     "load_rig_json",
+    "load_toml_calibration",
     "rig_from_dict",
     "rig_to_dict",
+    "save_calibration",
+    "save_easymocap",
     "save_rig_json",
+    "save_toml_calibration",
 ]
