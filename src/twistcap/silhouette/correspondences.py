@@ -1,9 +1,10 @@
 """ICP correspondences between the model's outline and image contours (Section 3.1).
 
 Per camera: the model outline at the current pose (vertices visible on the rendered silhouette's
-boundary) is matched to the nearest image-contour points, and every image-contour point is
-matched back to the nearest outline vertex, so that limbs that stick out of the model's
-silhouette (or of the image's) are pulled in from both sides. Matches further than ``max_px``
+boundary) is matched to the nearest image-contour points, and the image-contour points outside
+the model's rendered silhouette are matched back to the nearest outline vertex, so that limbs
+that stick out of the model's silhouette are pulled in too (``backward_outside_only=False``
+matches back every contour point). Matches further than ``max_px``
 are dropped; the rest get a Huber weight, ``1`` within ``huber_px`` and ``huber_px / d`` beyond.
 """
 
@@ -17,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from twistcap.camera import Camera
 from twistcap.silhouette.outline import model_outline
-from twistcap.synth.raster import Raster
+from twistcap.synth.raster import Raster, rasterize
 
 Array = NDArray[np.float64]
 
@@ -29,6 +30,13 @@ class MatchOptions:
     max_px: float = 40.0  # matches further apart are outliers
     huber_px: float = 3.0  # Huber threshold of the weights
     contour_to_model: bool = True  # also match image contour points back to the outline
+    # Match back only the contour points outside the model's rendered silhouette: the limbs
+    # that stick out, which is what the backward matches are for; not the contour of holes
+    # inside it nor the outline where the two agree. Measured 2026-12-15 on the 90-frame demo,
+    # ball joints, MPJPE CMU / arms (all contour points -> outside only): clean 3.1 / 4.6 ->
+    # 1.8 / 2.6 mm; erosion 2 px 22.0 / 27.0 -> 5.3 / 9.1; blobs and holes 32.7 / 19.4 ->
+    # 21.5 / 9.6; but dilation 2 px 7.5 / 11.8 -> 10.2 / 16.5.
+    backward_outside_only: bool = True
 
 
 @dataclass(frozen=True)
@@ -61,6 +69,17 @@ def _huber(d: Array, k: float) -> Array:
     return np.where(d <= k, 1.0, k / np.maximum(d, 1e-12))
 
 
+def _inside(raster: Raster, pixels: Array, scale: float) -> NDArray[np.bool_]:
+    """``(N,)`` whether image pixels ``(N, 2)`` fall on the rendered silhouette (a raster made
+    at ``scale`` times the image's resolution)."""
+    q = np.rint(scale * (pixels + 0.5) - 0.5).astype(np.int64) - np.asarray(raster.origin)
+    h, w = raster.face.shape
+    ok = (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
+    out = np.zeros(pixels.shape[0], dtype=bool)
+    out[ok] = raster.face[q[ok, 1], q[ok, 0]] >= 0
+    return out
+
+
 def match_outline(
     camera: Camera,
     vertices_world: Array,
@@ -75,6 +94,9 @@ def match_outline(
     """Correspondences in one camera (see the module docstring); ``raster`` (from
     ``raster_camera``, by default ``camera``) and the projections as in :func:`model_outline`."""
     opt = options or MatchOptions()
+    rcam = camera if raster_camera is None else raster_camera
+    if raster is None:
+        raster = rasterize(rcam, vertices_world, faces, crop=True)
     ids, px = model_outline(
         camera, vertices_world, faces, raster, raster_camera, pixels, raster_pixels
     )
@@ -85,10 +107,14 @@ def match_outline(
     pix = [contour.pixels[j_fw]]
     dist = [d_fw]
     if opt.contour_to_model:
-        d_bw, j_bw = cKDTree(px).query(contour.pixels)
-        vert.append(ids[j_bw])
-        pix.append(contour.pixels)
-        dist.append(d_bw)
+        cpx = contour.pixels
+        if opt.backward_outside_only:
+            cpx = cpx[~_inside(raster, cpx, rcam.width / camera.width)]
+        if cpx.shape[0]:
+            d_bw, j_bw = cKDTree(px).query(cpx)
+            vert.append(ids[j_bw])
+            pix.append(cpx)
+            dist.append(d_bw)
     v = np.concatenate(vert)
     p = np.concatenate(pix)
     d = np.concatenate(dist)
