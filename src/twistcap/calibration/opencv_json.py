@@ -25,11 +25,13 @@ from twistcap import lie
 from twistcap.camera import Camera, CameraRig
 
 
-def _field(cam: dict[str, Any], key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
-    if key not in cam:
+def number_field(table: dict[str, Any], key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
+    """``table[key]`` as a finite float array of ``shape``, or a ``ValueError`` naming
+    ``where`` and the key (shared by the readers of JSON and TOML calibrations)."""
+    if key not in table:
         raise ValueError(f"{where}: missing {key!r}")
     try:
-        a = np.asarray(cam[key], dtype=np.float64)
+        a = np.asarray(table[key], dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"{where}: {key!r} must hold numbers") from None
     if a.shape != shape:
@@ -50,15 +52,15 @@ def rig_from_dict(data: dict[str, Any], where: str = "<calibration>") -> CameraR
         w = f"{where}: camera {name!r}"
         if not isinstance(cam, dict):
             raise ValueError(f"{w}: expected an object")
-        K = _field(cam, "K", (3, 3), w)
+        K = number_field(cam, "K", (3, 3), w)
         dist = np.asarray(cam.get("dist", [0.0] * 5), dtype=np.float64).ravel()
         if "R" in cam:
-            R = _field(cam, "R", (3, 3), w)
+            R = number_field(cam, "R", (3, 3), w)
         elif "rvec" in cam:
-            R = lie.so3_exp(_field(cam, "rvec", (3,), w))
+            R = lie.so3_exp(number_field(cam, "rvec", (3,), w))
         else:
             raise ValueError(f"{w}: needs 'R' (3x3) or 'rvec' (3)")
-        t = _field(cam, "t", (3,), w)
+        t = number_field(cam, "t", (3,), w)
         try:
             width, height = int(cam["width"]), int(cam["height"])
         except (KeyError, TypeError, ValueError):

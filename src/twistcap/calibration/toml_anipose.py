@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -19,21 +18,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from twistcap import lie
+from twistcap.calibration.opencv_json import number_field
 from twistcap.camera import Camera, CameraRig
-
-
-def _array(t: dict[str, Any], key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
-    if key not in t:
-        raise ValueError(f"{where}: missing {key!r}")
-    try:
-        a = np.asarray(t[key], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: {key!r} must hold numbers") from None
-    if a.shape != shape:
-        raise ValueError(f"{where}: {key!r} must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{where}: {key!r} holds NaN or infinite values")
-    return a
 
 
 def load_toml_calibration(path: str | Path, units_per_metre: float = 1.0) -> CameraRig:
@@ -54,13 +40,13 @@ def load_toml_calibration(path: str | Path, units_per_metre: float = 1.0) -> Cam
         where = f"{p}: [{key}]"
         if t.get("fisheye", False):
             raise ValueError(f"{where}: fisheye cameras are not supported")
-        w, h = _array(t, "size", (2,), where)
+        w, h = number_field(t, "size", (2,), where)
         dist = np.asarray(t.get("distortions", [0.0] * 4), dtype=np.float64).ravel()
         if dist.size not in (4, 5):
             raise ValueError(f"{where}: 'distortions' must hold 4 or 5 values")
-        R = lie.so3_exp(_array(t, "rotation", (3,), where))
-        tr = _array(t, "translation", (3,), where) / units_per_metre
-        K = _array(t, "matrix", (3, 3), where)
+        R = lie.so3_exp(number_field(t, "rotation", (3,), where))
+        tr = number_field(t, "translation", (3,), where) / units_per_metre
+        K = number_field(t, "matrix", (3, 3), where)
         try:
             cams.append(Camera(name, K, dist, R, tr, round(w), round(h)))
         except ValueError as e:

@@ -140,49 +140,40 @@ def plot_per_frame(
     """``error_per_frame.png``, ``iterations_per_frame.png`` and ``iou_per_frame.png`` in
     ``out_dir``; ``iou`` is ``(N, C)``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
+
+    def save(fig, ax, name: str, ylabel: str, what: str, legend: dict) -> Path:
+        ax.set_xlabel("frame")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{title} {what}".strip())
+        ax.grid(True, alpha=0.3)
+        ax.legend(**legend)
+        fig.tight_layout()
+        path = out_dir / name
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return path
+
     fig, ax = plt.subplots(figsize=(8, 3.6))
     if mpjpe_mm is not None and max_joint_mm is not None:
         ax.plot(frames, mpjpe_mm, color="tab:blue", label="mean joint error (MPJPE)")
         ax.plot(frames, max_joint_mm, color="tab:red", lw=0.8, label="worst joint")
         ax.axhline(100, color="grey", ls=":", lw=0.8, label="100 mm")
-        ax.set_ylabel("error against ground truth [mm]")
+        ylabel = "error against ground truth [mm]"
     else:
         ax.plot(frames, residual_px, color="tab:blue", label="mean match distance")
-        ax.set_ylabel("silhouette match distance [px]")
-    ax.set_xlabel("frame")
-    ax.set_title(f"{title} error per frame".strip())
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out_dir / "error_per_frame.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+        ylabel = "silhouette match distance [px]"
+    paths = [save(fig, ax, "error_per_frame.png", ylabel, "error per frame", {"fontsize": 8})]
 
     fig, ax = plt.subplots(figsize=(8, 3.2))
     ax.plot(frames, iterations, color="tab:purple", label="solver iterations")
     ax.plot(frames, rounds, color="tab:green", label="ICP matching rounds")
-    ax.set_xlabel("frame")
-    ax.set_ylabel("count")
-    ax.set_title(f"{title} iterations per frame".strip())
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out_dir / "iterations_per_frame.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save(fig, ax, "iterations_per_frame.png", "count", "iterations per frame",
+                      {"fontsize": 8}))  # fmt: skip
 
     fig, ax = plt.subplots(figsize=(8, 3.2))
     for c, name in enumerate(camera_names):
         ax.plot(frames, iou[:, c], lw=0.9, label=name)
     ax.set_ylim(min(0.5, float(np.nanmin(iou)) if np.isfinite(iou).any() else 0.5), 1.0)
-    ax.set_xlabel("frame")
-    ax.set_ylabel("silhouette IoU")
-    ax.set_title(f"{title} model silhouette against the observed one".strip())
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, ncol=4)
-    fig.tight_layout()
-    paths.append(out_dir / "iou_per_frame.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save(fig, ax, "iou_per_frame.png", "silhouette IoU",
+                      "model silhouette against the observed one", {"fontsize": 7, "ncol": 4}))  # fmt: skip
     return paths
