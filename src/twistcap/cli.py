@@ -201,7 +201,6 @@ def cmd_calibration_check(args: argparse.Namespace) -> int:
     from twistcap.calibration import load_calibration
     from twistcap.calibration.check import check_rig
 
-    rig = load_calibration(args.file, args.format)
     sizes: dict[str, tuple[int, int]] = {}
     for name, size in _pairs(args.size, "--size").items():
         try:
@@ -216,6 +215,7 @@ def cmd_calibration_check(args: argparse.Namespace) -> int:
         if not ok:
             raise ValueError(f"--video {name}={path}: cannot read a frame")
         sizes[name] = (frame.shape[1], frame.shape[0])
+    rig = load_calibration(args.file, args.format, sizes)
     unknown = sorted(set(sizes) - set(rig.names))
     if unknown:
         raise ValueError(f"no camera(s) {unknown} in {args.file} (its cameras: {list(rig.names)})")
@@ -333,7 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="a BVH file with CMU-style joint names instead of the embedded CMU clip 131_01",
     )
     demo.add_argument(
-        "--frames", type=int, default=90, help="frames per motion at 60 fps (default: %(default)s)"
+        "--frames",
+        type=int,
+        default=90,
+        help="frames per motion (default: %(default)s; the CMU clip is read at 60 fps)",
     )
     demo.add_argument(
         "--cameras", type=int, default=8, help="cameras on the studio ring (default: %(default)s)"
@@ -365,7 +368,8 @@ def build_parser() -> argparse.ArgumentParser:
         "track",
         help="track a person in your own silhouettes or videos (a TOML config)",
         description="Track the sequence a TOML config describes: the calibration (OpenCV-style "
-        "JSON), per-camera silhouette folders or videos with a background, the body model, the "
+        "JSON, Qualisys, Pose2Sim/Anipose TOML or EasyMocap), per-camera silhouette folders or "
+        "videos with a background, the body model, the "
         "first frame's pose and options. A commented example that runs as it is: "
         "examples/studio/track.toml (in the repository). Writes a run folder: summary.json, "
         "joints.csv, poses.npz, motion.bvh, diagnostics.csv, plots/, overlays/.",

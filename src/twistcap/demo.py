@@ -5,8 +5,9 @@ stop", retargeted, at 60 fps) and the generated fast arm rotations — rendered 
 the studio ring, and tracked from the first frame's pose with the ball-joint model and with the
 three-revolute model. Each (model, motion) pair gets a run folder ``DIR/<model>/<motion>/``;
 ``DIR/summary.json`` holds, under ``runs.ball`` and ``runs.revolute3``, the figures over both
-motions (``mpjpe_mm``, ``max_joint_error_mm``, ``mean_iterations``, ``fps``, ``frames``) and per
-motion. The two models run in parallel processes when ``workers >= 2``.
+motions (``mpjpe_mm``, ``max_joint_error_mm``, ``mean_iterations``, ``mean_rounds``, ``fps``,
+``frames``, ``frames_over_100mm``, ``lost_frames``, ``status`` per motion) and each motion's own
+summary under ``motions``. The two models run in parallel processes when ``workers >= 2``.
 """
 
 from __future__ import annotations

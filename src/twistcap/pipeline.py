@@ -9,10 +9,11 @@ after Ctrl-C) it writes ``motion.bvh``, ``summary.json``, the plots and the over
 previous frame's stored pose (exact in ``poses.npz``), a resumed run gives the same result as an
 uninterrupted one.
 
-A frame in which no camera has a usable view (or whose fit fails) keeps the previous pose, is
+A frame in which no camera gives a correspondence keeps the previous pose, is
 counted in ``frames_without_views`` and explained in ``cameras_sat_out``. A frame judged lost
 (:func:`twistcap.track.sequence.lost_reason`) is counted in ``lost_frames``; with
-``stop_when_lost`` the run stops there (status ``lost``).
+``stop_when_lost`` the run stops there (status ``lost``). Any other error ends the run with
+status ``failed`` (and its ``error``) after writing what was done, then propagates.
 """
 
 from __future__ import annotations

@@ -54,11 +54,18 @@ def save_calibration(path: str | Path, rig: CameraRig, fmt: str) -> None:
     WRITERS[fmt](path, rig)
 
 
-def load_calibration(path: str | Path, fmt: str | None = None) -> CameraRig:
-    """The rig of a calibration file in ``fmt`` (detected when ``None``)."""
+def load_calibration(
+    path: str | Path,
+    fmt: str | None = None,
+    image_sizes: dict[str, tuple[int, int]] | None = None,
+) -> CameraRig:
+    """The rig of a calibration file in ``fmt`` (detected when ``None``). ``image_sizes``
+    (camera name -> (width, height)) supplies the sizes EasyMocap files may lack."""
     fmt = fmt or detect_format(path)
     if fmt not in FORMATS:
         raise ValueError(f"unknown calibration format {fmt!r} (known: {sorted(FORMATS)})")
+    if fmt == "easymocap":
+        return load_easymocap(path, image_sizes)
     return FORMATS[fmt](path)
 
 

@@ -3,7 +3,8 @@
 Layout (``DIR/``):
 
 * ``summary.json``: settings, versions, metrics, timings and the run's ``status`` (``running``,
-  ``complete``, ``interrupted`` or ``lost``); rewritten at the start and the end of a run.
+  ``complete``, ``interrupted``, ``lost``, or ``failed`` with its ``error``); rewritten at the
+  start and the end of a run.
 * ``joints.csv``: ``frame,joint,x,y,z``, metres, world frame (z up), one row per joint and frame.
 * ``poses.npz``: the absolute pose of every frame done: ``root`` ``(N, 4, 4)``, ``rotations``
   ``(N, J, 3, 3)``, ``angles`` ``(N, J, 2)``, ``params`` ``(N, n_dof)`` (the flat vector: root

@@ -2,7 +2,8 @@
 many frames), the contour the ICP matches against, or the reason it sits the frame out.
 
 A camera sits a frame out (``CameraView.contour is None``) when its mask is missing or unreadable,
-empty (the person left the view), or covers nearly the whole image (a failed background model);
+empty (the person left the view), covers nearly the whole image (a failed background model), or
+leaves fewer than ``MIN_CONTOUR_PX`` contour pixels inside the image;
 the tracker then solves from the other cameras. Contour pixels on the image border are dropped:
 there the silhouette is cut by the image, not by the person's outline.
 """
