@@ -159,3 +159,20 @@ def test_calibration_cli(tmp_path, capsys):
     np.testing.assert_allclose(back["cam01"].project(X)[0], load_qualisys(QCA)["cam01"].project(X)[0],
                                atol=1e-9)  # fmt: skip
     assert main(["calibration", "check", str(QCA), "--size", "cam09=10x10"]) == 2
+
+
+def test_calibration_check_gives_easymocap_its_image_sizes(tmp_path, capsys):
+    import re
+
+    from twistcap.calibration import save_calibration
+    from twistcap.cli import main
+
+    save_calibration(tmp_path / "emc", studio_ring(2), "easymocap")
+    intri = tmp_path / "emc" / "intri.yml"
+    intri.write_text(re.sub(r"[HW]_cam0[01]: \d+\n", "", intri.read_text()))
+    assert main(["calibration", "check", str(tmp_path / "emc")]) == 2
+    assert "carry no image size" in capsys.readouterr().err
+    args = ["calibration", "check", str(tmp_path / "emc"), "--size", "cam00=1000x1000",
+            "--size", "cam01=1000x1000"]  # fmt: skip
+    assert main(args) == 0
+    assert "cam01: 1000x1000" in capsys.readouterr().out
