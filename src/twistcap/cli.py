@@ -402,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     conv_cal = csub.add_parser("convert", help="convert between calibration formats")
     conv_cal.add_argument("input")
     conv_cal.add_argument("output")
-    conv_cal.add_argument("--to", required=True, choices=["opencv-json", "toml", "easymocap"])
+    conv_cal.add_argument("--to", required=True, choices=["easymocap", "opencv-json", "toml"])
     conv_cal.add_argument("--format", default=None, help="the input's format, if detection fails")
     conv_cal.set_defaults(func=cmd_calibration_convert)
 

@@ -7,21 +7,16 @@ a config are relative to the config file. Errors name the config file and the ke
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
+from twistcap.textfiles import read_json, read_toml
 
 EXAMPLE = "examples/studio/track.toml"
 
@@ -85,12 +80,7 @@ def _check_keys(table: Any, name: str, where: str, known: set[str]) -> None:
 def load_config(path: str | Path) -> TrackConfig:
     """Read and check a tracking config (see the example for the keys)."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: config file not found (an example: {EXAMPLE})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: not valid TOML ({e})") from None
+    data = read_toml(p, "config file", ConfigError, f" (an example: {EXAMPLE})")
     base = p.parent
 
     def rel(s: str) -> Path:
@@ -180,12 +170,7 @@ def load_pose_json(path: str | Path, model: BodyModel) -> Pose:
     """A pose file: ``{"params": [...]}`` (the flat vector of ``Pose.to_vector``), optionally
     with ``"dof_labels"``, which must then match the model's."""
     p = Path(path)
-    try:
-        data = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: initial pose file not found") from None
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    data = read_json(p, "initial pose file", ConfigError)
     labels = data.get("dof_labels")
     if labels is not None and list(labels) != model.skeleton.dof_labels():
         raise ConfigError(f"{p}: its dof_labels are not those of model {model.name!r}")

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
+from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
 from twistcap.io.run_folder import FrameRecord, RunFolder, versions
 from twistcap.silhouette.views import CameraView, CroppedMask, iou
@@ -101,6 +102,7 @@ def run_tracking(
     from tqdm import tqdm
 
     opt = options or RunOptions()
+    exports_itself = export_model in (None, model) and to_export is None
     export_model = export_model or model
     to_export = to_export or (lambda p: p)
     n_frames = len(source)
@@ -158,8 +160,9 @@ def run_tracking(
             t1 = time.perf_counter()
             if reference is None and fit.correspondences.sum() > 0:
                 reference = int(fit.correspondences.sum())
-            kin = export_model.kinematics(to_export(fit.pose))
-            verts = model.vertices(fit.pose)
+            kin_tracked = model.kinematics(fit.pose)
+            verts = skin_vertices(kin_tracked, model.mesh)
+            kin = kin_tracked if exports_itself else export_model.kinematics(to_export(fit.pose))
             ious = np.array(
                 [
                     np.nan if v.contour is None

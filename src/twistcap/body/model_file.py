@@ -39,6 +39,7 @@ import numpy as np
 from twistcap.body.model import BodyModel
 from twistcap.body.skeleton import JointKind, JointSpec, Skeleton, SkeletonError, build_skeleton
 from twistcap.body.skinning import SkinnedMesh
+from twistcap.textfiles import read_json
 
 FORMAT_NAME = "twistcap-model"
 FORMAT_VERSION = 1
@@ -193,14 +194,7 @@ def load_model(path: str | Path, mesh: str | None = None) -> BodyModel:
     """Load a model file. ``mesh`` picks one of its ``meshes`` (default: ``default_mesh``)."""
     path = Path(path)
     where = str(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ModelFileError(f"{where}: model file not found") from None
-    except json.JSONDecodeError as e:
-        raise ModelFileError(
-            f"{where}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})"
-        ) from None
+    doc = read_json(path, "model file", ModelFileError)
     if not isinstance(doc, dict):
         raise ModelFileError(f"{where}: the top level must be a JSON object")
     skeleton = skeleton_from_dict(doc, where)

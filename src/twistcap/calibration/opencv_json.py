@@ -23,6 +23,7 @@ import numpy as np
 
 from twistcap import lie
 from twistcap.camera import Camera, CameraRig
+from twistcap.textfiles import read_json
 
 
 def number_field(table: dict[str, Any], key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
@@ -93,14 +94,7 @@ def rig_to_dict(rig: CameraRig) -> dict[str, Any]:
 
 
 def load_rig_json(path: str | Path) -> CameraRig:
-    p = Path(path)
-    try:
-        data = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{p}: calibration file not found") from None
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
-    return rig_from_dict(data, str(p))
+    return rig_from_dict(read_json(path, "calibration file"), str(path))
 
 
 def save_rig_json(path: str | Path, rig: CameraRig) -> None:

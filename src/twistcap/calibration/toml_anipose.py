@@ -7,30 +7,20 @@ Other tables (``[metadata]``) are ignored; ``fisheye = true`` is refused (not su
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 from twistcap import lie
 from twistcap.calibration.opencv_json import number_field
 from twistcap.camera import Camera, CameraRig
+from twistcap.textfiles import read_toml
 
 
 def load_toml_calibration(path: str | Path, units_per_metre: float = 1.0) -> CameraRig:
     """The rig of a Pose2Sim / Anipose TOML calibration (see the module docstring)."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{p}: calibration file not found") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{p}: not valid TOML ({e})") from None
+    data = read_toml(p, "calibration file")
     tables = [(k, v) for k, v in data.items() if isinstance(v, dict) and "matrix" in v]
     if not tables:
         raise ValueError(f"{p}: no camera tables (with 'matrix') in this TOML file")

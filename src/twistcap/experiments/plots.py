@@ -11,6 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from twistcap.io.figures import finish_figure
+
 BALL_STYLE = {"color": "tab:blue", "marker": "^", "label": "ball joints"}
 REV_STYLE = {"color": "tab:red", "marker": "s", "label": "3 revolute joints"}
 
@@ -21,14 +23,11 @@ def plot_convergence(summary: dict[str, Any], out: Path) -> None:
     for key, style in (("ball", BALL_STYLE), ("revolute3", REV_STYLE)):
         e = np.asarray(models[key]["errors"])
         ax.semilogy(np.arange(e.size), np.maximum(e, 1e-17), ms=4, lw=1.2, **style)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("mean point-to-ray distance [m] (Eq. 15)")
-    ax.set_title("Error versus iterations (cf. Fig. 5b)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "error_vs_iterations.png", dpi=120)
-    plt.close(fig)
+    finish_figure(
+        fig, ax, out / "error_vs_iterations.png", "iteration",
+        "mean point-to-ray distance [m] (Eq. 15)", "Error versus iterations (cf. Fig. 5b)",
+        grid_which="both",
+    )  # fmt: skip
 
     sh = summary["right_shoulder"]
     ang = np.asarray(sh["revolute_angles"])
@@ -42,14 +41,11 @@ def plot_convergence(summary: dict[str, Any], out: Path) -> None:
         sh["target_revolute_angles"], ("tab:red", "tab:green", "tab:purple"), strict=True
     ):
         ax.axhline(t, color=c, lw=0.6, alpha=0.5)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("angle [rad]")
-    ax.set_title("Right shoulder, three revolute joints (cf. Fig. 6a); thin lines: target")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "revolute_angles.png", dpi=120)
-    plt.close(fig)
+    finish_figure(
+        fig, ax, out / "revolute_angles.png", "iteration", "angle [rad]",
+        "Right shoulder, three revolute joints (cf. Fig. 6a); thin lines: target",
+        {"fontsize": 8},
+    )  # fmt: skip
 
     phi = np.asarray(sh["ball_scaled_axis"])
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
@@ -59,14 +55,10 @@ def plot_convergence(summary: dict[str, Any], out: Path) -> None:
             it, phi[:, i], "-", marker="^", ms=3, color=c, label=rf"$(\theta\omega)_{'xyz'[i]}$"
         )
         ax.axhline(sh["target_ball_scaled_axis"][i], color=c, lw=0.6, alpha=0.5)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("scaled axis component [rad]")
-    ax.set_title("Right shoulder, ball joint (cf. Fig. 6b); thin lines: target")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "ball_scaled_axis.png", dpi=120)
-    plt.close(fig)
+    finish_figure(
+        fig, ax, out / "ball_scaled_axis.png", "iteration", "scaled axis component [rad]",
+        "Right shoulder, ball joint (cf. Fig. 6b); thin lines: target", {"fontsize": 8},
+    )  # fmt: skip
 
 
 def render_pose_pair(setup: Any, start: Any, target: Any, path: Path) -> None:
@@ -103,15 +95,13 @@ def plot_grid_histograms(summary: dict[str, Any], out: Path, max_iterations: int
             ax.hist(
                 it, bins=bins, histtype="step", lw=1.6, ls=ls, color=style["color"], label=label
             )
-        ax.set_xlabel(f"iterations (not converged counts as {max_iterations})")
-        ax.set_ylabel("target poses")
         n_targets = len(s["ball"]["iterations"])
-        ax.set_title(f"{start.replace('_', '-')} start (cf. Fig. {fig_label}), {n_targets} targets")
-        ax.legend(fontsize=8)
-        ax.grid(True, alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(out / f"histogram_{start}.png", dpi=120)
-        plt.close(fig)
+        finish_figure(
+            fig, ax, out / f"histogram_{start}.png",
+            f"iterations (not converged counts as {max_iterations})", "target poses",
+            f"{start.replace('_', '-')} start (cf. Fig. {fig_label}), {n_targets} targets",
+            {"fontsize": 8},
+        )  # fmt: skip
 
 
 def plot_grid_surface(summary: dict[str, Any], out: Path, k3: int, n: int) -> None:

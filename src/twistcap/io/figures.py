@@ -125,6 +125,22 @@ class VideoWriter:
             self._writer = None
 
 
+def finish_figure(
+    fig, ax, path: Path, xlabel: str, ylabel: str, title: str,
+    legend: dict | None = None, dpi: int = 120, grid_which: str = "major",
+) -> None:  # fmt: skip
+    """Label ``ax``, add a grid and a legend (``legend``: its keyword arguments), lay out, write
+    ``path`` and close ``fig``: the ending every plot of the project shares."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which=grid_which, alpha=0.3)
+    ax.legend(**(legend or {}))
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
 def plot_per_frame(
     out_dir: Path,
     frames: NDArray[np.int64],
@@ -142,15 +158,8 @@ def plot_per_frame(
     out_dir.mkdir(parents=True, exist_ok=True)
 
     def save(fig, ax, name: str, ylabel: str, what: str, legend: dict) -> Path:
-        ax.set_xlabel("frame")
-        ax.set_ylabel(ylabel)
-        ax.set_title(f"{title} {what}".strip())
-        ax.grid(True, alpha=0.3)
-        ax.legend(**legend)
-        fig.tight_layout()
         path = out_dir / name
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        finish_figure(fig, ax, path, "frame", ylabel, f"{title} {what}".strip(), legend, dpi=110)
         return path
 
     fig, ax = plt.subplots(figsize=(8, 3.6))

@@ -149,8 +149,6 @@ class RunFolder:
         self.path.mkdir(parents=True, exist_ok=True)
         (self.path / "plots").mkdir(exist_ok=True)
         (self.path / "overlays").mkdir(exist_ok=True)
-        self._poses: list[Pose] = []
-        self._frames: list[int] = []
         self._params: list[Array] = []  # flat parameter vectors, computed once per frame
         if resume and (self.path / POSES).exists():
             self._reopen()
@@ -176,11 +174,11 @@ class RunFolder:
     # --- resume --------------------------------------------------------------------------
     @property
     def frames_done(self) -> int:
-        return len(self._frames)
+        return len(self.records)
 
     @property
     def poses(self) -> list[Pose]:
-        return list(self._poses)
+        return [r.pose for r in self.records]
 
     def _reopen(self) -> None:
         sk = self.model.skeleton
@@ -239,8 +237,6 @@ class RunFolder:
                 )
             )
             self._params.append(pose.to_vector(sk))
-            self._poses.append(pose)
-            self._frames.append(int(cols["frame"][k]))
         # the CSV files are rewritten from the records: whatever a killed run left half-written
         # in them is replaced by exactly what poses.npz holds
         self._write_header(JOINTS, ["frame", "joint", "x", "y", "z"])
@@ -291,8 +287,6 @@ class RunFolder:
         """Append one frame to every per-frame file."""
         self._append_csv([rec])
         self.records.append(rec)
-        self._poses.append(rec.pose)
-        self._frames.append(rec.frame)
         self._params.append(rec.pose.to_vector(self.model.skeleton))
         self._save_poses()
 
@@ -341,8 +335,8 @@ class RunFolder:
         """``motion.bvh`` from every frame done."""
         from twistcap.io.bvh_export import write_bvh
 
-        if self._poses:
-            poses = [self.to_export(p) for p in self._poses]
+        if self.records:
+            poses = [self.to_export(r.pose) for r in self.records]
             write_bvh(self.path / MOTION, self.export_model, poses, self.fps)
 
     def write_summary(self, summary: dict[str, Any]) -> None:

@@ -1,0 +1,39 @@
+"""Reading JSON and TOML files with errors that name the file and the line: one place for
+what model files, calibrations, pose files and tracking configs all do."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+def read_json(path: str | Path, what: str, error: type[ValueError] = ValueError) -> Any:
+    """The parsed JSON of ``path``; a missing file or bad JSON raises ``error`` naming the file,
+    ``what`` it is (e.g. "calibration file") and the line."""
+    p = Path(path)
+    try:
+        return json.loads(p.read_text())
+    except FileNotFoundError:
+        raise error(f"{p}: {what} not found") from None
+    except json.JSONDecodeError as e:
+        raise error(f"{p}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+
+
+def read_toml(
+    path: str | Path, what: str, error: type[ValueError] = ValueError, hint: str = ""
+) -> dict[str, Any]:
+    """The parsed TOML of ``path`` (as :func:`read_json`; ``hint`` follows "not found")."""
+    p = Path(path)
+    try:
+        return tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise error(f"{p}: {what} not found{hint}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{p}: not valid TOML ({e})") from None
