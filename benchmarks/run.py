@@ -254,6 +254,63 @@ def bench_tracking() -> None:
     )  # fmt: skip
 
 
+RECORDING = Path(__file__).parents[1] / "examples" / "pose2sim-demo"
+
+
+def bench_recording(frames: int = 30) -> None:
+    """The real recording, its first ``frames`` frames: person segmentation (MediaPipe, per
+    camera frame) and tracking (both cues, from cached detections), separately."""
+    import tempfile
+
+    from twistcap.keypoints.mediapipe_pose import mediapipe_available
+
+    if not mediapipe_available():
+        print("recording benchmarks skipped: the video extra (mediapipe) is not installed")
+        return
+    from twistcap.calibration import load_calibration
+    from twistcap.calibration.check import fit_to_video_sizes
+    from twistcap.io.segmented import SegmentedVideoSource
+    from twistcap.keypoints.initialise import fit_subject, initial_pose
+    from twistcap.keypoints.triangulate import triangulate
+    from twistcap.track.icp import IcpOptions, SilhouetteFitter
+
+    rig = load_calibration(RECORDING / "Calib.qca.txt")
+    sizes = {"cam01": (1080, 1920), "cam02": (1080, 1920), "cam03": (1088, 1920),
+             "cam04": (1088, 1920)}  # fmt: skip
+    rig = fit_to_video_sizes(rig, sizes)
+    videos = {c: str(RECORDING / f"{c}.mp4") for c in rig.names}
+    with tempfile.TemporaryDirectory() as tmp:
+        src = SegmentedVideoSource(rig, videos, tmp, end=frames)
+        t0 = time.perf_counter()
+        views = [src.views(k) for k in range(frames)]
+        wall = time.perf_counter() - t0
+        n = src.frames_detected
+        report(
+            "person segmentation (MediaPipe Pose, full model), 1080x1920, per camera frame",
+            src.seconds_detecting / n, src.seconds_detecting / n,
+            note=f"{n / src.seconds_detecting:.1f} camera frames/s in the detector; "
+            f"{n / wall:.1f} with video decoding and mask cleaning",
+        )  # fmt: skip
+        kps = [src.keypoints(k) for k in range(frames)]
+        src.close()
+    P = np.stack([triangulate(rig, kp).points for kp in kps])
+    model = fit_subject(load_default_human_cached(), src.keypoint_set, P).model
+    pose = initial_pose(model, src.keypoint_set, P[0])
+    for cues in ("both", "silhouettes", "keypoints"):
+        fitter = SilhouetteFitter(model, rig, IcpOptions(cues=cues), src.keypoint_set)
+        p = pose
+        t0 = time.perf_counter()
+        for v, kp in zip(views, kps, strict=True):
+            p = fitter.fit([x.contour for x in v], p, kp).pose
+        wall = time.perf_counter() - t0
+        parts = ", ".join(f"{k} {t / wall * 100:.0f}%" for k, t in fitter.timings.items())
+        report(
+            f"tracking the recording, 4 cameras 1080x1920, cues {cues}, per frame",
+            wall / frames, wall / frames,
+            note=f"{frames / wall:.2f} frames/s; {parts}",
+        )  # fmt: skip
+
+
 def load_default_human_cached():
     from twistcap.body import load_default_human
 
@@ -293,20 +350,28 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2, help="processes for the grid (default: 2)")
     ap.add_argument("--grid-both", action="store_true",
                     help="also time the grid without hinge limits (about 8 minutes more)")  # fmt: skip
+    ap.add_argument("--only", default="",
+                    help="comma-separated benchmarks to run (lie, model_load, body, solver, "
+                    "raster, icp_round, tracking, recording, grid); default: all")  # fmt: skip
     args = ap.parse_args()
     print(
         f"twistcap benchmarks on {platform.machine()}, Python {platform.python_version()}, "
         f"numpy {np.__version__}"
     )
-    bench_lie()
-    bench_model_load()
-    bench_body()
-    bench_solver()
-    bench_raster()
-    bench_icp_round()
-    bench_tracking()
-    if not args.skip_grid:
-        bench_grid(args.workers, args.grid_both)
+    benches: dict[str, Callable[[], None]] = {
+        "lie": bench_lie, "model_load": bench_model_load, "body": bench_body,
+        "solver": bench_solver, "raster": bench_raster, "icp_round": bench_icp_round,
+        "tracking": bench_tracking, "recording": bench_recording,
+        "grid": lambda: bench_grid(args.workers, args.grid_both),
+    }  # fmt: skip
+    only = [b for b in args.only.split(",") if b] or list(benches)
+    unknown = sorted(set(only) - set(benches))
+    if unknown:
+        ap.error(f"unknown benchmark(s) {unknown}; known: {sorted(benches)}")
+    for name in only:
+        if name == "grid" and args.skip_grid:
+            continue
+        benches[name]()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"results": RESULTS}, indent=2))

@@ -92,7 +92,10 @@ def test_config_errors_name_the_file_and_key(example):
     text = cfg.read_text()
     cases = {
         'kind = "ball"': ('kind = "hinge"', r"\[model\]: kind must be 'ball' or 'revolute3'"),
-        'kind = "masks"': ('kind = "pictures"', r"\[input\]: kind must be 'masks' or 'video'"),
+        'kind = "masks"': (
+            'kind = "pictures"',
+            r"\[input\]: kind must be one of \('masks', 'video', 'segment'\), got 'pictures'",
+        ),
         "[input.cameras.cam07]": ("[input.cameras.cam09]", r"\['cam09'\] are not in"),
         'lengths = "error"': ('lengths = "longest"', "lengths must be 'error' or 'shortest'"),
     }

@@ -178,9 +178,12 @@ def cmd_track(args: argparse.Namespace) -> int:
         if summary.get(k) is not None:
             v = summary[k]
             print(f"{k:>20}: {v:.3f}" if isinstance(v, float) else f"{k:>20}: {v}")
-    iou = summary.get("iou", {}).get("mean")
-    if iou is not None:
-        print(f"{'mean IoU':>20}: {iou:.3f}")
+    iou = summary.get("iou", {})
+    if iou.get("mean") is not None:
+        print(f"{'IoU mean / min':>20}: {iou['mean']:.3f} / {iou['min']:.3f}")
+    kp = summary.get("keypoint_px")
+    if kp and kp.get("median") is not None:
+        print(f"{'keypoints px':>20}: median {kp['median']:.1f}, mean {kp['mean']:.1f}")
     print(f"wrote the run folder {args.out}")
     return 0
 
@@ -368,13 +371,19 @@ def build_parser() -> argparse.ArgumentParser:
         "track",
         help="track a person in your own silhouettes or videos (a TOML config)",
         description="Track the sequence a TOML config describes: the calibration (OpenCV-style "
-        "JSON, Qualisys, Pose2Sim/Anipose TOML or EasyMocap), per-camera silhouette folders or "
-        "videos with a background, the body model, the "
-        "first frame's pose and options. A commented example that runs as it is: "
-        "examples/studio/track.toml (in the repository). Writes a run folder: summary.json, "
-        "joints.csv, poses.npz, motion.bvh, diagnostics.csv, plots/, overlays/.",
+        "JSON, Qualisys, Pose2Sim/Anipose TOML or EasyMocap), per-camera silhouette folders, "
+        "videos with a background, or videos segmented by MediaPipe (the video extra) with its "
+        "landmarks or OpenPose JSON keypoints as constraints, the body model (optionally scaled "
+        "to the person), the first frame's pose (or 'auto' from triangulated keypoints) and "
+        "options. Commented examples that run as they are (in the repository): "
+        "examples/studio/track.toml (synthetic silhouettes) and examples/pose2sim-demo/track.toml "
+        "(a real four-camera recording). Writes a run folder: summary.json, joints.csv, "
+        "poses.npz, motion.bvh, diagnostics.csv, plots/, overlays/.",
     )
-    track.add_argument("config", help="the TOML config (see examples/studio/track.toml)")
+    track.add_argument(
+        "config",
+        help="the TOML config (see examples/studio/track.toml, examples/pose2sim-demo/track.toml)",
+    )
     track.add_argument("--out", required=True, help="the run folder to write")
     track.add_argument("--resume", action="store_true", help="continue an interrupted run")
     track.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -19,6 +19,8 @@ from twistcap.camera import CameraRig
 from twistcap.textfiles import read_json, read_toml
 
 EXAMPLE = "examples/studio/track.toml"
+EXAMPLE_VIDEO = "examples/pose2sim-demo/track.toml"
+INPUT_KINDS = ("masks", "video", "segment")
 
 
 class ConfigError(ValueError):
@@ -31,9 +33,9 @@ class TrackConfig:
     calibration: Path
     model_file: Path | None
     model_kind: str
-    initial_pose: str  # a file path or a preset name
+    initial_pose: str  # a file path or a preset name ("rest", "t", "auto")
     input_kind: str
-    cameras: dict[str, dict[str, str]]
+    cameras: dict[str, dict[str, str]]  # camera -> "masks" | "video", "background"; "keypoints"
     fps: float
     first: int
     end: int | None
@@ -42,6 +44,12 @@ class TrackConfig:
     threshold: float
     truth_joints: Path | None
     options: dict[str, Any] = field(default_factory=dict)
+    fit_subject: bool = False
+    subject_frames: int = 30
+    fit_girth: bool = False
+    girth_frames: int = 5
+    cache: Path | None = None  # kind "segment": where masks and keypoints are cached
+    model_complexity: int = 1
 
 
 def _get(table: dict[str, Any], key: str, where: str, kind: type, default: Any = ...) -> Any:
@@ -59,12 +67,13 @@ def _get(table: dict[str, Any], key: str, where: str, kind: type, default: Any =
 
 _KEYS = {
     "": {"calibration", "model", "initial_pose", "input", "truth", "options"},
-    "model": {"file", "kind"},
+    "model": {"file", "kind", "fit_subject", "subject_frames", "fit_girth", "girth_frames"},
     "initial_pose": {"file"},
-    "input": {"kind", "fps", "frames", "stride", "lengths", "threshold", "cameras"},
+    "input": {"kind", "fps", "frames", "stride", "lengths", "threshold", "cameras", "cache",
+              "model_complexity"},
     "truth": {"joints"},
     "options": {"outline_scale", "max_rounds", "stop_when_lost", "overlay_video",
-                "overlay_every"},
+                "overlay_every", "cues", "keypoint_share", "lost_px"},
 }  # fmt: skip
 
 
@@ -102,24 +111,36 @@ def load_config(path: str | Path) -> TrackConfig:
         raise ConfigError(f"{where}: missing table [input]")
     w_in = f"{where} [input]"
     ikind = _get(inp, "kind", w_in, str)
-    if ikind not in ("masks", "video"):
-        raise ConfigError(f"{w_in}: kind must be 'masks' or 'video', got {ikind!r}")
+    if ikind not in INPUT_KINDS:
+        raise ConfigError(f"{w_in}: kind must be one of {INPUT_KINDS}, got {ikind!r}")
     cams = inp.get("cameras")
     if not isinstance(cams, dict) or not cams:
         raise ConfigError(f"{w_in}: needs a [input.cameras.<name>] table per camera")
     cameras: dict[str, dict[str, str]] = {}
     for name, t in cams.items():
         w_c = f"{where} [input.cameras.{name}]"
-        _check_keys(t, f"input.cameras.{name}", where,
-                    {"masks"} if ikind == "masks" else {"video", "background"})  # fmt: skip
+        known = {"masks": {"masks"}, "video": {"video", "background"}, "segment": {"video"}}
+        _check_keys(t, f"input.cameras.{name}", where, known[ikind] | {"keypoints"})
+        kp = _get(t, "keypoints", w_c, str, "")
         if ikind == "masks":
             cameras[name] = {"masks": str(rel(_get(t, "masks", w_c, str)))}
+        elif ikind == "segment":
+            cameras[name] = {"video": str(rel(_get(t, "video", w_c, str)))}
         else:
             bg = _get(t, "background", w_c, str, "median")
             cameras[name] = {
                 "video": str(rel(_get(t, "video", w_c, str))),
                 "background": bg if bg in ("median", "mog2") else str(rel(bg)),
             }
+        if kp:
+            cameras[name]["keypoints"] = str(rel(kp))
+    with_kp = {c for c, v in cameras.items() if "keypoints" in v}
+    if with_kp and with_kp != set(cameras):
+        raise ConfigError(
+            f"{w_in}: keypoint files are given for {sorted(with_kp)} but not for "
+            f"{sorted(set(cameras) - with_kp)}; give them for every camera or none"
+        )
+    has_keypoints = bool(with_kp) or ikind == "segment"
     frames = _get(inp, "frames", w_in, list, [0, 0])
     if len(frames) != 2 or not all(isinstance(v, int) and v >= 0 for v in frames):
         raise ConfigError(
@@ -137,7 +158,23 @@ def load_config(path: str | Path) -> TrackConfig:
         "stop_when_lost": _get(o, "stop_when_lost", w_o, bool, False),
         "overlay_video": _get(o, "overlay_video", w_o, bool, True),
         "overlay_every": _get(o, "overlay_every", w_o, int, 25),
+        "cues": _get(o, "cues", w_o, str, "both" if has_keypoints else "silhouettes"),
+        "keypoint_share": _get(o, "keypoint_share", w_o, float, 0.25),
+        "lost_px": _get(o, "lost_px", w_o, float, 0.0),  # 0: 1 % of the image diagonal
     }
+    if options["lost_px"] < 0:
+        raise ConfigError(f"{w_o}: lost_px must be >= 0 (0: 1 % of the image diagonal)")
+    if options["cues"] not in ("silhouettes", "keypoints", "both"):
+        raise ConfigError(
+            f"{w_o}: cues must be 'silhouettes', 'keypoints' or 'both', got {options['cues']!r}"
+        )
+    if options["cues"] != "silhouettes" and not has_keypoints:
+        raise ConfigError(
+            f"{w_o}: cues = {options['cues']!r} needs keypoints: input kind 'segment', or "
+            "'keypoints' files in every [input.cameras.<name>]"
+        )
+    if not 0 < options["keypoint_share"] < 1:
+        raise ConfigError(f"{w_o}: keypoint_share must lie in (0, 1)")
     if not 0 < options["outline_scale"] <= 1 or options["max_rounds"] < 1:
         raise ConfigError(f"{w_o}: outline_scale must be in (0, 1] and max_rounds >= 1")
     if options["overlay_every"] < 1:
@@ -145,6 +182,23 @@ def load_config(path: str | Path) -> TrackConfig:
     lengths = _get(inp, "lengths", w_in, str, "error")
     if lengths not in ("error", "shortest"):
         raise ConfigError(f"{w_in}: lengths must be 'error' or 'shortest', got {lengths!r}")
+    w_m = f"{where} [model]"
+    fit_subject = _get(model, "fit_subject", w_m, bool, False)
+    subject_frames = _get(model, "subject_frames", w_m, int, 30)
+    fit_girth = _get(model, "fit_girth", w_m, bool, False)
+    girth_frames = _get(model, "girth_frames", w_m, int, 5)
+    if subject_frames < 1 or girth_frames < 1:
+        raise ConfigError(f"{w_m}: subject_frames and girth_frames must be >= 1")
+    if (fit_subject or init == "auto") and not has_keypoints:
+        what = "fit_subject = true" if fit_subject else 'initial_pose file = "auto"'
+        raise ConfigError(
+            f"{where}: {what} needs keypoints: input kind 'segment', or 'keypoints' files in "
+            "every [input.cameras.<name>]"
+        )
+    cache = _get(inp, "cache", w_in, str, "")
+    complexity = _get(inp, "model_complexity", w_in, int, 1)
+    if complexity not in (0, 1, 2):
+        raise ConfigError(f"{w_in}: model_complexity must be 0, 1 or 2, got {complexity}")
     truth = data.get("truth", {})
     tj = _get(truth, "joints", f"{where} [truth]", str, "")
     return TrackConfig(
@@ -152,7 +206,7 @@ def load_config(path: str | Path) -> TrackConfig:
         calibration=calib,
         model_file=rel(mfile) if mfile else None,
         model_kind=kind,
-        initial_pose=init if init in ("rest", "t") else str(rel(init)),
+        initial_pose=init if init in ("rest", "t", "auto") else str(rel(init)),
         input_kind=ikind,
         cameras=cameras,
         fps=fps,
@@ -163,6 +217,12 @@ def load_config(path: str | Path) -> TrackConfig:
         threshold=_get(inp, "threshold", w_in, float, 25.0),
         truth_joints=rel(tj) if tj else None,
         options=options,
+        fit_subject=fit_subject,
+        subject_frames=subject_frames,
+        fit_girth=fit_girth,
+        girth_frames=girth_frames,
+        cache=rel(cache) if cache else None,
+        model_complexity=complexity,
     )
 
 
@@ -223,6 +283,15 @@ def _read_joints_csv(path: Path, names: tuple[str, ...]) -> np.ndarray:
     return out
 
 
+def _save_subject(path: Path, model: BodyModel) -> None:
+    """The fitted subject as a model file (``twistcap track`` can use it as [model] file)."""
+    from twistcap.body.model_file import save_model
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_model(path, model.name, model.skeleton, {"decimated": model.mesh}, "decimated",
+               {**model.meta, "scaled": dict(model.meta.get("scaled", {}))})  # fmt: skip
+
+
 def run_config(
     path: str | Path, out: str | Path, resume: bool = False, progress: bool = True
 ) -> dict[str, Any]:
@@ -233,7 +302,7 @@ def run_config(
     from twistcap.calibration import load_calibration
     from twistcap.io.sources import MaskFolderSource, VideoSource
     from twistcap.pipeline import RunOptions, run_tracking
-    from twistcap.track.icp import IcpOptions
+    from twistcap.track.icp import IcpOptions, KeypointOptions
     from twistcap.track.metrics import GroundTruth
 
     cfg = load_config(path)
@@ -248,14 +317,6 @@ def run_config(
     if missing:
         raise ConfigError(f"{cfg.path} [input.cameras]: no input for camera(s) {missing}")
     ball = load_model(cfg.model_file) if cfg.model_file else load_default_human("decimated")
-    if cfg.initial_pose == "rest":
-        start = ball.rest_pose()
-    elif cfg.initial_pose == "t":
-        start = t_pose(ball)
-    else:
-        start = load_pose_json(cfg.initial_pose, ball)
-    variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
-    model = variant.model if variant else ball
     findings: list[str] = []
     if cfg.input_kind == "masks":
         source: Any = MaskFolderSource(
@@ -276,11 +337,75 @@ def run_config(
                 sizes[c] = (frame.shape[1], frame.shape[0])
         findings = [str(f) for f in check_rig(rig, sizes)]
         rig = fit_to_video_sizes(rig, sizes)  # a few pixels off: K kept, the video's size used
-        source = VideoSource(
-            rig, {c: v["video"] for c, v in cfg.cameras.items()},
-            {c: v["background"] for c, v in cfg.cameras.items()}, cfg.first, cfg.end,
-            cfg.stride, cfg.lengths, cfg.threshold,
-        )  # fmt: skip
+        videos = {c: v["video"] for c, v in cfg.cameras.items()}
+        if cfg.input_kind == "video":
+            source = VideoSource(
+                rig, videos, {c: v["background"] for c, v in cfg.cameras.items()}, cfg.first,
+                cfg.end, cfg.stride, cfg.lengths, cfg.threshold,
+            )  # fmt: skip
+        else:
+            from twistcap.io.segmented import SegmentedVideoSource
+            from twistcap.keypoints.mediapipe_pose import DetectorOptions
+
+            source = SegmentedVideoSource(
+                rig, videos, cfg.cache or Path(out) / "detections", cfg.first, cfg.end,
+                cfg.stride, cfg.lengths, DetectorOptions(model_complexity=cfg.model_complexity),
+            )  # fmt: skip
+    if any("keypoints" in v for v in cfg.cameras.values()):
+        from twistcap.keypoints.openpose import OpenPoseFolders, WithKeypoints
+
+        patterns = {c: v["keypoints"] for c, v in cfg.cameras.items()}
+        source = WithKeypoints(source, OpenPoseFolders(rig, patterns, source.frames))
+    o = cfg.options
+    icp = IcpOptions(
+        outline_scale=o["outline_scale"], max_rounds=o["max_rounds"], cues=o["cues"],
+        keypoints=KeypointOptions(share=o["keypoint_share"]),
+    )  # fmt: skip
+    subject: dict[str, Any] | None = None
+    if cfg.fit_subject or cfg.initial_pose == "auto":
+        from twistcap.keypoints.initialise import InitialisationError, fit_subject, initial_pose
+        from twistcap.keypoints.triangulate import triangulate
+
+        kset = source.keypoint_set
+        n = min(cfg.subject_frames if cfg.fit_subject else 1, len(source))
+        P = np.stack([triangulate(rig, source.keypoints(k)).points for k in range(n)])
+        try:
+            if cfg.fit_subject:
+                sf = fit_subject(ball, kset, P)
+                ball = sf.model
+                subject = {"overall": sf.overall, "limbs": sf.limbs, "measured_m": sf.measured_m,
+                           "frames_used": sf.frames_used, "notes": sf.notes,
+                           "height_m": ball.height,
+                           "model_file": "subject/model.json"}  # fmt: skip
+            if cfg.initial_pose == "auto":
+                start = initial_pose(ball, kset, P[0])
+        except InitialisationError as e:
+            raise ConfigError(f"{cfg.path}: {e}") from None
+    if cfg.initial_pose == "rest":
+        start = ball.rest_pose()
+    elif cfg.initial_pose == "t":
+        start = t_pose(ball)
+    elif cfg.initial_pose != "auto":
+        start = load_pose_json(cfg.initial_pose, ball)
+    if cfg.fit_girth:
+        from twistcap.track.icp import SilhouetteFitter
+        from twistcap.track.subject import fit_girth
+
+        fitter = SilhouetteFitter(ball, rig, icp, getattr(source, "keypoint_set", None))
+        frames, pose = [], start
+        for k in range(min(cfg.girth_frames, len(source))):
+            views = source.views(k)
+            kp = source.keypoints(k) if hasattr(source, "keypoints") else None
+            pose = fitter.fit([v.contour for v in views], pose, kp).pose
+            frames.append((pose, views))
+        gf = fit_girth(ball, rig, frames)
+        ball = gf.model
+        subject = {**(subject or {}), "girth": gf.girth, "girth_at_grid_end": gf.at_grid_end,
+                   "girth_iou": gf.scores, "model_file": "subject/model.json"}  # fmt: skip
+    if subject is not None:
+        _save_subject(Path(out) / "subject" / "model.json", ball)
+    variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
+    model = variant.model if variant else ball
     truth = None
     if cfg.truth_joints is not None:
         J = _read_joints_csv(cfg.truth_joints, ball.skeleton.names)
@@ -298,18 +423,21 @@ def run_config(
                 f"{ball.skeleton.names[j]!r} ({len(gaps)} rows missing)"
             )
         truth = GroundTruth(J, None)
-    o = cfg.options
-    icp = IcpOptions(outline_scale=o["outline_scale"], max_rounds=o["max_rounds"])
+    lost_px = o["lost_px"] or 0.01 * max(float(np.hypot(c.width, c.height)) for c in rig)
     opts = RunOptions(
         icp=icp,
+        lost_px=lost_px,
         stop_when_lost=o["stop_when_lost"],
         overlay_video=o["overlay_video"],
         overlay_every=o["overlay_every"],
+        overlay_per_camera=cfg.input_kind != "masks",
         progress=progress,
     )
     settings = {"config": str(cfg.path), "model": cfg.model_kind, "input": cfg.input_kind,
                 "frames": [cfg.first, cfg.end], "stride": cfg.stride,
-                "calibration_findings": findings}  # fmt: skip
+                "calibration_findings": findings, "cues": o["cues"],
+                "initial_pose": cfg.initial_pose, "subject": subject,
+                "lost_px": lost_px}  # fmt: skip
     initial = variant.from_ball_pose(start) if variant else start
     return run_tracking(
         model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,

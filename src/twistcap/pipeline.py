@@ -33,6 +33,7 @@ from twistcap.body.pose import Pose
 from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
 from twistcap.io.run_folder import FrameRecord, RunFolder, versions
+from twistcap.keypoints.sets import resolve_sides
 from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
 from twistcap.track.icp import FrameFit, IcpOptions, NoCorrespondences, SilhouetteFitter
@@ -57,6 +58,13 @@ class FrameSource(Protocol):
         ...
 
 
+def source_keypoints(source: FrameSource, k: int) -> NDArray[np.float64] | None:
+    """Frame ``k``'s keypoint detections ``(C, K, 3)`` if the source gives keypoints (it then
+    has ``keypoint_set`` and ``keypoints(k)``), else ``None``."""
+    get = getattr(source, "keypoints", None)
+    return None if get is None else get(k)
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """Options of :func:`run_tracking`."""
@@ -67,6 +75,7 @@ class RunOptions:
     lost_fraction: float = 0.25
     overlay_every: int = 25  # a PNG overlay every this many frames (and of the worst frame)
     overlay_video: bool = True
+    overlay_per_camera: bool = False  # also overlays/<camera>.mp4 for every camera
     overlay_cameras: int = 4  # the first this many cameras appear in the overlays
     progress: bool = True
     progress_position: int = 0  # the progress bar's line (parallel runs use one each)
@@ -114,9 +123,10 @@ def run_tracking(
         )
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
+    kset = getattr(source, "keypoint_set", None)
     folder = RunFolder(
         out, model, rig.names, fps, ground_truth=truth is not None, resume=resume,
-        export_model=export_model, to_export=to_export,
+        export_model=export_model, to_export=to_export, keypoints=kset is not None,
     )  # fmt: skip
     start = folder.frames_done
     if start > n_frames:
@@ -124,7 +134,7 @@ def run_tracking(
             f"{folder.path}: the run has {start} frames but the input only {n_frames}; "
             "resume needs the same input"
         )
-    fitter = SilhouetteFitter(model, rig, opt.icp)
+    fitter = SilhouetteFitter(model, rig, opt.icp, kset)
     pose = initial if start == 0 else folder.poses[-1]
     reference = reference_count(folder.records)
     numbers = list(getattr(source, "frames", range(n_frames)))  # the input's frame numbers
@@ -151,8 +161,9 @@ def run_tracking(
             if len(views) != len(rig):
                 raise ValueError(f"frame {k}: {len(views)} camera views, the rig has {len(rig)}")
             notes = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
+            detections = source_keypoints(source, k)
             try:
-                fit = fitter.fit([v.contour for v in views], pose)
+                fit = fitter.fit([v.contour for v in views], pose, detections)
             except NoCorrespondences as e:  # no camera gave a match: keep the pose, say why
                 fit = FrameFit(pose, 0, 0, np.nan, np.zeros(len(rig), np.int64), np.nan)
                 notes["fit"] = str(e)
@@ -170,6 +181,14 @@ def run_tracking(
                     for c, v in enumerate(views)
                 ]
             )  # fmt: skip
+            kpx = swapped = None
+            if detections is not None and fitter.keypoint_points is not None:
+                ko = opt.icp.keypoints
+                _, d, swapped = resolve_sides(
+                    rig, fitter.keypoint_points, kset, kin_tracked, detections,
+                    ko.min_confidence, 10.0 * ko.huber_px, ko.mirror_ratio,
+                )  # fmt: skip
+                kpx = np.array([np.nanmean(r) if np.isfinite(r).any() else np.nan for r in d])
             err = rot = None
             if truth is not None:
                 err = 1000.0 * np.linalg.norm(kin.centres_world - truth.joints_world[k], axis=1)
@@ -184,7 +203,7 @@ def run_tracking(
                 FrameRecord(
                     int(numbers[k]), fit.pose, kin.centres_world, fit.rounds, fit.iterations,
                     fit.residual_px, fit.condition, seconds, fit.correspondences, ious, err, rot,
-                    index=k, notes=json.dumps(notes) if notes else "",
+                    kpx, swapped, index=k, notes=json.dumps(notes) if notes else "",
                 )
             )  # fmt: skip
             t_other += time.perf_counter() - t1
@@ -277,6 +296,24 @@ def summarise(
             },
         },
     }
+    if records[0].keypoint_px is not None:
+        K = np.array([r.keypoint_px for r in records])  # (N, C)
+        ok = np.isfinite(K)
+        S = np.array([r.keypoint_swapped for r in records])  # (N, C)
+        out["keypoint_views_swapped"] = {
+            c: [int(records[i].frame) for i in np.flatnonzero(S[:, j])]
+            for j, c in enumerate(camera_names)
+            if S[:, j].any()
+        }
+        out["keypoint_px"] = {
+            "mean": float(K[ok].mean()) if ok.any() else None,
+            "median": float(np.median(K[ok])) if ok.any() else None,
+            "max": float(K[ok].max()) if ok.any() else None,
+            "per_camera_mean": {
+                c: (float(np.nanmean(K[:, i])) if ok[:, i].any() else None)
+                for i, c in enumerate(camera_names)
+            },
+        }
     if records[0].joint_error_mm is not None:
         E = np.array([r.joint_error_mm for r in records])  # (N, J)
         R = np.array([r.rotation_error_deg for r in records])
@@ -308,7 +345,7 @@ def _figures(
 ) -> None:
     import cv2
 
-    from twistcap.io.figures import VideoWriter, overlay_view, plot_per_frame, tile
+    from twistcap.io.figures import VideoWriter, overlay_view, plot_per_frame, side_by_side, tile
 
     recs = folder.records
     if not recs:
@@ -339,6 +376,11 @@ def _figures(
         if opt.overlay_video
         else None
     )
+    per_camera = (
+        [VideoWriter(folder.path / "overlays" / f"{rig[c].name}.mp4", folder.fps) for c in cams]
+        if opt.overlay_video and opt.overlay_per_camera
+        else []
+    )
     parents = model.skeleton.parents
     try:
         for i, r in enumerate(recs):
@@ -362,15 +404,21 @@ def _figures(
                 text = f"{label} frame {r.frame} / {cam.name}".strip()
                 tiles.append(
                     overlay_view(
-                        cam, verts, model.mesh.faces, centres, parents, mask, img, text, crop=True
+                        cam, verts, model.mesh.faces, centres, parents, mask, img, text,
+                        crop=not opt.overlay_per_camera,
                     )
-                )
-            picture = tile(tiles, size=400)
+                )  # fmt: skip
+            # whole frames side by side for real videos; squares around the person otherwise
+            picture = side_by_side(tiles) if opt.overlay_per_camera else tile(tiles, size=400)
             if video is not None:
                 video.write(picture)
+            for writer, t in zip(per_camera, tiles, strict=False):
+                writer.write(t)
             if i in stills:
                 name = f"frame_{r.frame:05d}{'_worst' if i == worst else ''}.png"
                 cv2.imwrite(str(folder.path / "overlays" / name), picture)
     finally:
         if video is not None:
             video.close()
+        for writer in per_camera:
+            writer.close()

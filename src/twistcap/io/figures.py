@@ -101,6 +101,19 @@ def tile(views: Sequence[Image], size: int = 400, columns: int = 2) -> Image:
     )
 
 
+def side_by_side(views: Sequence[Image], height: int = 720) -> Image:
+    """Views scaled to ``height`` (aspect kept) and placed in one row."""
+    if not views:
+        raise ValueError("no views to place")
+    row = [
+        cv2.resize(
+            v, (round(v.shape[1] * height / v.shape[0]), height), interpolation=cv2.INTER_AREA
+        )
+        for v in views
+    ]
+    return np.concatenate(row, axis=1)
+
+
 class VideoWriter:
     """An MP4 (``mp4v``) written frame by frame; the size is fixed by the first frame."""
 

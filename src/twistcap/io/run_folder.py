@@ -13,11 +13,14 @@ Layout (``DIR/``):
   ``export_joint_names``), ``frame`` ``(N,)`` (the input's frame numbers), ``index`` ``(N,)``
   (positions in the run's input), ``notes``, ``camera_names``, ``fps``; and the diagnostics as
   arrays (the columns of ``diagnostics.csv``; ``joint_error_mm`` and ``rotation_error_deg``
-  ``(N, J)`` with ground truth). Rewritten atomically after every frame: it is the record a
-  resumed run continues from.
+  ``(N, J)`` with ground truth; ``keypoint_px`` ``(N, C)`` and ``keypoint_swapped`` with keypoints). Rewritten
+  atomically after every frame: it is the record a resumed run continues from.
 * ``diagnostics.csv``: per frame: ICP rounds, solver iterations, mean match distance (px),
   condition number of A, seconds, correspondences and silhouette IoU per camera, and the errors
-  against ground truth when there is one.
+  against ground truth when there is one; with keypoints, the mean distance per camera between
+  the detected keypoints and the projections of their model points at the fitted pose (px; a
+  view whose detector swapped left and right is measured swapped, and named in
+  ``keypoints_swapped``).
 * ``motion.bvh``: the motion for Blender and other tools (see :mod:`twistcap.io.bvh_export`).
 * ``plots/`` and ``overlays/``: written at the end (see :mod:`twistcap.io.figures`).
 """
@@ -68,6 +71,8 @@ class FrameRecord:
     iou: Array
     joint_error_mm: Array | None = None
     rotation_error_deg: Array | None = None
+    keypoint_px: Array | None = None  # (C,) keypoint reprojection error per camera, or None
+    keypoint_swapped: NDArray[np.bool_] | None = None  # (C,) detections used left/right swapped
     index: int = -1  # position in the run's input (``frame`` is the input's own frame number)
     notes: str = ""  # JSON: camera -> why it sat the frame out ("fit": why the fit failed)
 
@@ -122,7 +127,8 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
 
 class RunFolder:
     """Writes (and, with ``resume``, reopens) one run folder for ``model`` seen by cameras named
-    ``camera_names``; ``ground_truth`` adds the error columns. ``poses.npz`` holds ``model``'s
+    ``camera_names``; ``ground_truth`` adds the error columns, ``keypoints`` the keypoint
+    reprojection columns. ``poses.npz`` holds ``model``'s
     parameters; ``joints.csv`` and ``motion.bvh`` are written for ``export_model`` (default
     ``model``), whose pose ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a
     three-revolute pose), and ``FrameRecord.joints_world`` must follow its joint order."""
@@ -137,8 +143,10 @@ class RunFolder:
         resume: bool = False,
         export_model: BodyModel | None = None,
         to_export: Callable[[Pose], Pose] | None = None,
+        keypoints: bool = False,
     ) -> None:
         self.path = Path(path)
+        self.keypoints = keypoints
         self.model = model
         self.export_model = export_model or model
         self.to_export = to_export or (lambda p: p)
@@ -163,6 +171,9 @@ class RunFolder:
         cols = ["frame", "rounds", "iterations", "residual_px", "condition", "seconds"]
         cols += [f"correspondences_{c}" for c in self.cameras]
         cols += [f"iou_{c}" for c in self.cameras]
+        if self.keypoints:
+            cols += [f"keypoint_px_{c}" for c in self.cameras]
+            cols += ["keypoints_swapped"]
         if self.ground_truth:
             cols += ["mpjpe_mm", "max_joint_error_mm", "worst_joint", "mean_rotation_error_deg"]
         return cols
@@ -216,6 +227,9 @@ class RunFolder:
             raise ValueError(
                 f"{where}: the run was made {'with' if gt else 'without'} ground truth"
             )
+        kp = "keypoint_px" in cols
+        if kp != self.keypoints:
+            raise ValueError(f"{where}: the run was made {'with' if kp else 'without'} keypoints")
         for k in range(cols["frame"].size):
             pose = Pose(cols["root"][k], cols["rotations"][k], cols["angles"][k])
             self.records.append(
@@ -232,6 +246,8 @@ class RunFolder:
                     cols["iou"][k],
                     cols["joint_error_mm"][k] if gt else None,
                     cols["rotation_error_deg"][k] if gt else None,
+                    cols["keypoint_px"][k] if kp else None,
+                    cols["keypoint_swapped"][k] if kp else None,
                     int(cols["index"][k]) if "index" in cols else k,
                     str(cols["notes"][k]) if "notes" in cols else "",
                 )
@@ -263,6 +279,15 @@ class RunFolder:
         ]
         row += [int(c) for c in rec.correspondences]
         row += ["" if not np.isfinite(v) else f"{v:.4f}" for v in rec.iou]
+        if self.keypoints:
+            kpx = rec.keypoint_px if rec.keypoint_px is not None else np.full(len(rec.iou), np.nan)
+            row += ["" if not np.isfinite(v) else f"{v:.3f}" for v in kpx]
+            sw = rec.keypoint_swapped
+            row += [
+                " ".join(c for c, s in zip(self.cameras, sw, strict=True) if s)
+                if sw is not None
+                else ""
+            ]
         if self.ground_truth:
             e = rec.joint_error_mm
             e = e if e is not None else np.full(len(names), np.nan)
@@ -324,6 +349,14 @@ class RunFolder:
         if self.ground_truth:
             arrays["joint_error_mm"] = stack(lambda r: r.joint_error_mm, (Je,))
             arrays["rotation_error_deg"] = stack(lambda r: r.rotation_error_deg, (Je,))
+        if self.keypoints:
+            arrays["keypoint_px"] = stack(
+                lambda r: np.full(C, np.nan) if r.keypoint_px is None else r.keypoint_px, (C,)
+            )
+            arrays["keypoint_swapped"] = stack(
+                lambda r: np.zeros(C, bool) if r.keypoint_swapped is None else r.keypoint_swapped,
+                (C,), bool,
+            )  # fmt: skip
 
         def write(p: Path) -> None:
             with open(p, "wb") as f:

@@ -108,31 +108,29 @@ class MaskFolderSource:
         return None
 
 
-class VideoSource:
-    """One video per camera and a background per camera: an image file, ``"median"`` (the
-    per-pixel median of up to ``model_frames`` frames spread over the video) or ``"mog2"``
-    (OpenCV's Gaussian-mixture subtractor, trained on the same frames, then applied without
-    learning so that a frame's mask does not depend on the order frames are read).
-    ``threshold`` is the colour distance (0-255) for image and median backgrounds."""
+class VideoFrames:
+    """One video per camera of ``rig``, read lazily and in step: ``read(c, i)`` is frame ``i`` of
+    camera ``c`` (seeking only when the frames are not read in order). Opening checks that every
+    camera has a video that opens, has frames, and has the calibrated image size; different frame
+    counts are an error unless ``lengths="shortest"``."""
 
     def __init__(
         self,
         rig: CameraRig,
         videos: dict[str, str],
-        backgrounds: dict[str, str],
         first: int = 0,
         end: int | None = None,
         stride: int = 1,
         lengths: str = "error",
-        threshold: float = 25.0,
-        model_frames: int = 50,
     ) -> None:
         missing = [c for c in rig.names if c not in videos]
         if missing:
             raise ValueError(f"no video for camera(s) {missing}")
+        extra = sorted(set(videos) - set(rig.names))
+        if extra:
+            raise ValueError(f"videos for camera(s) {extra} that the calibration does not have")
         self.rig = rig
-        self.paths = {c: videos[c] for c in rig.names}
-        self.threshold = threshold
+        self.paths = {c: str(videos[c]) for c in rig.names}
         self._caps: dict[str, cv2.VideoCapture] = {}
         self._pos: dict[str, int] = {}
         counts = {}
@@ -155,13 +153,52 @@ class VideoSource:
             self._pos[c] = 1
         self.n_video = _common_length(counts, lengths, "video frames")
         self.frames = _frame_range(self.n_video, first, end, stride)
+
+    def read(self, c: str, index: int) -> Image | None:
+        """Frame ``index`` of camera ``c``'s video, or ``None`` if it cannot be decoded."""
+        cap = self._caps[c]
+        if self._pos[c] != index:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+        ok, frame = cap.read()
+        self._pos[c] = index + 1 if ok else -1
+        return frame if ok else None
+
+    def close(self) -> None:
+        for cap in self._caps.values():
+            cap.release()
+
+
+class VideoSource:
+    """One video per camera and a background per camera: an image file, ``"median"`` (the
+    per-pixel median of up to ``model_frames`` frames spread over the video) or ``"mog2"``
+    (OpenCV's Gaussian-mixture subtractor, trained on the same frames, then applied without
+    learning so that a frame's mask does not depend on the order frames are read).
+    ``threshold`` is the colour distance (0-255) for image and median backgrounds."""
+
+    def __init__(
+        self,
+        rig: CameraRig,
+        videos: dict[str, str],
+        backgrounds: dict[str, str],
+        first: int = 0,
+        end: int | None = None,
+        stride: int = 1,
+        lengths: str = "error",
+        threshold: float = 25.0,
+        model_frames: int = 50,
+    ) -> None:
+        self.rig = rig
+        self.video = VideoFrames(rig, videos, first, end, stride, lengths)
+        self.frames = self.video.frames
+        self.threshold = threshold
+        n_video = self.video.n_video
         self.backgrounds: dict[str, Image | None] = {}
         self.subtractors: dict[str, cv2.BackgroundSubtractor] = {}
         for c in rig.names:
             spec = backgrounds.get(c, "median")
-            samples = np.linspace(0, self.n_video - 1, min(model_frames, self.n_video))
+            samples = np.linspace(0, n_video - 1, min(model_frames, n_video))
             if spec in ("median", "mog2"):
-                frames = [f for f in (self._read(c, int(i)) for i in samples) if f is not None]
+                frames = [f for f in (self.video.read(c, int(i)) for i in samples) if f is not None]
                 if not frames:
                     raise ValueError(f"camera {c!r}: no frame could be read to learn a background")
                 if spec == "median":
@@ -186,21 +223,13 @@ class VideoSource:
     def __len__(self) -> int:
         return len(self.frames)
 
-    def _read(self, c: str, index: int) -> Image | None:
-        cap = self._caps[c]
-        if self._pos[c] != index:
-            cap.set(cv2.CAP_PROP_POS_FRAMES, index)
-        ok, frame = cap.read()
-        self._pos[c] = index + 1 if ok else -1
-        return frame if ok else None
-
     def image(self, k: int, c: int) -> Image | None:
-        return self._read(self.rig[c].name, self.frames[k])
+        return self.video.read(self.rig[c].name, self.frames[k])
 
     def views(self, k: int) -> list[CameraView]:
         out = []
         for name in self.rig.names:
-            frame = self._read(name, self.frames[k])
+            frame = self.video.read(name, self.frames[k])
             if frame is None:
                 out.append(observe(None, f"unreadable video frame {self.frames[k]}"))
                 continue
@@ -212,8 +241,7 @@ class VideoSource:
         return out
 
     def close(self) -> None:
-        for cap in self._caps.values():
-            cap.release()
+        self.video.close()
 
 
 def write_masks(folder: str | Path, masks: Sequence[NDArray[np.bool_]]) -> list[Path]:

@@ -1,6 +1,14 @@
 """The ICP loop of one frame (Section 3.1): render the model, match its outline to the image
 contours in every camera, solve for the pose from the Plücker lines of the matched image points,
-and repeat until the pose stops changing."""
+and repeat until the pose stops changing.
+
+Detected 2D keypoints can join the same A Δ = b (``IcpOptions.cues``): each detection is the
+Plücker line of its pixel, tied to the keypoint's model point (a joint centre or a vertex, see
+:mod:`twistcap.keypoints.sets`), weighted by its confidence and a Huber weight on its
+reprojection distance. With both cues the keypoints' weights are scaled so that they carry
+``KeypointOptions.share`` of the total weight in every round: a few dozen keypoints against
+thousands of contour matches would otherwise count for nothing, and the share keeps the balance
+independent of the image resolution and the number of contour pixels."""
 
 from __future__ import annotations
 
@@ -14,6 +22,7 @@ from numpy.typing import NDArray
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
+from twistcap.keypoints.sets import KeypointSet, keypoint_points, resolve_sides
 from twistcap.silhouette.correspondences import ContourIndex, MatchOptions, match_outline
 from twistcap.solve import ModelPoints, SolverOptions, lines_from_pixels, solve_pose
 from twistcap.synth.raster import rasterize_projected
@@ -23,6 +32,32 @@ Array = NDArray[np.float64]
 
 class NoCorrespondences(ValueError):
     """No camera gave a silhouette correspondence in a frame."""
+
+
+CUES = ("silhouettes", "keypoints", "both")
+
+
+@dataclass(frozen=True)
+class KeypointOptions:
+    """How detected keypoints are weighted: detections below ``min_confidence`` are left out;
+    the others weigh ``confidence * min(1, huber_px / distance)``; with both cues the keypoints
+    together carry ``share`` of the total weight. Chosen, not tuned: MediaPipe's landmarks lie
+    10-20 px from the triangulated points on 1920-pixel images (its shoulders sit above the
+    joint), so 20 px is where a keypoint stops being trusted fully, and a quarter of the weight
+    lets keypoints hold limbs that the silhouettes lose without overriding the outline."""
+
+    min_confidence: float = 0.5
+    huber_px: float = 20.0
+    share: float = 0.25
+    # A camera whose detections fit the model far better with left and right swapped (robust
+    # cost below this fraction of the unswapped one) is used swapped; 0 turns the test off.
+    mirror_ratio: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0 < self.share < 1:
+            raise ValueError(f"KeypointOptions.share must lie in (0, 1), got {self.share}")
+        if not self.huber_px > 0:
+            raise ValueError(f"KeypointOptions.huber_px must be positive, got {self.huber_px}")
 
 
 @dataclass(frozen=True)
@@ -49,11 +84,17 @@ class IcpOptions:
     pose_tol: float = 2e-4
     residual_rtol: float = 0.01
     match: MatchOptions = field(default_factory=MatchOptions)
+    cues: str = "silhouettes"  # "silhouettes", "keypoints" or "both"
+    keypoints: KeypointOptions = field(default_factory=KeypointOptions)
     solver: SolverOptions = field(
         default_factory=lambda: SolverOptions(
             step="levenberg-marquardt", max_iterations=3, joint_limits=True
         )
     )
+
+    def __post_init__(self) -> None:
+        if self.cues not in CUES:
+            raise ValueError(f"IcpOptions.cues must be one of {CUES}, got {self.cues!r}")
 
 
 @dataclass
@@ -75,20 +116,67 @@ class SilhouetteFitter:
     """Fits a body model to silhouette contours seen by a calibrated rig (state: the model's
     point set, built once)."""
 
-    def __init__(self, model: BodyModel, rig: CameraRig, options: IcpOptions | None = None) -> None:
+    def __init__(
+        self,
+        model: BodyModel,
+        rig: CameraRig,
+        options: IcpOptions | None = None,
+        keypoint_set: KeypointSet | None = None,
+    ) -> None:
         self.model = model
         self.rig = rig
         self.options = options or IcpOptions()
         self.points = ModelPoints.from_mesh(model.mesh)
+        self.keypoint_set = keypoint_set
+        self.last_mirrored = np.zeros(len(rig), bool)  # cameras used with left/right swapped
+        self.keypoint_points = (
+            None if keypoint_set is None else keypoint_points(model, keypoint_set)
+        )
+        if self.options.cues != "silhouettes" and keypoint_set is None:
+            raise ValueError(f"cues = {self.options.cues!r} needs a keypoint set")
+        if self.keypoint_points is not None:  # mesh vertices first, then the keypoints' points
+            kp = self.keypoint_points.points
+            self.points = ModelPoints(
+                np.vstack([self.points.points_rest, kp.points_rest]),
+                np.vstack([self.points.segments, kp.segments]),
+                np.vstack([self.points.weights, kp.weights]),
+            )
         s = self.options.outline_scale
         self.outline_cameras = tuple(c if s == 1.0 else c.scaled(s) for c in rig)
         # seconds spent per stage over the fitter's lifetime (for benchmarks and diagnostics)
         self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0}
 
-    def fit(self, contours: Sequence[ContourIndex | None], start: Pose) -> FrameFit:
+    def _keypoint_matches(
+        self, pose: Pose, detections: NDArray[np.float64]
+    ) -> tuple[list[NDArray], NDArray[np.int64]]:
+        """Keypoint correspondences at ``pose``: point ids, cameras, pixels, weights, distances
+        (px), and the count per camera."""
+        kpp = self.keypoint_points
+        assert kpp is not None
+        ko = self.options.keypoints
+        kin = self.model.kinematics(pose)
+        used, d, self.last_mirrored = resolve_sides(
+            self.rig, kpp, self.keypoint_set, kin, detections, ko.min_confidence,
+            10.0 * ko.huber_px, ko.mirror_ratio,
+        )  # fmt: skip
+        det = used[:, kpp.keypoint]
+        c_idx, m_idx = np.nonzero(np.isfinite(d))
+        dist = d[c_idx, m_idx]
+        w = det[c_idx, m_idx, 2] * np.minimum(1.0, ko.huber_px / np.maximum(dist, 1e-9))
+        ids = self.model.mesh.n_vertices + m_idx
+        counts = np.bincount(c_idx, minlength=len(self.rig)).astype(np.int64)
+        return [ids, c_idx, det[c_idx, m_idx, :2], w, dist], counts
+
+    def fit(
+        self,
+        contours: Sequence[ContourIndex | None],
+        start: Pose,
+        keypoints: NDArray[np.float64] | None = None,
+    ) -> FrameFit:
         """Fit one frame from ``start``; ``contours[c]`` is camera ``c``'s image contour, or
-        ``None`` for a camera that sits the frame out. Raises ``ValueError`` when no camera gives
-        a correspondence."""
+        ``None`` for a camera that sits the frame out; ``keypoints`` ``(C, K, 3)`` are the
+        detections of the fitter's keypoint set (used when ``cues`` asks for them). Raises
+        ``ValueError`` when no camera gives a correspondence."""
         if self.options.max_rounds < 1:
             raise ValueError("IcpOptions.max_rounds must be at least 1")
         if len(contours) != len(self.rig):
@@ -104,11 +192,13 @@ class SilhouetteFitter:
         cond = np.nan
         rounds = 0
         previous_residual = np.inf
+        use_sil = opt.cues != "keypoints"
+        use_kp = opt.cues != "silhouettes" and keypoints is not None
         for rounds in range(1, opt.max_rounds + 1):
             verts = self.model.vertices(pose)
             vid, cam, pix, wts, dist = [], [], [], [], []
             for c, camera in enumerate(self.rig):
-                if contours[c] is None:
+                if contours[c] is None or not use_sil:
                     counts[c] = 0
                     continue
                 t0 = time.perf_counter()
@@ -132,8 +222,24 @@ class SilhouetteFitter:
                 wts.append(m.weights)
                 dist.append(m.distance_px)
                 counts[c] = m.vertex.size
+            n_sil = int(counts.sum())
+            if use_kp:
+                (kid, kc, kpix, kw, kdist), kcounts = self._keypoint_matches(pose, keypoints)
+                if n_sil and kw.sum() > 0:  # keypoints carry `share` of the total weight
+                    share = opt.keypoints.share
+                    kw = kw * (share / (1 - share)) * np.concatenate(wts).sum() / kw.sum()
+                vid.append(kid)
+                cam.append(kc)
+                pix.append(kpix)
+                wts.append(kw)
+                counts = counts + kcounts
+                if not n_sil:
+                    dist.append(kdist)
             if counts.sum() == 0:
-                raise NoCorrespondences("no silhouette correspondences in any camera")
+                what = {"silhouettes": "silhouette", "keypoints": "keypoint"}.get(opt.cues, "")
+                raise NoCorrespondences(
+                    f"no {what} correspondences in any camera".replace("  ", " ")
+                )
             residual = float(np.concatenate(dist).mean())
             t0 = time.perf_counter()
             lines = lines_from_pixels(

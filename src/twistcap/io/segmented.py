@@ -1,0 +1,180 @@
+"""Videos without a background plate: the person segmented in every frame by a detector that
+also gives 2D body landmarks (MediaPipe Pose, the ``video`` extra), with an on-disk cache.
+
+The cache holds, per camera, ``CACHE/<camera>/<frame:06d>.png`` (the mask, 0/255) and
+``<frame:06d>.kp.npy`` (the landmarks ``(33, 3)``: x, y, confidence), written atomically frame by
+frame, and ``meta.json`` with what they were computed from (video path, size, modification time,
+frame count, detector settings). A rerun reads the cached frames and runs the detector only on the
+others; when the video or a setting changes, that camera's cached frames are discarded. Cached
+frames make a rerun (or a resumed run) see exactly the masks and landmarks of the first run.
+
+A frame in which the detector finds nobody makes that camera sit the frame out ("no person
+detected") and gives no keypoints.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.camera import CameraRig
+from twistcap.io.sources import VideoFrames
+from twistcap.keypoints.mediapipe_pose import DetectorOptions, MediaPipePose
+from twistcap.keypoints.sets import MEDIAPIPE_POSE, KeypointSet
+from twistcap.silhouette.views import CameraView, observe
+
+Image = NDArray[np.uint8]
+Mask = NDArray[np.bool_]
+Array = NDArray[np.float64]
+
+
+class DetectionCache:
+    """Masks and landmarks of one camera's video, one pair of files per frame."""
+
+    def __init__(self, folder: str | Path, key: dict[str, object]) -> None:
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        meta = self.folder / "meta.json"
+        old = None
+        if meta.exists():
+            try:
+                old = json.loads(meta.read_text())
+            except (OSError, json.JSONDecodeError):
+                old = None
+        if old != key:
+            for f in list(self.folder.glob("*.png")) + list(self.folder.glob("*.kp.npy")):
+                f.unlink()
+            meta.write_text(json.dumps(key, indent=1))
+
+    def _paths(self, frame: int) -> tuple[Path, Path]:
+        return self.folder / f"{frame:06d}.png", self.folder / f"{frame:06d}.kp.npy"
+
+    def get(self, frame: int) -> tuple[Mask, Array] | None:
+        mpath, kpath = self._paths(frame)
+        if not (mpath.exists() and kpath.exists()):
+            return None
+        img = cv2.imread(str(mpath), cv2.IMREAD_GRAYSCALE)
+        try:
+            kp = np.load(kpath)
+        except (OSError, ValueError):
+            return None
+        if img is None:
+            return None
+        return img > 127, kp
+
+    def put(self, frame: int, mask: Mask, kp: Array) -> None:
+        mpath, kpath = self._paths(frame)
+        tmp_m = mpath.with_name(mpath.stem + ".tmp.png")
+        cv2.imwrite(str(tmp_m), mask.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_BILEVEL, 1])
+        tmp_k = kpath.with_name(f"{frame:06d}.tmp.npy")
+        np.save(tmp_k, kp)
+        os.replace(tmp_k, kpath)
+        os.replace(tmp_m, mpath)  # the mask last: a frame counts as cached once both exist
+
+
+def _video_key(path: str, frames: int, options: DetectorOptions) -> dict[str, object]:
+    st = os.stat(path)
+    return {
+        "video": str(Path(path).resolve()),
+        "bytes": st.st_size,
+        "mtime_ns": st.st_mtime_ns,
+        "frames": frames,
+        **options.key(),
+    }
+
+
+class SegmentedVideoSource:
+    """A frame source (:class:`twistcap.pipeline.FrameSource`) from one video per camera: masks
+    and keypoints (:data:`twistcap.keypoints.sets.MEDIAPIPE_POSE`) from the detector, cached in
+    ``cache_dir``. ``seconds_detecting`` counts the detector's time (cache hits excluded)."""
+
+    keypoint_set: KeypointSet = MEDIAPIPE_POSE
+
+    def __init__(
+        self,
+        rig: CameraRig,
+        videos: dict[str, str],
+        cache_dir: str | Path,
+        first: int = 0,
+        end: int | None = None,
+        stride: int = 1,
+        lengths: str = "error",
+        detector: DetectorOptions | None = None,
+    ) -> None:
+        self.rig = rig
+        self.video = VideoFrames(rig, videos, first, end, stride, lengths)
+        self.frames = self.video.frames
+        self.options = detector or DetectorOptions()
+        self.caches = {
+            c: DetectionCache(
+                Path(cache_dir) / c,
+                _video_key(self.video.paths[c], self.video.n_video, self.options),
+            )
+            for c in rig.names
+        }
+        self._detectors: dict[str, MediaPipePose] = {}
+        self._last: dict[str, int] = {}  # the frame each camera's detector saw last
+        self._memo: tuple[int, list[CameraView], Array] | None = None
+        self.seconds_detecting = 0.0
+        self.frames_detected = 0
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def _detect(self, c: str, k: int) -> tuple[Mask | None, Array, str]:
+        frame = self.frames[k]
+        hit = self.caches[c].get(frame)
+        if hit is not None:
+            mask, kp = hit
+        else:
+            img = self.video.read(c, frame)
+            if img is None:
+                kp = np.full((len(self.keypoint_set), 3), np.nan)
+                kp[:, 2] = 0.0
+                return None, kp, f"unreadable video frame {frame}"
+            det = self._detectors.get(c)
+            if det is None:
+                det = self._detectors[c] = MediaPipePose(self.options)
+            elif k == 0 or self._last.get(c) != self.frames[k - 1]:
+                det.reset()  # video mode tracks from frame to frame: start over after a jump
+            t0 = time.perf_counter()
+            mask, kp = det.process(img)
+            self.seconds_detecting += time.perf_counter() - t0
+            self.frames_detected += 1
+            self._last[c] = frame
+            self.caches[c].put(frame, mask, kp)
+        if not mask.any() and not np.any(kp[:, 2] > 0):
+            return None, kp, "no person detected"
+        return mask, kp, ""
+
+    def _frame(self, k: int) -> tuple[list[CameraView], Array]:
+        if self._memo is not None and self._memo[0] == k:
+            return self._memo[1], self._memo[2]
+        views, kps = [], []
+        for c in self.rig.names:
+            mask, kp, note = self._detect(c, k)
+            views.append(observe(mask, note))
+            kps.append(kp)
+        self._memo = (k, views, np.stack(kps))
+        return views, self._memo[2]
+
+    def views(self, k: int) -> list[CameraView]:
+        return self._frame(k)[0]
+
+    def keypoints(self, k: int) -> Array:
+        """Frame ``k``'s landmarks ``(C, 33, 3)`` in every camera (confidence 0 where none)."""
+        return self._frame(k)[1]
+
+    def image(self, k: int, c: int) -> Image | None:
+        return self.video.read(self.rig[c].name, self.frames[k])
+
+    def close(self) -> None:
+        for d in self._detectors.values():
+            d.close()
+        self.video.close()

@@ -1,0 +1,150 @@
+"""Person segmentation and 33 body landmarks per image from MediaPipe Pose (the ``video`` extra).
+
+MediaPipe 0.10.14's legacy pose solution carries its models inside the wheel, so it runs offline.
+One :class:`MediaPipePose` per camera: in video mode (``smooth=True``) it tracks the person from
+frame to frame and must see the camera's frames in order; :meth:`reset` starts over (the source
+does that whenever it jumps). It follows one person, the one it detects first, so a second person
+in the background of a view is left out of the mask as long as the tracked one stays in view.
+
+The mask is MediaPipe's segmentation probability above ``mask_threshold``, cleaned as the
+background-subtraction masks are (:func:`twistcap.silhouette.masks.clean_mask`). Landmarks are
+pixels in the image's coordinates (pixel (0, 0) is the centre of the top-left pixel) with
+MediaPipe's visibility as confidence; a landmark outside the image gets confidence 0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.keypoints.sets import MEDIAPIPE_POSE
+from twistcap.silhouette.masks import clean_mask
+
+Image = NDArray[np.uint8]
+Mask = NDArray[np.bool_]
+Array = NDArray[np.float64]
+
+INSTALL_HINT = "person segmentation needs the video extra: pip install 'twistcap[video]'"
+
+
+@contextlib.contextmanager
+def _native_stderr_silenced() -> Iterator[None]:
+    """Silence what MediaPipe's C++ side prints on file descriptor 2 while it builds and first
+    runs its graph (TensorFlow Lite and absl notices that precede absl's own log set-up and
+    mean nothing to a user). Python exceptions pass through unchanged."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def mediapipe_available() -> bool:
+    try:
+        import mediapipe  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _import_pose_solution() -> Any:
+    os.environ.setdefault("GLOG_minloglevel", "2")  # MediaPipe's C++ logging: errors only
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            from mediapipe.python.solutions import pose
+    except ImportError as e:
+        raise RuntimeError(f"{INSTALL_HINT} ({e})") from None
+    return pose
+
+
+@dataclass(frozen=True)
+class DetectorOptions:
+    """Settings of :class:`MediaPipePose` (part of the cache key: changing one recomputes)."""
+
+    model_complexity: int = 1  # 0, 1 or 2: MediaPipe's lite, full and heavy models
+    mask_threshold: float = 0.5
+    smooth: bool = True  # video mode: track the person across frames
+    min_detection_confidence: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.model_complexity not in (0, 1, 2):
+            raise ValueError(f"model_complexity must be 0, 1 or 2, got {self.model_complexity}")
+        if not 0 < self.mask_threshold < 1:
+            raise ValueError(f"mask_threshold must lie in (0, 1), got {self.mask_threshold}")
+
+    def key(self) -> dict[str, Any]:
+        return {
+            "detector": "mediapipe_pose",
+            "model_complexity": self.model_complexity,
+            "mask_threshold": self.mask_threshold,
+            "smooth": self.smooth,
+            "min_detection_confidence": self.min_detection_confidence,
+        }
+
+
+class MediaPipePose:
+    """Mask and landmarks of the person in one camera's frames."""
+
+    def __init__(self, options: DetectorOptions | None = None) -> None:
+        self.options = options or DetectorOptions()
+        self._pose_module = _import_pose_solution()
+        self._pose: Any = None
+        self.reset()
+
+    def reset(self) -> None:
+        if self._pose is not None:
+            self._pose.close()
+        o = self.options
+        with _native_stderr_silenced():
+            self._pose = self._pose_module.Pose(
+                static_image_mode=not o.smooth,
+                model_complexity=o.model_complexity,
+                enable_segmentation=True,
+                smooth_segmentation=o.smooth,
+                min_detection_confidence=o.min_detection_confidence,
+            )
+        self._fresh = True
+
+    def close(self) -> None:
+        if self._pose is not None:
+            self._pose.close()
+            self._pose = None
+
+    def process(self, frame_bgr: Image) -> tuple[Mask, Array]:
+        """The person's mask ``(H, W)`` (all False when nobody is detected) and landmarks
+        ``(33, 3)`` (x, y in pixels, confidence; NaN pixels and confidence 0 when nobody is
+        detected)."""
+        if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
+            raise ValueError(f"expected a colour image (H, W, 3), got {frame_bgr.shape}")
+        H, W = frame_bgr.shape[:2]
+        rgb = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2RGB)
+        quiet = _native_stderr_silenced() if self._fresh else contextlib.nullcontext()
+        with quiet, warnings.catch_warnings():  # and protobuf's deprecation notice
+            warnings.simplefilter("ignore", UserWarning)
+            result = self._pose.process(rgb)
+        self._fresh = False
+        kp = np.full((len(MEDIAPIPE_POSE), 3), np.nan)
+        kp[:, 2] = 0.0
+        if result.pose_landmarks is None or result.segmentation_mask is None:
+            return np.zeros((H, W), bool), kp
+        for i, lm in enumerate(result.pose_landmarks.landmark):
+            x, y = lm.x * W - 0.5, lm.y * H - 0.5
+            inside = -0.5 <= x <= W - 0.5 and -0.5 <= y <= H - 0.5
+            kp[i] = (x, y, float(np.clip(lm.visibility, 0.0, 1.0)) if inside else 0.0)
+        mask = clean_mask(np.asarray(result.segmentation_mask) > self.options.mask_threshold)
+        return mask, kp

@@ -1,0 +1,314 @@
+"""Keypoints: the sets and their map to the model, triangulation, OpenPose files, keypoint
+constraints in the tracker, left/right swaps, subject fitting and automatic initialisation.
+References are independent: projections of known points, the skinning of the mesh, the
+generating pose and the generating scale factors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from twistcap.body import skin_vertices
+from twistcap.body.poses import reach_pose, walk_pose
+from twistcap.body.proportions import scaled_model
+from twistcap.camera import studio_ring
+from twistcap.keypoints.initialise import (
+    InitialisationError,
+    fit_subject,
+    initial_pose,
+    joint_keypoints,
+)
+from twistcap.keypoints.openpose import KeypointFileError, OpenPoseFolders, read_openpose_json
+from twistcap.keypoints.sets import (
+    MEDIAPIPE_POSE,
+    OPENPOSE_BODY25,
+    check_detections,
+    keypoint_distances,
+    keypoint_points,
+    resolve_sides,
+)
+from twistcap.keypoints.triangulate import triangulate
+from twistcap.track.icp import IcpOptions, KeypointOptions, SilhouetteFitter
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return studio_ring(8)
+
+
+def detections_of(rig, model, kset, pose, noise_px=0.0, rng=None):
+    """What a perfect detector would report: the projections of the keypoints' model points
+    (confidence 1; unmapped keypoints undetected)."""
+    kpp = keypoint_points(model, kset)
+    X = kpp.points.positions(model.kinematics(pose))
+    out = np.full((len(rig), len(kset), 3), np.nan)
+    out[..., 2] = 0.0
+    for c, cam in enumerate(rig):
+        px, _ = cam.project(X)
+        if noise_px:
+            px = px + rng.normal(0, noise_px, px.shape)
+        out[c, kpp.keypoint, :2] = px
+        out[c, kpp.keypoint, 2] = 1.0
+    return out, X
+
+
+def test_mirrored_swaps_every_left_and_right_and_nothing_else():
+    for kset in (MEDIAPIPE_POSE, OPENPOSE_BODY25):
+        m = kset.mirrored
+        assert np.array_equal(m[m], np.arange(len(kset)))  # an involution
+        for i, j in enumerate(m):
+            a, b = kset.names[i], kset.names[j]
+            if i == j:
+                assert not any(s in a.lower() for s in ("left", "right")) or a[0] not in "LR"
+            else:
+                swapped = a.replace("left", "#").replace("right", "left").replace("#", "right")
+                if kset is OPENPOSE_BODY25:
+                    swapped = {"L": "R", "R": "L"}[a[0]] + a[1:]
+                assert b == swapped
+    assert MEDIAPIPE_POSE.names[MEDIAPIPE_POSE.mirrored[11]] == "right_shoulder"
+
+
+def test_keypoint_points_move_with_the_skeleton_and_the_skin(human):
+    pose = reach_pose(human)
+    kin = human.kinematics(pose)
+    kpp = keypoint_points(human, MEDIAPIPE_POSE)
+    X = kpp.points.positions(kin)
+    verts = skin_vertices(kin, human.mesh)
+    for i, label in enumerate(kpp.labels):
+        if " vertex " in label:
+            v = int(label.split()[-1])
+            assert np.allclose(X[i], verts[v], atol=1e-12)
+        else:
+            assert np.allclose(X[i], kin.centres_world[human.skeleton.index(label)], atol=1e-12)
+    jk = joint_keypoints(MEDIAPIPE_POSE)
+    assert MEDIAPIPE_POSE.names[jk["LeftForeArm"]] == "left_elbow"
+    assert OPENPOSE_BODY25.names[joint_keypoints(OPENPOSE_BODY25)["RightLeg"]] == "RKnee"
+
+
+def test_check_detections_names_the_bad_entry(rig):
+    kp = np.zeros((len(rig), len(MEDIAPIPE_POSE), 3))
+    kp[..., 2] = 1.0
+    with pytest.raises(ValueError, match=r"\(8, 33, 3\)"):
+        check_detections(kp[:3], len(rig), MEDIAPIPE_POSE)
+    bad = kp.copy()
+    bad[2, 13, 0] = np.nan
+    with pytest.raises(ValueError, match="camera 2, keypoint 'left_elbow': pixel is not finite"):
+        check_detections(bad, len(rig), MEDIAPIPE_POSE, "frame 4")
+    bad = kp.copy()
+    bad[1, 0, 2] = 1.5
+    with pytest.raises(ValueError, match=r"confidence 1\.5 not in"):
+        check_detections(bad, len(rig), MEDIAPIPE_POSE)
+
+
+def test_triangulation_recovers_points_and_drops_a_wrong_view(rig, rng):
+    X = rng.uniform([-0.5, -0.5, 0.2], [0.5, 0.5, 1.8], (10, 3))
+    kp = np.zeros((len(rig), 10, 3))
+    for c, cam in enumerate(rig):
+        kp[c, :, :2] = cam.project(X)[0]
+    kp[..., 2] = 1.0
+    kp[3, 4, :2] += (250.0, -120.0)  # one camera's detection of point 4 is elsewhere
+    kp[:, 7, 2] = 0.0
+    kp[5, 7, 2] = 0.9  # point 7 seen in one view only
+    tri = triangulate(rig, kp)
+    ok = np.arange(10) != 7
+    assert np.allclose(tri.points[ok], X[ok], atol=1e-9)
+    assert np.all(np.isnan(tri.points[7]))
+    assert not tri.used[3, 4] and tri.used[:, 4].sum() == 7
+    assert tri.reprojection_px[3, 4] == pytest.approx(np.hypot(250, 120), rel=0.05)
+    assert np.nanmax(tri.reprojection_px[tri.used]) < 1e-6
+    loose = triangulate(rig, kp, outlier_px=None)  # without the test the wrong view drags it
+    assert np.linalg.norm(loose.points[4] - X[4]) > 0.01
+
+
+def test_openpose_file_takes_the_largest_person_and_rejects_bad_files(tmp_path):
+    K = len(OPENPOSE_BODY25)
+    small = np.zeros((K, 3))
+    small[:5] = [[100, 100, 0.9], [110, 120, 0.8], [105, 130, 0.9], [100, 140, 0.7], [0, 0, 0]]
+    big = np.zeros((K, 3))
+    big[:, :2] = np.column_stack([np.linspace(300, 700, K), np.linspace(200, 1200, K)])
+    big[:, 2] = 0.8
+    big[3, 2] = 0.0
+    p = tmp_path / "f_000000000000_keypoints.json"
+    people = [{"pose_keypoints_2d": a.ravel().tolist()} for a in (small, big)]
+    p.write_text(json.dumps({"version": 1.3, "people": people}))
+    kp = read_openpose_json(str(p))
+    assert np.allclose(kp[[0, 1, 2, 4]], big[[0, 1, 2, 4]])
+    assert kp[3, 2] == 0 and np.all(np.isnan(kp[3, :2]))
+    p.write_text(json.dumps({"people": []}))
+    assert np.all(read_openpose_json(str(p))[:, 2] == 0)
+    p.write_text(json.dumps({"people": [{"pose_keypoints_2d": [1, 2, 3]}]}))
+    with pytest.raises(KeypointFileError, match="has 3 numbers, openpose_body25 needs 75"):
+        read_openpose_json(str(p))
+    p.write_text("{not json")
+    with pytest.raises(KeypointFileError, match="not valid JSON"):
+        read_openpose_json(str(p))
+
+
+def test_openpose_folders_read_per_camera_frames_and_count_files(tmp_path):
+    rig = studio_ring(2)
+    K = len(OPENPOSE_BODY25)
+    for c in rig.names:
+        d = tmp_path / c
+        d.mkdir()
+        for f in range(12):
+            a = np.zeros((K, 3))
+            a[0] = (f, 10 + f, 0.5)
+            a[1] = (f + 5, 30, 0.6)
+            (d / f"x_{f}_keypoints.json").write_text(
+                json.dumps({"people": [{"pose_keypoints_2d": a.ravel().tolist()}]})
+            )
+    pats = {c: str(tmp_path / c / "*.json") for c in rig.names}
+    src = OpenPoseFolders(rig, pats, [2, 10])  # natural order: x_10 after x_9
+    assert src.keypoints(1)[1, 0, :2].tolist() == [10, 20]
+    with pytest.raises(KeypointFileError, match="frames up to 12"):
+        OpenPoseFolders(rig, pats, [0, 12])
+    with pytest.raises(KeypointFileError, match="no keypoint files for camera"):
+        OpenPoseFolders(rig, {rig.names[0]: pats[rig.names[0]]}, [0])
+
+
+def test_keypoints_alone_fit_the_keypoint_positions(human, rig):
+    target = walk_pose(human)
+    kp, X = detections_of(rig, human, MEDIAPIPE_POSE, target)
+    opt = IcpOptions(cues="keypoints", max_rounds=30, pose_tol=1e-9, residual_rtol=0.0)
+    fitter = SilhouetteFitter(human, rig, opt, MEDIAPIPE_POSE)
+    fit = fitter.fit([None] * len(rig), human.rest_pose(), kp)
+    got = fitter.keypoint_points.points.positions(human.kinematics(fit.pose))
+    assert np.abs(got - X).max() < 1e-4  # the keypoints do not fix every DoF, their points yes
+    assert fit.correspondences.tolist() == [15] * len(rig)
+
+
+def test_a_camera_with_left_and_right_swapped_is_used_swapped(human, rig, rng):
+    pose = walk_pose(human)
+    kp, _ = detections_of(rig, human, MEDIAPIPE_POSE, pose, 1.0, rng)
+    bad = kp.copy()
+    bad[2] = kp[2, MEDIAPIPE_POSE.mirrored]  # the detector confused the sides in camera 2
+    kpp = keypoint_points(human, MEDIAPIPE_POSE)
+    kin = human.kinematics(pose)
+    used, d, swapped = resolve_sides(rig, kpp, MEDIAPIPE_POSE, kin, bad, 0.5, 200.0, 0.5)
+    assert swapped.tolist() == [c == 2 for c in range(len(rig))]
+    assert np.array_equal(used, kp, equal_nan=True)
+    assert np.nanmax(d) < 6.0
+    raw = keypoint_distances(rig, kpp, kin, bad, 0.5)
+    assert np.nanmax(raw[2]) > 50 and np.allclose(np.delete(raw, 2, 0), np.delete(d, 2, 0))
+    _, _, never = resolve_sides(rig, kpp, MEDIAPIPE_POSE, kin, bad, 0.5, 200.0, 0.0)
+    assert not never.any()
+
+
+def test_both_cues_weigh_keypoints_by_their_share(human, rig):
+    # the share is a fraction of the total weight: 0.25 of it on 15 x 8 keypoint lines
+    from twistcap.silhouette.views import observe
+    from twistcap.synth.raster import rasterize
+
+    pose = walk_pose(human)
+    verts = human.vertices(pose)
+    views = [observe(rasterize(cam, verts, human.mesh.faces).mask) for cam in rig]
+    kp, _ = detections_of(rig, human, MEDIAPIPE_POSE, pose)
+    fitter = SilhouetteFitter(human, rig, IcpOptions(cues="both", max_rounds=1), MEDIAPIPE_POSE)
+    captured = {}
+    import twistcap.track.icp as icp
+
+    real = icp.lines_from_pixels
+
+    def spy(rig_, points, ids, cams, pix, w):
+        captured["ids"], captured["w"] = np.asarray(ids), np.asarray(w)
+        return real(rig_, points, ids, cams, pix, w)
+
+    icp.lines_from_pixels = spy
+    try:
+        fitter.fit([v.contour for v in views], pose, kp)
+    finally:
+        icp.lines_from_pixels = real
+    is_kp = captured["ids"] >= human.mesh.n_vertices
+    assert is_kp.sum() == 15 * len(rig)
+    share = captured["w"][is_kp].sum() / captured["w"].sum()
+    assert share == pytest.approx(0.25, rel=1e-9)
+    with pytest.raises(ValueError, match="share must lie in"):
+        KeypointOptions(share=1.0)
+    with pytest.raises(ValueError, match="needs a keypoint set"):
+        SilhouetteFitter(human, rig, IcpOptions(cues="both"))
+
+
+def test_initial_pose_from_triangulated_points(human, rig, rng):
+    target = reach_pose(human)
+    kp, X = detections_of(rig, human, MEDIAPIPE_POSE, target, 0.5, rng)
+    P = triangulate(rig, kp).points
+    pose = initial_pose(human, MEDIAPIPE_POSE, P)
+    kpp = keypoint_points(human, MEDIAPIPE_POSE)
+    got = kpp.points.positions(human.kinematics(pose))
+    assert np.linalg.norm(got - X, axis=1).max() < 0.01  # 0.5 px noise: millimetres
+    # joints without keypoints (the spine inside the torso) are not fixed by them: a bend shared
+    # differently between LowerBack and Spine puts the shoulders at the same place
+    J = np.linalg.norm(human.joint_centres(pose) - human.joint_centres(target), axis=1)
+    assert J.max() < 0.1
+    P[[MEDIAPIPE_POSE.names.index(n) for n in ("left_hip", "right_hip")]] = np.nan
+    with pytest.raises(InitialisationError, match="fewer than three of the shoulder and hip"):
+        initial_pose(human, MEDIAPIPE_POSE, P)
+
+
+def test_fit_subject_recovers_scale_and_arm_lengths(human, rig):
+    truth = scaled_model(human, 1.07, {"LeftArm": 1.12, "RightArm": 1.12, "LeftForeArm": 0.93,
+                                       "RightForeArm": 0.93})  # fmt: skip
+    frames = []
+    for pose in (walk_pose(truth), reach_pose(truth), truth.rest_pose()):
+        kp, _ = detections_of(rig, truth, MEDIAPIPE_POSE, pose)
+        frames.append(triangulate(rig, kp).points)
+    sf = fit_subject(human, MEDIAPIPE_POSE, np.stack(frames))
+    # the shoulder-to-hip distance changes a little with the spine's pose: 5e-5 here
+    assert sf.overall == pytest.approx(1.07, rel=1e-4)
+    assert sf.limbs["LeftArm"] == pytest.approx(1.12, rel=1e-4)
+    assert sf.limbs["RightForeArm"] == pytest.approx(0.93, rel=1e-4)
+    assert sf.limbs["LeftUpLeg"] == pytest.approx(1.0, rel=1e-4)
+    assert np.allclose(sf.model.skeleton.centres_rest, truth.skeleton.centres_rest, atol=2e-4)
+    assert sf.frames_used == 3 and not sf.notes
+    huge = scaled_model(human, 1.6)
+    kp, _ = detections_of(rig, huge, MEDIAPIPE_POSE, huge.rest_pose())
+    sf = fit_subject(human, MEDIAPIPE_POSE, triangulate(rig, kp).points[None])
+    assert sf.overall == pytest.approx(1.25) and "clamped" in sf.notes[0]
+    with pytest.raises(InitialisationError, match="no frame has a shoulder, hip, knee and ankle"):
+        fit_subject(human, MEDIAPIPE_POSE, np.full((2, 33, 3), np.nan))
+
+
+def test_thickened_model_moves_flesh_away_from_the_bones(human):
+    from twistcap.body.proportions import thickened_model
+
+    same = thickened_model(human, 1.0)
+    assert np.array_equal(same.mesh.vertices_rest, human.mesh.vertices_rest)
+    thick = thickened_model(human, 1.2)
+    sk = human.skeleton
+    assert np.array_equal(thick.skeleton.centres_rest, sk.centres_rest)  # lengths unchanged
+    W = human.mesh.weights
+    X, Y = human.mesh.vertices_rest, thick.mesh.vertices_rest
+    j, c = sk.index("LeftArm"), sk.index("LeftForeArm")
+    q0, bone = sk.centres_rest[j], sk.centres_rest[c] - sk.centres_rest[j]
+    t = (X - q0) @ bone / (bone @ bone)
+    only_arm = (W[:, j] == 1.0) & (t > 0.05) & (t < 0.95)
+    assert only_arm.sum() > 10
+
+    def radius(P):
+        tt = (P - q0) @ bone / (bone @ bone)
+        return np.linalg.norm(P - (q0 + tt[:, None] * bone), axis=1)
+
+    assert np.allclose(radius(Y[only_arm]), 1.2 * radius(X[only_arm]), rtol=1e-12)
+    hand_only = W[:, sk.index("LeftHand")] == 1.0
+    assert hand_only.any() and np.array_equal(Y[hand_only], X[hand_only])
+    with pytest.raises(ValueError, match="girth must be a finite positive"):
+        thickened_model(human, 0.0)
+
+
+def test_fit_girth_finds_the_rendered_girth(human, rig):
+    from twistcap.body.proportions import thickened_model
+    from twistcap.silhouette.views import observe
+    from twistcap.synth.raster import rasterize
+    from twistcap.track.subject import fit_girth
+
+    truth = thickened_model(human, 1.15)
+    frames = []
+    for pose in (walk_pose(human), reach_pose(human)):
+        verts = truth.vertices(pose)
+        frames.append((pose, [observe(rasterize(c, verts, truth.mesh.faces).mask) for c in rig]))
+    gf = fit_girth(human, rig, frames)
+    assert gf.girth == 1.15 and not gf.at_grid_end
+    assert gf.scores[1.15] > gf.scores[1.1] and gf.scores[1.15] > gf.scores[1.2]
+    assert gf.scores[1.15] > 0.99

@@ -1,0 +1,213 @@
+"""The real lab recording (examples/pose2sim-demo, BSD-3-Clause): Qualisys calibration against
+keypoints, the segmentation cache, ``twistcap track`` on a few frames with each cue, and bad
+input. Needs the ``video`` extra (MediaPipe); skipped with that reason where it is missing."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip(
+    "mediapipe", reason="the video extra is not installed: pip install 'twistcap[video]'"
+)
+
+from twistcap.calibration import load_calibration
+from twistcap.calibration.check import fit_to_video_sizes
+from twistcap.config import ConfigError, run_config
+from twistcap.io.segmented import SegmentedVideoSource
+from twistcap.keypoints import mediapipe_pose
+from twistcap.keypoints.triangulate import triangulate
+
+EXAMPLE = Path(__file__).parents[1] / "examples" / "pose2sim-demo"
+SIZES = {"cam01": (1080, 1920), "cam02": (1080, 1920), "cam03": (1088, 1920), "cam04": (1088, 1920)}
+FRAMES = 6
+
+
+@pytest.fixture(scope="module")
+def detections(tmp_path_factory):
+    """The first frames' masks and landmarks, detected once for the module."""
+    cache = tmp_path_factory.mktemp("detections")
+    rig = fit_to_video_sizes(load_calibration(EXAMPLE / "Calib.qca.txt"), SIZES)
+    src = SegmentedVideoSource(
+        rig, {c: str(EXAMPLE / f"{c}.mp4") for c in rig.names}, cache, end=FRAMES
+    )
+    kps = [src.keypoints(k) for k in range(FRAMES)]
+    views = [src.views(k) for k in range(FRAMES)]
+    src.close()
+    return rig, cache, np.stack(kps), views
+
+
+def config_copy(tmp_path: Path, cache: Path, **replace: str) -> Path:
+    d = tmp_path / "rec"
+    d.mkdir(exist_ok=True)
+    for f in EXAMPLE.iterdir():
+        target = d / f.name
+        if not target.exists():
+            target.symlink_to(f)
+    text = (EXAMPLE / "track.toml").read_text()
+    text = text.replace("frames = [0, 0]", f"frames = [0, {FRAMES}]")
+    text = text.replace("overlay_video = true", "overlay_video = false")
+    text = text.replace('cache = ""', f'cache = "{cache}"')
+    for a, b in replace.items():
+        assert a in text, a
+        text = text.replace(a, b)
+    cfg = d / "track.toml"
+    cfg.unlink(missing_ok=True)
+    cfg.write_text(text)
+    return cfg
+
+
+def test_qualisys_calibration_agrees_with_the_detected_keypoints(detections):
+    rig, _, kps, _ = detections
+    errors = []
+    for kp in kps:
+        tri = triangulate(rig, kp)
+        errors.append(tri.reprojection_px[tri.used])
+    e = np.concatenate(errors)
+    assert e.size > 100
+    assert np.median(e) < 20.0  # the issue's bar; 13 px measured over all 100 frames
+    # a flipped convention (the camera's y and z not turned) makes the views disagree wildly
+    from twistcap.camera import Camera, CameraRig
+
+    flip = np.diag([1.0, -1.0, -1.0])
+    wrong = CameraRig(
+        tuple(
+            Camera(
+                c.name, c.K, c.dist, flip @ c.R_cam_world, flip @ c.t_cam_world, c.width, c.height
+            )
+            for c in rig
+        )
+    )
+    tri = triangulate(wrong, kps[0], outlier_px=None)
+    close = np.nan_to_num(tri.reprojection_px, nan=np.inf)[tri.used] < 20.0
+    assert close.mean() < 0.2  # behind the cameras or far off
+
+
+def test_masks_and_landmarks_are_plausible_and_cached(detections, monkeypatch):
+    rig, cache, kps, views = detections
+    for frame_views in views:
+        for c, v in enumerate(frame_views):
+            assert v.contour is not None, v.note
+            W, H = SIZES[rig[c].name]
+            assert 0.02 < v.mask.area / (W * H) < 0.25  # a person, not the room
+    assert (kps[..., 2] > 0.5).sum(axis=2).min() >= 25  # most of 33 landmarks, every view
+    names = sorted(p.name for p in (cache / "cam02").iterdir())
+    assert names[:2] == ["000000.kp.npy", "000000.png"] and "meta.json" in names
+
+    def fail(*a, **k):
+        raise AssertionError("the detector ran although the frame is cached")
+
+    monkeypatch.setattr(mediapipe_pose.MediaPipePose, "process", fail)
+    src = SegmentedVideoSource(
+        rig, {c: str(EXAMPLE / f"{c}.mp4") for c in rig.names}, cache, end=FRAMES
+    )
+    assert np.array_equal(src.keypoints(3), kps[3], equal_nan=True)
+    assert src.frames_detected == 0
+
+
+@pytest.mark.parametrize("cues", ["both", "silhouettes", "keypoints"])
+def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
+    _, cache, _, _ = detections
+    cfg = config_copy(tmp_path, cache, **{'cues = "both"': f'cues = "{cues}"'})
+    out = tmp_path / "run"
+    s = run_config(cfg, out, progress=False)
+    assert s["status"] == "complete" and s["frames"] == FRAMES
+    assert s["settings"]["cues"] == cues
+    assert s["iou"]["min"] > 0.55  # every camera, every frame (0.65 over 100 frames, both cues)
+    assert s["keypoint_px"]["median"] < 30.0
+    assert s["settings"]["subject"]["frames_used"] == FRAMES
+    assert (out / "subject" / "model.json").exists()
+    assert not s["lost_frames"]
+    with np.load(out / "poses.npz") as z:
+        assert z["keypoint_px"].shape == (FRAMES, 4)
+        assert np.all(np.isfinite(z["params"]))
+    findings = " ".join(s["settings"]["calibration_findings"])
+    assert "cam01" in findings and "1080x1920" in findings
+
+
+def test_overlays_of_a_real_recording(detections, tmp_path):
+    _, cache, _, _ = detections
+    cfg = config_copy(tmp_path, cache, **{"overlay_video = false": "overlay_video = true"})
+    out = tmp_path / "run"
+    run_config(cfg, out, progress=False)
+    for name in ("overlay.mp4", "cam01.mp4", "cam04.mp4"):
+        cap = cv2.VideoCapture(str(out / "overlays" / name))
+        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == FRAMES
+        ok, frame = cap.read()
+        assert ok
+        if name == "overlay.mp4":  # four portrait views side by side
+            assert frame.shape[1] > 2 * frame.shape[0]
+    assert list((out / "overlays").glob("frame_00000*.png"))  # "_worst" if it is the worst
+
+
+def write_video(path: Path, frames: list[np.ndarray], fps: float = 60.0) -> None:
+    h, w = frames[0].shape[:2]
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    for f in frames:
+        vw.write(f)
+    vw.release()
+
+
+def first_frames(path: Path, n: int) -> list[np.ndarray]:
+    cap = cv2.VideoCapture(str(path))
+    out = [cap.read()[1] for _ in range(n)]
+    cap.release()
+    return out
+
+
+def test_bad_recordings_are_named(detections, tmp_path):
+    _, cache, _, _ = detections
+    cfg = config_copy(tmp_path, cache)
+    text = cfg.read_text()
+    # fewer videos than cameras
+    cfg.write_text(text.replace('[input.cameras.cam04]\nvideo = "cam04.mp4"\n', ""))
+    with pytest.raises(ConfigError, match=r"no input for camera\(s\) \['cam04'\]"):
+        run_config(cfg, tmp_path / "a", progress=False)
+    # more videos than cameras
+    cfg.write_text(text + '[input.cameras.cam05]\nvideo = "cam04.mp4"\n')
+    with pytest.raises(ConfigError, match=r"\['cam05'\] are not in"):
+        run_config(cfg, tmp_path / "b", progress=False)
+    # videos of different lengths
+    write_video(tmp_path / "short.mp4", first_frames(EXAMPLE / "cam01.mp4", 3))
+    short = text.replace('video = "cam01.mp4"', f'video = "{tmp_path / "short.mp4"}"')
+    cfg.write_text(short.replace(f"frames = [0, {FRAMES}]", "frames = [0, 0]"))
+    with pytest.raises(
+        ValueError, match=r"different numbers of video frames \(cam01: 3, cam02: 100"
+    ):
+        run_config(cfg, tmp_path / "c", progress=False)
+    # a corrupt video file
+    (tmp_path / "broken.mp4").write_bytes((EXAMPLE / "cam02.mp4").read_bytes()[:2000])
+    cfg.write_text(text.replace('video = "cam02.mp4"', f'video = "{tmp_path / "broken.mp4"}"'))
+    with pytest.raises(ValueError, match=r"camera 'cam02': .*broken.mp4"):
+        run_config(cfg, tmp_path / "d", progress=False)
+    # a calibration in an unknown format
+    (tmp_path / "rec" / "calib.xyz").write_text("nothing a calibration reader knows\n")
+    cfg.write_text(text.replace('calibration = "Calib.qca.txt"', 'calibration = "calib.xyz"'))
+    with pytest.raises(ValueError, match=r"calib.xyz.*format"):
+        run_config(cfg, tmp_path / "e", progress=False)
+
+
+def test_a_view_without_the_person_sits_out(detections, tmp_path):
+    """cam03 films an empty wall: no person is detected there, the camera sits every frame
+    out, the other three views track on."""
+    _, cache, _, _ = detections
+    wall = [np.full((1920, 1088, 3), (200, 205, 210), np.uint8) for _ in range(FRAMES)]
+    write_video(tmp_path / "wall.mp4", wall)
+    cfg = config_copy(
+        tmp_path, tmp_path / "cache2",
+        **{'video = "cam03.mp4"': f'video = "{tmp_path / "wall.mp4"}"',
+           'lengths = "error"': 'lengths = "shortest"'},
+    )  # fmt: skip
+    shutil.copytree(cache, tmp_path / "cache2", dirs_exist_ok=True)  # cam03's cache is stale
+    s = run_config(cfg, tmp_path / "run", progress=False)
+    assert s["status"] == "complete"
+    notes = s["cameras_sat_out"]
+    assert len(notes) == FRAMES and all(
+        n == {"cam03": "no person detected"} for n in notes.values()
+    )
+    assert s["iou"]["per_camera_mean"]["cam03"] is None
+    assert s["iou"]["min"] > 0.5
