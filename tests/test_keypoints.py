@@ -312,3 +312,15 @@ def test_fit_girth_finds_the_rendered_girth(human, rig):
     assert gf.girth == 1.15 and not gf.at_grid_end
     assert gf.scores[1.15] > gf.scores[1.1] and gf.scores[1.15] > gf.scores[1.2]
     assert gf.scores[1.15] > 0.99
+
+
+def test_keypoint_points_of_the_three_revolute_model_match_the_ball_model(human):
+    from twistcap.body import three_revolute_variant
+
+    variant = three_revolute_variant(human)
+    pose = walk_pose(human)
+    ball = keypoint_points(human, MEDIAPIPE_POSE)
+    rev = keypoint_points(variant.model, MEDIAPIPE_POSE)
+    a = ball.points.positions(human.kinematics(pose))
+    b = rev.points.positions(variant.model.kinematics(variant.from_ball_pose(pose)))
+    assert np.allclose(a, b, atol=1e-9)

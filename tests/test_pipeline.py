@@ -91,6 +91,11 @@ def test_run_folder_holds_what_the_tracker_found(human, motion, tmp_path):
     cap = cv2.VideoCapture(str(out / "overlays" / "overlay.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 6
     cap.release()
+    # a new run into the same folder leaves none of the old run's figures behind
+    (out / "overlays" / "frame_09999_worst.png").write_bytes(b"stale")
+    _run(human, motion[:2], out, options=RunOptions(progress=False, overlay_video=False))
+    assert not (out / "overlays" / "frame_09999_worst.png").exists()
+    assert not (out / "overlays" / "overlay.mp4").exists()
 
 
 class _Interrupted:

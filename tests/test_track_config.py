@@ -56,10 +56,54 @@ def test_example_config_tracks_the_studio_recording(example, tmp_path, capsys):
     assert summary["mpjpe_mm"] < 20.0
 
 
+def test_openpose_keypoints_join_the_silhouettes(example, tmp_path):
+    """OpenPose files made from the true joint centres (the keypoints mapped to joints; nose and
+    toes undetected) in every camera: the combined run follows them to within a few pixels, and
+    a camera without its files is an error naming it."""
+    from twistcap.calibration import load_calibration
+    from twistcap.keypoints.initialise import joint_keypoints
+    from twistcap.keypoints.sets import OPENPOSE_BODY25
+
+    rig = load_calibration(example / "cameras.json")
+    with open(example / "truth_joints.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    jk = joint_keypoints(OPENPOSE_BODY25)
+    cfg = (example / "track.toml").read_text()
+    for cam in rig:
+        d = example / "openpose" / cam.name
+        d.mkdir(parents=True)
+        for frame in range(5):
+            flat = np.zeros((len(OPENPOSE_BODY25), 3))
+            for r in rows:
+                if int(r["frame"]) == frame and r["joint"] in jk:
+                    X = np.array([[float(r[c]) for c in "xyz"]])
+                    flat[jk[r["joint"]]] = (*cam.project(X)[0][0], 0.9)
+            people = [{"pose_keypoints_2d": flat.ravel().tolist()}]
+            (d / f"{cam.name}_{frame:012d}_keypoints.json").write_text(
+                json.dumps({"people": people})
+            )
+        line = f'masks = "masks/{cam.name}/*.png"'
+        cfg = cfg.replace(line, f'{line}\nkeypoints = "openpose/{cam.name}/*.json"')
+    (example / "track.toml").write_text(
+        cfg.replace("overlay_every = 6", 'overlay_every = 6\ncues = "both"')
+    )
+    s = run_config(example / "track.toml", tmp_path / "run", progress=False)
+    assert s["settings"]["cues"] == "both"
+    assert s["keypoint_px"]["max"] < 3.0  # the tracked joints are within millimetres of truth
+    assert s["mpjpe_mm"] < 20.0
+    assert s["keypoint_views_swapped"] == {}
+    (example / "track.toml").write_text(cfg.replace('keypoints = "openpose/cam03/*.json"\n', ""))
+    with pytest.raises(
+        ConfigError, match=r"keypoint files are given for .* but not for \['cam03'\]"
+    ):
+        load_config(example / "track.toml")
+
+
 def test_track_help_points_at_the_example(capsys):
     with pytest.raises(SystemExit):
         main(["track", "--help"])
-    assert "examples/studio/track.toml" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "examples/studio/track.toml" in out and "examples/pose2sim-demo/track.toml" in out
 
 
 def test_calibration_json_round_trip_and_errors(tmp_path):

@@ -7,6 +7,7 @@ a config are relative to the config file. Errors name the config file and the ke
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -368,6 +369,9 @@ def run_config(
 
         kset = source.keypoint_set
         n = min(cfg.subject_frames if cfg.fit_subject else 1, len(source))
+        if progress:
+            print(f"triangulating the keypoints of the first {n} frame(s) "
+                  "(the person is segmented on the way, unless cached)", file=sys.stderr)  # fmt: skip
         P = np.stack([triangulate(rig, source.keypoints(k)).points for k in range(n)])
         try:
             if cfg.fit_subject:
@@ -393,6 +397,8 @@ def run_config(
 
         fitter = SilhouetteFitter(ball, rig, icp, getattr(source, "keypoint_set", None))
         frames, pose = [], start
+        if progress:
+            print(f"fitting the girth to the first {cfg.girth_frames} frame(s)", file=sys.stderr)
         for k in range(min(cfg.girth_frames, len(source))):
             views = source.views(k)
             kp = source.keypoints(k) if hasattr(source, "keypoints") else None

@@ -163,6 +163,11 @@ class RunFolder:
         else:
             for name in (JOINTS, DIAGNOSTICS, POSES, MOTION):
                 (self.path / name).unlink(missing_ok=True)
+            # a new run over an old folder: the old run's figures go too (not a resumed run's,
+            # whose figures are rewritten at the end anyway)
+            for pattern in ("overlays/*.png", "overlays/*.mp4", "plots/*.png"):
+                for f in self.path.glob(pattern):
+                    f.unlink()
             self._write_header(JOINTS, ["frame", "joint", "x", "y", "z"])
             self._write_header(DIAGNOSTICS, self.diagnostic_columns())
 

@@ -134,9 +134,21 @@ KEYPOINT_SETS = {s.name: s for s in (MEDIAPIPE_POSE, OPENPOSE_BODY25)}
 _FORWARD = np.array([0.0, -1.0, 0.0])
 
 
+def segment_index(model: BodyModel, name: str) -> int:
+    """The index of joint and segment ``name``; in a three-revolute model (whose ball joints are
+    ``name.r1``, ``name.r2``, ``name.r3``, all at the ball joint's centre), ``name.r3``, the
+    segment that carries the limb."""
+    names = model.skeleton.names
+    if name in names:
+        return names.index(name)
+    if f"{name}.r3" in names:
+        return names.index(f"{name}.r3")
+    raise ValueError(f"model {model.name!r} has no joint {name!r} (nor {name}.r3)")
+
+
 def _front_vertex(model: BodyModel, segment: str) -> int:
     """The vertex skinned mostly to ``segment`` that lies furthest forward in the rest pose."""
-    j = model.skeleton.index(segment)
+    j = segment_index(model, segment)
     W = model.mesh.weights
     own = np.flatnonzero(np.argmax(W, axis=1) == j)
     if own.size == 0:
@@ -165,7 +177,7 @@ def keypoint_points(model: BodyModel, kset: KeypointSet) -> KeypointModelPoints:
         row_s = np.zeros(width, np.int64)
         row_w = np.zeros(width)
         if kind == "joint":
-            j = model.skeleton.index(name)
+            j = segment_index(model, name)
             rest.append(model.skeleton.centres_rest[j])
             row_s[0], row_w[0] = j, 1.0
             labels.append(name)
