@@ -234,24 +234,36 @@ def bench_icp_round() -> None:
 def bench_tracking() -> None:
     from twistcap.camera import studio_ring
     from twistcap.synth.motions import fast_arm_rotations
-    from twistcap.track.icp import SilhouetteFitter
+    from twistcap.track.icp import IcpOptions, SilhouetteFitter
     from twistcap.track.sequence import track_sequence
 
     model = load_default_human_cached()
     rig = studio_ring()
     poses = fast_arm_rotations(model, 30)
     frames = _studio_views(model, rig, poses)
-    fitter = SilhouetteFitter(model, rig)
-    t0 = time.perf_counter()
-    result = track_sequence(fitter, frames, poses[0])
-    wall = time.perf_counter() - t0
-    parts = ", ".join(f"{k} {v / wall * 100:.0f}%" for k, v in fitter.timings.items())
-    rounds = np.mean([f.rounds for f in result.fits])
-    report(
-        f"silhouette tracking, 8 cameras, {len(frames)} frames of fast arm rotations, per frame",
-        wall / len(frames), wall / len(frames), "goal: >= 10 frames/s",
-        note=f"{len(frames) / wall:.2f} frames/s, {rounds:.1f} ICP rounds per frame; {parts}",
-    )  # fmt: skip
+    walls = {}
+    for threads in (1, 0):  # cameras in turn (the baseline, with the breakdown), then in threads
+        fitter = SilhouetteFitter(model, rig, IcpOptions(threads=threads))
+        t0 = time.perf_counter()
+        result = track_sequence(fitter, frames, poses[0])
+        wall = walls[threads] = time.perf_counter() - t0
+        fitter.close()
+        rounds = np.mean([f.rounds for f in result.fits])
+        if threads == 1:
+            parts = ", ".join(f"{k} {v / wall * 100:.0f}%" for k, v in fitter.timings.items())
+            note = f"{len(frames) / wall:.2f} frames/s, {rounds:.1f} ICP rounds per frame; {parts}"
+            label = "cameras in turn"
+            base = None
+        else:
+            note = f"{len(frames) / wall:.2f} frames/s, {rounds:.1f} ICP rounds per frame"
+            label = "cameras in threads, one per core"
+            base = walls[1] / len(frames)
+        report(
+            f"silhouette tracking, 8 cameras, {len(frames)} frames of fast arm rotations, "
+            f"{label}, per frame",
+            wall / len(frames), wall / len(frames), "goal: >= 10 frames/s", baseline=base,
+            note=note,
+        )  # fmt: skip
 
 
 RECORDING = Path(__file__).parents[1] / "examples" / "pose2sim-demo"

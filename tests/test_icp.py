@@ -69,7 +69,7 @@ def test_one_frame_fit_recovers_a_perturbed_pose(human, rng):
         elif sk.kinds[j] == JointKind.REVOLUTE:
             ang[j, 0] += 0.15
     start = Pose(lie.se3_from_rt(np.eye(3), [0.03, -0.02, 0.01]) @ target.root, rot, ang)
-    fitter = SilhouetteFitter(human, RIG, IcpOptions(max_rounds=15))
+    fitter = SilhouetteFitter(human, RIG, IcpOptions(max_rounds=15, threads=1))
     e0 = np.linalg.norm(human.joint_centres(start) - human.joint_centres(target), axis=1)
     fit = fitter.fit(contours_of(human, target), start)
     e = np.linalg.norm(human.joint_centres(fit.pose) - human.joint_centres(target), axis=1)
@@ -77,6 +77,13 @@ def test_one_frame_fit_recovers_a_perturbed_pose(human, rng):
     assert e.mean() < 0.02, (e0.mean(), e.mean(), e.max())
     assert e.mean() < 0.5 * e0.mean()
     assert fit.correspondences.shape == (len(RIG),) and np.all(fit.correspondences > 500)
+    # cameras matched in parallel threads give the same fit, bit for bit
+    threaded = SilhouetteFitter(human, RIG, IcpOptions(max_rounds=15, threads=3))
+    fit3 = threaded.fit(contours_of(human, target), start)
+    threaded.close()
+    assert fit3.rounds == fit.rounds
+    assert np.array_equal(fit3.pose.to_vector(sk), fit.pose.to_vector(sk))
+    assert np.array_equal(fit3.correspondences, fit.correspondences)
 
 
 def test_fit_needs_one_contour_per_camera(human):

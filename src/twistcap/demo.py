@@ -13,6 +13,7 @@ summary under ``motions``. The two models run in parallel processes when ``worke
 from __future__ import annotations
 
 import multiprocessing
+import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -71,8 +72,9 @@ def demo_motions(opts: DemoOptions) -> dict[str, tuple[list[Pose], float]]:
     }
 
 
-def _run_model(kind: str, opts: DemoOptions) -> dict[str, Any]:
-    """Track every demo motion with one model; returns the per-motion summaries."""
+def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]:
+    """Track every demo motion with one model (``threads`` per :class:`IcpOptions`); returns the
+    per-motion summaries."""
     from threadpoolctl import threadpool_limits
 
     from twistcap.body import load_default_human, three_revolute_variant
@@ -90,7 +92,7 @@ def _run_model(kind: str, opts: DemoOptions) -> dict[str, Any]:
         variant = three_revolute_variant(tracked_ball) if kind == "revolute3" else None
         model = variant.model if variant else tracked_ball
         to_export = variant.to_ball_pose if variant else None
-        icp = IcpOptions(outline_scale=opts.outline_scale)
+        icp = IcpOptions(outline_scale=opts.outline_scale, threads=threads)
         run_opts = RunOptions(
             icp=icp,
             progress=opts.progress,
@@ -162,8 +164,10 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
     if opts.workers >= 2 and len(opts.models) > 1:
         method = "fork" if sys.platform.startswith("linux") else "spawn"
         ctx = multiprocessing.get_context(method)
-        with ProcessPoolExecutor(min(opts.workers, len(opts.models)), mp_context=ctx) as pool:
-            futures = {m: pool.submit(_run_model, m, opts) for m in opts.models}
+        n = min(opts.workers, len(opts.models))
+        threads = max(1, (os.cpu_count() or 1) // n)  # the processes share the cores
+        with ProcessPoolExecutor(n, mp_context=ctx) as pool:
+            futures = {m: pool.submit(_run_model, m, opts, threads) for m in opts.models}
             results = {m: f.result() for m, f in futures.items()}
     else:
         results = {m: _run_model(m, opts) for m in opts.models}

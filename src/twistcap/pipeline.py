@@ -218,6 +218,7 @@ def run_tracking(
         status, failure = "failed", e
     finally:
         bar.close()
+        fitter.close()
     wall = time.perf_counter() - t_start
     folder.write_motion()
     recs = folder.records

@@ -69,7 +69,7 @@ class Raster:
         return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _edge_run(lo, hi, umin, w, s):
     """Narrow the run ``[lo, hi]`` of a row to where the edge function ``w + s (u - umin)`` can
     be non-negative, widened by one pixel for rounding (the exact test stays in the pixel loop).
@@ -83,7 +83,7 @@ def _edge_run(lo, hi, umin, w, s):
     return lo, hi
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
     # the region rendered: pixels u0..u0 + W - 1, v0..v0 + H - 1 of the image; inv_depth holds
     # 1 / z of the nearest triangle (0: nothing)

@@ -12,8 +12,10 @@ independent of the image resolution and the number of contour pixels."""
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,7 +25,7 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
 from twistcap.keypoints.sets import KeypointSet, keypoint_points, resolve_sides
-from twistcap.silhouette.correspondences import ContourIndex, MatchOptions, match_outline
+from twistcap.silhouette.correspondences import ContourIndex, Matches, MatchOptions, match_outline
 from twistcap.solve import ModelPoints, SolverOptions, lines_from_pixels, solve_pose
 from twistcap.synth.raster import rasterize_projected
 
@@ -85,6 +87,9 @@ class IcpOptions:
     residual_rtol: float = 0.01
     match: MatchOptions = field(default_factory=MatchOptions)
     cues: str = "silhouettes"  # "silhouettes", "keypoints" or "both"
+    # Threads that render and match the cameras of a round in parallel (0: one per core, 1: in
+    # turn). The result does not depend on it; the per-stage timings then add up the threads'.
+    threads: int = 0
     keypoints: KeypointOptions = field(default_factory=KeypointOptions)
     solver: SolverOptions = field(
         default_factory=lambda: SolverOptions(
@@ -129,6 +134,7 @@ class SilhouetteFitter:
         self.points = ModelPoints.from_mesh(model.mesh)
         self.keypoint_set = keypoint_set
         self.last_mirrored = np.zeros(len(rig), bool)  # cameras used with left/right swapped
+        self._pool: ThreadPoolExecutor | None = None
         self.keypoint_points = (
             None if keypoint_set is None else keypoint_points(model, keypoint_set)
         )
@@ -167,6 +173,41 @@ class SilhouetteFitter:
         counts = np.bincount(c_idx, minlength=len(self.rig)).astype(np.int64)
         return [ids, c_idx, det[c_idx, m_idx, :2], w, dist], counts
 
+    def _thread_pool(self, jobs: int) -> ThreadPoolExecutor | None:
+        """The pool that matches cameras in parallel, or ``None`` to match them in turn."""
+        n = self.options.threads or (os.cpu_count() or 1)
+        if n <= 1 or jobs <= 1:
+            return None
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=n)
+        return self._pool
+
+    def _match_camera(self, job: tuple[int, Array, ContourIndex]) -> tuple[Matches, float, float]:
+        """Render camera ``c`` at the posed ``vertices`` and match its outline to ``contour``;
+        returns the matches and the seconds spent rendering and matching (runs in a thread:
+        the rasteriser and the KD-tree queries release the GIL)."""
+        c, verts, contour = job
+        opt = self.options
+        camera, rcam = self.rig[c], self.outline_cameras[c]
+        t0 = time.perf_counter()
+        px, depth = camera.project(verts)
+        s = opt.outline_scale
+        rpx = px if rcam is camera else s * (px + 0.5) - 0.5  # as Camera.scaled
+        faces = self.model.mesh.faces
+        r = rasterize_projected(
+            rpx, depth, faces, (rcam.width, rcam.height), crop=True,
+            cull_back_faces=opt.cull_back_faces,
+        )  # fmt: skip
+        t1 = time.perf_counter()
+        m = match_outline(camera, verts, faces, contour, r, opt.match, rcam, px, rpx)
+        return m, t1 - t0, time.perf_counter() - t1
+
+    def close(self) -> None:
+        """Stop the fitter's threads (they also stop when the fitter is collected)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
     def fit(
         self,
         contours: Sequence[ContourIndex | None],
@@ -185,7 +226,6 @@ class SilhouetteFitter:
             )
         opt = self.options
         pose = start
-        mesh = self.model.mesh
         total = 0
         residual = np.nan
         counts = np.zeros(len(self.rig), dtype=np.int64)
@@ -197,25 +237,16 @@ class SilhouetteFitter:
         for rounds in range(1, opt.max_rounds + 1):
             verts = self.model.vertices(pose)
             vid, cam, pix, wts, dist = [], [], [], [], []
-            for c, camera in enumerate(self.rig):
-                if contours[c] is None or not use_sil:
-                    counts[c] = 0
-                    continue
-                t0 = time.perf_counter()
-                rcam = self.outline_cameras[c]
-                px, depth = camera.project(verts)
-                s = opt.outline_scale
-                rpx = px if rcam is camera else s * (px + 0.5) - 0.5  # as Camera.scaled
-                r = rasterize_projected(
-                    rpx, depth, mesh.faces, (rcam.width, rcam.height), crop=True,
-                    cull_back_faces=opt.cull_back_faces,
-                )  # fmt: skip
-                t1 = time.perf_counter()
-                m = match_outline(
-                    camera, verts, mesh.faces, contours[c], r, opt.match, rcam, px, rpx
-                )
-                self.timings["render"] += t1 - t0
-                self.timings["outline_and_match"] += time.perf_counter() - t1
+            active = [c for c in range(len(self.rig)) if use_sil and contours[c] is not None]
+            counts[:] = 0
+            jobs = [(c, verts, contours[c]) for c in active]
+            pool = self._thread_pool(len(jobs))
+            results = list(pool.map(self._match_camera, jobs)) if pool else [
+                self._match_camera(j) for j in jobs
+            ]  # fmt: skip
+            for c, (m, t_render, t_match) in zip(active, results, strict=True):
+                self.timings["render"] += t_render
+                self.timings["outline_and_match"] += t_match
                 vid.append(m.vertex)
                 cam.append(np.full(m.vertex.size, c))
                 pix.append(m.pixels)
