@@ -206,24 +206,32 @@ def test_both_cues_weigh_keypoints_by_their_share(human, rig):
     views = [observe(rasterize(cam, verts, human.mesh.faces).mask) for cam in rig]
     kp, _ = detections_of(rig, human, MEDIAPIPE_POSE, pose)
     fitter = SilhouetteFitter(human, rig, IcpOptions(cues="both", max_rounds=1), MEDIAPIPE_POSE)
-    captured = {}
     import twistcap.track.icp as icp
 
     real = icp.lines_from_pixels
 
-    def spy(rig_, points, ids, cams, pix, w):
-        captured["ids"], captured["w"] = np.asarray(ids), np.asarray(w)
-        return real(rig_, points, ids, cams, pix, w)
+    def share_of_keypoints(detections):
+        captured = {}
 
-    icp.lines_from_pixels = spy
-    try:
-        fitter.fit([v.contour for v in views], pose, kp)
-    finally:
-        icp.lines_from_pixels = real
-    is_kp = captured["ids"] >= human.mesh.n_vertices
-    assert is_kp.sum() == 15 * len(rig)
-    share = captured["w"][is_kp].sum() / captured["w"].sum()
-    assert share == pytest.approx(0.25, rel=1e-9)
+        def spy(rig_, points, ids, cams, pix, w):
+            captured["ids"], captured["w"] = np.asarray(ids), np.asarray(w)
+            return real(rig_, points, ids, cams, pix, w)
+
+        icp.lines_from_pixels = spy
+        try:
+            fitter.fit([v.contour for v in views], pose, detections)
+        finally:
+            icp.lines_from_pixels = real
+        is_kp = captured["ids"] >= human.mesh.n_vertices
+        assert is_kp.sum() == 15 * len(rig)
+        return captured["w"][is_kp].sum() / captured["w"].sum()
+
+    assert share_of_keypoints(kp) == pytest.approx(0.25, rel=1e-9)
+    # every detection 200 px off: Huber weights 20 / 200 lower the keypoints' pull to
+    # (0.1 / 3) / (1 + 0.1 / 3) of the total
+    off = kp.copy()
+    off[..., 0] += 200.0
+    assert share_of_keypoints(off) == pytest.approx((0.1 / 3) / (1 + 0.1 / 3), rel=1e-6)
     with pytest.raises(ValueError, match="share must lie in"):
         KeypointOptions(share=1.0)
     with pytest.raises(ValueError, match="needs a keypoint set"):
@@ -248,8 +256,9 @@ def test_initial_pose_from_triangulated_points(human, rig, rng):
 
 
 def test_fit_subject_recovers_scale_and_arm_lengths(human, rig):
-    truth = scaled_model(human, 1.07, {"LeftArm": 1.12, "RightArm": 1.12, "LeftForeArm": 0.93,
-                                       "RightForeArm": 0.93})  # fmt: skip
+    limbs = {"LeftArm": 1.12, "RightArm": 1.12, "LeftForeArm": 0.93, "RightForeArm": 0.93,
+             "LeftUpLeg": 1.15, "RightUpLeg": 1.15, "LeftLeg": 0.9, "RightLeg": 0.9}  # fmt: skip
+    truth = scaled_model(human, 1.07, limbs)
     frames = []
     for pose in (walk_pose(truth), reach_pose(truth), truth.rest_pose()):
         kp, _ = detections_of(rig, truth, MEDIAPIPE_POSE, pose)
@@ -259,14 +268,16 @@ def test_fit_subject_recovers_scale_and_arm_lengths(human, rig):
     assert sf.overall == pytest.approx(1.07, rel=1e-4)
     assert sf.limbs["LeftArm"] == pytest.approx(1.12, rel=1e-4)
     assert sf.limbs["RightForeArm"] == pytest.approx(0.93, rel=1e-4)
-    assert sf.limbs["LeftUpLeg"] == pytest.approx(1.0, rel=1e-4)
+    assert sf.limbs["LeftUpLeg"] == pytest.approx(1.15, rel=1e-4)  # longer legs: same torso
+    assert sf.limbs["RightLeg"] == pytest.approx(0.9, rel=1e-4)
+    assert sf.model.height == pytest.approx(truth.height, rel=1e-3)
     assert np.allclose(sf.model.skeleton.centres_rest, truth.skeleton.centres_rest, atol=2e-4)
     assert sf.frames_used == 3 and not sf.notes
     huge = scaled_model(human, 1.6)
     kp, _ = detections_of(rig, huge, MEDIAPIPE_POSE, huge.rest_pose())
     sf = fit_subject(human, MEDIAPIPE_POSE, triangulate(rig, kp).points[None])
     assert sf.overall == pytest.approx(1.25) and "clamped" in sf.notes[0]
-    with pytest.raises(InitialisationError, match="no frame has a shoulder, hip, knee and ankle"):
+    with pytest.raises(InitialisationError, match="shoulders and hips were not all seen"):
         fit_subject(human, MEDIAPIPE_POSE, np.full((2, 33, 3), np.nan))
 
 
@@ -291,6 +302,15 @@ def test_thickened_model_moves_flesh_away_from_the_bones(human):
         return np.linalg.norm(P - (q0 + tt[:, None] * bone), axis=1)
 
     assert np.allclose(radius(Y[only_arm]), 1.2 * radius(X[only_arm]), rtol=1e-12)
+    # no flesh moves along a bone: positions along every limb and torso bone are kept
+    for seg in ("LeftArm", "Hips", "RightUpLeg", "Spine"):
+        from twistcap.body.proportions import _bone_child
+
+        jj, cc = sk.index(seg), _bone_child(human, sk.index(seg))
+        ax = sk.centres_rest[cc] - sk.centres_rest[jj]
+        ax = ax / np.linalg.norm(ax)
+        own = W[:, jj] == 1.0
+        assert np.allclose((Y[own] - X[own]) @ ax, 0.0, atol=1e-12)
     hand_only = W[:, sk.index("LeftHand")] == 1.0
     assert hand_only.any() and np.array_equal(Y[hand_only], X[hand_only])
     with pytest.raises(ValueError, match="girth must be a finite positive"):
@@ -324,3 +344,36 @@ def test_keypoint_points_of_the_three_revolute_model_match_the_ball_model(human)
     a = ball.points.positions(human.kinematics(pose))
     b = rev.points.positions(variant.model.kinematics(variant.from_ball_pose(pose)))
     assert np.allclose(a, b, atol=1e-9)
+
+
+def test_triangulation_from_four_views_drops_the_wrong_one(rng):
+    """Four cameras (as in the lab recording), one detection far off in a random view: the
+    wrong view is the one dropped, and the point is exact, in every trial."""
+    rig = studio_ring(4)
+    X = rng.uniform([-0.6, -0.6, 0.1], [0.6, 0.6, 1.9], (300, 3))
+    kp = np.zeros((4, 300, 3))
+    for c, cam in enumerate(rig):
+        kp[c, :, :2] = cam.project(X)[0]
+    kp[..., 2] = 1.0
+    bad = rng.integers(0, 4, 300)
+    offset = rng.normal(size=(300, 2))
+    offset *= rng.uniform(80, 300, (300, 1)) / np.linalg.norm(offset, axis=1, keepdims=True)
+    kp[bad, np.arange(300), :2] += offset
+    tri = triangulate(rig, kp)
+    assert np.array_equal(np.flatnonzero(~tri.used.T.ravel()), np.arange(300) * 4 + bad)
+    assert np.allclose(tri.points, X, atol=1e-9)
+
+
+def test_bad_keypoint_arrays_are_named(human, rig):
+    fitter = SilhouetteFitter(human, rig, IcpOptions(cues="keypoints"), MEDIAPIPE_POSE)
+    with pytest.raises(ValueError, match=r"keypoints must be \(8, 33, 3\) .* got \(8, 25, 3\)"):
+        fitter.fit([None] * len(rig), human.rest_pose(), np.zeros((len(rig), 25, 3)))
+    kp = np.zeros((len(rig), 4, 3))
+    kp[..., 2] = 1.0
+    kp[5, 2, 1] = np.nan
+    with pytest.raises(
+        ValueError, match="triangulate: camera 5, keypoint '2': pixel is not finite"
+    ):
+        triangulate(rig, kp)
+    with pytest.raises(ValueError, match=r"keypoints must be \(8, 4, 3\) .* got \(3, 4, 3\)"):
+        triangulate(rig, kp[:3])

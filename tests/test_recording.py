@@ -4,6 +4,7 @@ input. Needs the ``video`` extra (MediaPipe); skipped with that reason where it 
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -211,3 +212,64 @@ def test_a_view_without_the_person_sits_out(detections, tmp_path):
     )
     assert s["iou"]["per_camera_mean"]["cam03"] is None
     assert s["iou"]["min"] > 0.5
+
+
+def test_an_interrupted_segmentation_resumes_with_the_same_detections(detections, tmp_path):
+    """Frames 0-2 cached by a first run; a second run over 0-5 replays the detector over the
+    cached frames before detecting frame 3, so frames 3-5 equal those of an uninterrupted run
+    (the module's detections)."""
+    rig, _, kps, views = detections
+    videos = {c: str(EXAMPLE / f"{c}.mp4") for c in rig.names}
+    first = SegmentedVideoSource(rig, videos, tmp_path, end=3)
+    for k in range(3):
+        first.keypoints(k)
+    first.close()
+    second = SegmentedVideoSource(rig, videos, tmp_path, end=FRAMES)
+    for k in range(3, FRAMES):
+        assert np.array_equal(second.keypoints(k), kps[k], equal_nan=True)
+        for a, b in zip(second.views(k), views[k], strict=True):
+            assert np.array_equal(a.mask.full(), b.mask.full())
+    assert second.frames_detected == 4 * (3 + 3)  # 3 replayed and 3 new frames per camera
+    second.close()
+
+
+def test_the_cache_is_discarded_when_a_setting_changes(detections, tmp_path):
+    rig, cache, _, _ = detections
+    d = tmp_path / "cache"
+    shutil.copytree(cache, d)
+    mine = d / "cam01" / "notes.png"  # not a file of the cache: kept
+    mine.write_bytes(b"user data")
+    (d / "cam01" / "000002.tmp.npy").write_bytes(b"half")  # an interrupted write: removed
+    from twistcap.keypoints.mediapipe_pose import DetectorOptions
+
+    videos = {c: str(EXAMPLE / f"{c}.mp4") for c in rig.names}
+    SegmentedVideoSource(rig, videos, d, end=FRAMES).close()  # same settings: kept
+    assert (d / "cam01" / "000003.png").exists()
+    assert not (d / "cam01" / "000002.tmp.npy").exists()
+    other = DetectorOptions(model_complexity=0)
+    SegmentedVideoSource(rig, videos, d, end=FRAMES, detector=other).close()
+    assert (
+        not (d / "cam01" / "000003.png").exists() and not (d / "cam04" / "000000.kp.npy").exists()
+    )
+    assert mine.read_bytes() == b"user data"
+    meta = json.loads((d / "cam02" / "meta.json").read_text())
+    assert meta["model_complexity"] == 0 and meta["first"] == 0 and meta["stride"] == 1
+
+
+def test_a_resumed_run_keeps_the_fitted_body(detections, tmp_path):
+    _, cache, _, _ = detections
+    cfg = config_copy(tmp_path, cache, **{f"frames = [0, {FRAMES}]": "frames = [0, 3]"})
+    out = tmp_path / "run"
+    first = run_config(cfg, out, progress=False)
+    model_1 = (out / "subject" / "model.decimated.npz").read_bytes()
+    cfg.write_text(cfg.read_text().replace("frames = [0, 3]", f"frames = [0, {FRAMES}]"))
+    again = run_config(cfg, out, resume=True, progress=False)
+    assert again["resumed_from_frame"] == 3 and again["frames"] == FRAMES
+    subject = again["settings"]["subject"]
+    assert subject["reused_on_resume"] and subject["girth"] == first["settings"]["subject"]["girth"]
+    assert (out / "subject" / "model.decimated.npz").read_bytes() == model_1
+    # a new run without subject fitting leaves no stale body behind
+    cfg.write_text(cfg.read_text().replace("fit_subject = true", "fit_subject = false")
+                   .replace("fit_girth = true", "fit_girth = false"))  # fmt: skip
+    run_config(cfg, out, progress=False)
+    assert not (out / "subject" / "model.json").exists()

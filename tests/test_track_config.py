@@ -317,7 +317,7 @@ def test_config_options_and_truth_are_checked(example):
 
 
 def test_mask_files_sort_naturally(tmp_path):
-    from twistcap.io.sources import _natural_key
+    from twistcap.textfiles import natural_key
 
     names = ["f_10.png", "f_9.png", "f_100.png", "f_1.png"]
-    assert sorted(names, key=_natural_key) == ["f_1.png", "f_9.png", "f_10.png", "f_100.png"]
+    assert sorted(names, key=natural_key) == ["f_1.png", "f_9.png", "f_10.png", "f_100.png"]

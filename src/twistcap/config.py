@@ -22,6 +22,7 @@ from twistcap.textfiles import read_json, read_toml
 EXAMPLE = "examples/studio/track.toml"
 EXAMPLE_VIDEO = "examples/pose2sim-demo/track.toml"
 INPUT_KINDS = ("masks", "video", "segment")
+AUTO_INIT_FRAMES = 10  # initial_pose = "auto" tries the first frames until one fixes a pose
 
 
 class ConfigError(ValueError):
@@ -293,13 +294,116 @@ def _save_subject(path: Path, model: BodyModel) -> None:
                {**model.meta, "scaled": dict(model.meta.get("scaled", {}))})  # fmt: skip
 
 
+def _subject_and_start(
+    cfg: TrackConfig,
+    ball: BodyModel,
+    rig: CameraRig,
+    source: Any,
+    icp: Any,
+    out: Path,
+    resume: bool,
+    progress: bool,
+) -> tuple[BodyModel, Pose, dict[str, Any] | None]:
+    """The body (fitted to the person if asked), the first frame's pose and the subject
+    settings. A resumed run reuses the body its first session fitted (``subject/model.json``),
+    so that it goes on with the same body; a new run without fitting removes a stale one."""
+    from twistcap.body.model_file import load_model
+    from twistcap.body.poses import t_pose
+
+    saved = out / "subject" / "model.json"
+    fitting = cfg.fit_subject or cfg.fit_girth
+    subject: dict[str, Any] | None = None
+    if resume and fitting and saved.exists():
+        ball = load_model(saved)
+        try:
+            old = json.loads((out / "summary.json").read_text())["settings"]["subject"]
+        except (OSError, KeyError, TypeError, json.JSONDecodeError):
+            old = None
+        subject = {**(old or {}), "reused_on_resume": True}
+        fitting = False
+    elif not fitting:
+        for f in (saved, saved.with_name("model.decimated.npz")):
+            f.unlink(missing_ok=True)
+
+    tri_cache: dict[int, np.ndarray] = {}
+
+    def triangulated(k: int) -> np.ndarray:
+        from twistcap.keypoints.triangulate import triangulate
+
+        if k not in tri_cache:
+            tri_cache[k] = triangulate(rig, source.keypoints(k)).points
+        return tri_cache[k]
+
+    from twistcap.keypoints.initialise import InitialisationError, fit_subject, initial_pose
+
+    if cfg.fit_subject and fitting:
+        n = min(cfg.subject_frames, len(source))
+        if progress:
+            print(f"triangulating the keypoints of the first {n} frame(s) "
+                  "(the person is segmented on the way, unless cached)", file=sys.stderr)  # fmt: skip
+        try:
+            sf = fit_subject(
+                ball, source.keypoint_set, np.stack([triangulated(k) for k in range(n)])
+            )
+        except InitialisationError as e:
+            raise ConfigError(f"{cfg.path}: {e}") from None
+        ball = sf.model
+        subject = {"overall": sf.overall, "limbs": sf.limbs, "measured_m": sf.measured_m,
+                   "frames_used": sf.frames_used, "notes": sf.notes, "height_m": ball.height,
+                   "model_file": "subject/model.json"}  # fmt: skip
+    if cfg.initial_pose == "rest":
+        start = ball.rest_pose()
+    elif cfg.initial_pose == "t":
+        start = t_pose(ball)
+    elif cfg.initial_pose != "auto":
+        start = load_pose_json(cfg.initial_pose, ball)
+    else:  # the first of the first frames whose keypoints fix a pose
+        errors = []
+        for k in range(min(AUTO_INIT_FRAMES, len(source))):
+            try:
+                start = initial_pose(ball, source.keypoint_set, triangulated(k))
+                break
+            except InitialisationError as e:
+                errors.append(f"frame {k}: {e}")
+        else:
+            raise ConfigError(f"{cfg.path}: cannot find the first pose; " + "; ".join(errors))
+        if k:
+            subject = {**(subject or {}), "initial_pose_from_frame": k}
+    if cfg.fit_girth and fitting:
+        from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
+        from twistcap.track.subject import fit_girth
+
+        fitter = SilhouetteFitter(ball, rig, icp, getattr(source, "keypoint_set", None))
+        frames, pose = [], start
+        if progress:
+            print(f"fitting the girth to the first {cfg.girth_frames} frame(s)", file=sys.stderr)
+        for k in range(min(cfg.girth_frames, len(source))):
+            views = source.views(k)
+            kp = source.keypoints(k) if hasattr(source, "keypoints") else None
+            try:
+                pose = fitter.fit([v.contour for v in views], pose, kp).pose
+            except NoCorrespondences:
+                continue  # nothing to fit in this frame
+            frames.append((pose, views))
+        fitter.close()
+        try:
+            gf = fit_girth(ball, rig, frames)
+        except ValueError as e:
+            raise ConfigError(f"{cfg.path}: cannot fit the girth: {e}") from None
+        ball = gf.model
+        subject = {**(subject or {}), "girth": gf.girth, "girth_at_grid_end": gf.at_grid_end,
+                   "girth_iou": gf.scores, "model_file": "subject/model.json"}  # fmt: skip
+    if fitting:
+        _save_subject(saved, ball)
+    return ball, start, subject
+
+
 def run_config(
     path: str | Path, out: str | Path, resume: bool = False, progress: bool = True
 ) -> dict[str, Any]:
     """Track what the config describes into the run folder ``out``; returns the summary."""
     from twistcap.body import load_default_human, three_revolute_variant
     from twistcap.body.model_file import load_model
-    from twistcap.body.poses import t_pose
     from twistcap.calibration import load_calibration
     from twistcap.io.sources import MaskFolderSource, VideoSource
     from twistcap.pipeline import RunOptions, run_tracking
@@ -362,54 +466,8 @@ def run_config(
         outline_scale=o["outline_scale"], max_rounds=o["max_rounds"], cues=o["cues"],
         keypoints=KeypointOptions(share=o["keypoint_share"]),
     )  # fmt: skip
-    subject: dict[str, Any] | None = None
-    if cfg.fit_subject or cfg.initial_pose == "auto":
-        from twistcap.keypoints.initialise import InitialisationError, fit_subject, initial_pose
-        from twistcap.keypoints.triangulate import triangulate
-
-        kset = source.keypoint_set
-        n = min(cfg.subject_frames if cfg.fit_subject else 1, len(source))
-        if progress:
-            print(f"triangulating the keypoints of the first {n} frame(s) "
-                  "(the person is segmented on the way, unless cached)", file=sys.stderr)  # fmt: skip
-        P = np.stack([triangulate(rig, source.keypoints(k)).points for k in range(n)])
-        try:
-            if cfg.fit_subject:
-                sf = fit_subject(ball, kset, P)
-                ball = sf.model
-                subject = {"overall": sf.overall, "limbs": sf.limbs, "measured_m": sf.measured_m,
-                           "frames_used": sf.frames_used, "notes": sf.notes,
-                           "height_m": ball.height,
-                           "model_file": "subject/model.json"}  # fmt: skip
-            if cfg.initial_pose == "auto":
-                start = initial_pose(ball, kset, P[0])
-        except InitialisationError as e:
-            raise ConfigError(f"{cfg.path}: {e}") from None
-    if cfg.initial_pose == "rest":
-        start = ball.rest_pose()
-    elif cfg.initial_pose == "t":
-        start = t_pose(ball)
-    elif cfg.initial_pose != "auto":
-        start = load_pose_json(cfg.initial_pose, ball)
-    if cfg.fit_girth:
-        from twistcap.track.icp import SilhouetteFitter
-        from twistcap.track.subject import fit_girth
-
-        fitter = SilhouetteFitter(ball, rig, icp, getattr(source, "keypoint_set", None))
-        frames, pose = [], start
-        if progress:
-            print(f"fitting the girth to the first {cfg.girth_frames} frame(s)", file=sys.stderr)
-        for k in range(min(cfg.girth_frames, len(source))):
-            views = source.views(k)
-            kp = source.keypoints(k) if hasattr(source, "keypoints") else None
-            pose = fitter.fit([v.contour for v in views], pose, kp).pose
-            frames.append((pose, views))
-        gf = fit_girth(ball, rig, frames)
-        ball = gf.model
-        subject = {**(subject or {}), "girth": gf.girth, "girth_at_grid_end": gf.at_grid_end,
-                   "girth_iou": gf.scores, "model_file": "subject/model.json"}  # fmt: skip
-    if subject is not None:
-        _save_subject(Path(out) / "subject" / "model.json", ball)
+    ball, start, subject = _subject_and_start(cfg, ball, rig, source, icp, Path(out), resume,
+                                              progress)  # fmt: skip
     variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
     model = variant.model if variant else ball
     truth = None
@@ -445,8 +503,13 @@ def run_config(
                 "initial_pose": cfg.initial_pose, "subject": subject,
                 "lost_px": lost_px}  # fmt: skip
     initial = variant.from_ball_pose(start) if variant else start
-    return run_tracking(
-        model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,
-        to_export=variant.to_ball_pose if variant else None, truth=truth, resume=resume,
-        settings=settings, label=f"{cfg.model_kind} {cfg.path.stem}",
-    )  # fmt: skip
+    try:
+        return run_tracking(
+            model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,
+            to_export=variant.to_ball_pose if variant else None, truth=truth, resume=resume,
+            settings=settings, label=f"{cfg.model_kind} {cfg.path.stem}",
+        )  # fmt: skip
+    finally:
+        close = getattr(getattr(source, "source", source), "close", None)
+        if close is not None:
+            close()  # the videos and the detectors

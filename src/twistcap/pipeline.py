@@ -33,7 +33,7 @@ from twistcap.body.pose import Pose
 from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
 from twistcap.io.run_folder import FrameRecord, RunFolder, versions
-from twistcap.keypoints.sets import resolve_sides
+from twistcap.keypoints.sets import check_detections, resolve_sides
 from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
 from twistcap.track.icp import FrameFit, IcpOptions, NoCorrespondences, SilhouetteFitter
@@ -58,11 +58,14 @@ class FrameSource(Protocol):
         ...
 
 
-def source_keypoints(source: FrameSource, k: int) -> NDArray[np.float64] | None:
+def source_keypoints(source: FrameSource, k: int, n_cameras: int) -> NDArray[np.float64] | None:
     """Frame ``k``'s keypoint detections ``(C, K, 3)`` if the source gives keypoints (it then
     has ``keypoint_set`` and ``keypoints(k)``), else ``None``."""
     get = getattr(source, "keypoints", None)
-    return None if get is None else get(k)
+    if get is None:
+        return None
+    kset = source.keypoint_set  # type: ignore[attr-defined]
+    return check_detections(get(k), n_cameras, kset, f"frame {k}'s keypoints")
 
 
 @dataclass(frozen=True)
@@ -134,7 +137,15 @@ def run_tracking(
             f"{folder.path}: the run has {start} frames but the input only {n_frames}; "
             "resume needs the same input"
         )
-    fitter = SilhouetteFitter(model, rig, opt.icp, kset)
+    try:
+        fitter = SilhouetteFitter(model, rig, opt.icp, kset)
+    except ValueError:
+        if kset is None or opt.icp.cues != "silhouettes":
+            raise
+        # a model without the keypoints' joints can still be tracked from the silhouettes;
+        # there is then no keypoint reprojection to report
+        kset = None
+        fitter = SilhouetteFitter(model, rig, opt.icp)
     pose = initial if start == 0 else folder.poses[-1]
     reference = reference_count(folder.records)
     numbers = list(getattr(source, "frames", range(n_frames)))  # the input's frame numbers
@@ -161,7 +172,7 @@ def run_tracking(
             if len(views) != len(rig):
                 raise ValueError(f"frame {k}: {len(views)} camera views, the rig has {len(rig)}")
             notes = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
-            detections = source_keypoints(source, k)
+            detections = source_keypoints(source, k, len(rig))
             try:
                 fit = fitter.fit([v.contour for v in views], pose, detections)
             except NoCorrespondences as e:  # no camera gave a match: keep the pose, say why
@@ -186,7 +197,7 @@ def run_tracking(
                 ko = opt.icp.keypoints
                 _, d, swapped = resolve_sides(
                     rig, fitter.keypoint_points, kset, kin_tracked, detections,
-                    ko.min_confidence, 10.0 * ko.huber_px, ko.mirror_ratio,
+                    ko.min_confidence, ko.swap_cap_px, ko.mirror_ratio,
                 )  # fmt: skip
                 kpx = np.array([np.nanmean(r) if np.isfinite(r).any() else np.nan for r in d])
             err = rot = None

@@ -14,6 +14,13 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 
+def natural_key(path: str) -> list[object]:
+    """Sort key that puts ``f_9`` before ``f_10`` (numbered frame files)."""
+    import re
+
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path)]
+
+
 def read_json(path: str | Path, what: str, error: type[ValueError] = ValueError) -> Any:
     """The parsed JSON of ``path``; a missing file or bad JSON raises ``error`` naming the file,
     ``what`` it is (e.g. "calibration file") and the line."""

@@ -184,11 +184,13 @@ def thickened_model(model: BodyModel, girth: float) -> BodyModel:
     """A body model whose limbs and torso are ``girth`` times as thick (lengths unchanged).
 
     Each vertex moves away from the bones it is skinned to: for every influence ``k`` (weight
-    ``w_k``), ``p_k`` is the vertex's nearest point on segment ``k``'s bone (joint centre to the
-    child that ends it, see :func:`_bone_child`) and the vertex moves by
-    ``sum_k w_k (girth - 1) (v - p_k)``. Leaf segments (hands, feet, the head) have no bone and
-    keep their size; where their weights blend with a limb's the change fades out, so the mesh
-    stays smooth. ``girth = 1`` returns the input's vertices bit for bit.
+    ``w_k``), ``p_k`` is the vertex's foot on the line of segment ``k``'s bone (joint centre to
+    the child that ends it, see :func:`_bone_child`) and the vertex moves by
+    ``sum_k w_k (girth - 1) (v - p_k)``: perpendicular to the bones, so no flesh moves along
+    them (also beyond a bone's ends, e.g. the buttocks below the pelvis's bone). Leaf segments
+    (hands, feet, the head) have no bone and keep their size; where their weights blend with a
+    limb's the change fades out, so the mesh stays smooth. ``girth = 1`` returns the input's
+    vertices bit for bit.
     """
     g = check_amount(girth, "girth", positive=True)
     X = model.mesh.vertices_rest
@@ -203,9 +205,9 @@ def thickened_model(model: BodyModel, girth: float) -> BodyModel:
             sel = np.flatnonzero(W[:, j] > 0)
             if child is None or sel.size == 0:
                 continue
-            bone = q[child] - q[j]
-            t = np.clip((X[sel] - q[j]) @ bone / (bone @ bone), 0.0, 1.0)
-            radial = X[sel] - (q[j] + t[:, None] * bone)
+            axis = (q[child] - q[j]) / np.linalg.norm(q[child] - q[j])
+            rel = X[sel] - q[j]
+            radial = rel - np.outer(rel @ axis, axis)  # perpendicular to the bone's line
             disp[sel] += W[sel, j, None] * (g - 1.0) * radial
         new_X = X + disp
     mesh = SkinnedMesh(new_X, model.mesh.faces.copy(), model.mesh.weights.copy())

@@ -3,10 +3,17 @@ also gives 2D body landmarks (MediaPipe Pose, the ``video`` extra), with an on-d
 
 The cache holds, per camera, ``CACHE/<camera>/<frame:06d>.png`` (the mask, 0/255) and
 ``<frame:06d>.kp.npy`` (the landmarks ``(33, 3)``: x, y, confidence), written atomically frame by
-frame, and ``meta.json`` with what they were computed from (video path, size, modification time,
-frame count, detector settings). A rerun reads the cached frames and runs the detector only on the
-others; when the video or a setting changes, that camera's cached frames are discarded. Cached
-frames make a rerun (or a resumed run) see exactly the masks and landmarks of the first run.
+frame, and ``meta.json`` with what they were computed from: the video (path, size, modification
+time, frame count), the run's first frame and stride, the detector's settings, MediaPipe's
+version and the cache's format version. A rerun reads the cached frames and runs the detector
+only on the others; when any of those facts changes, that camera's cached frames are discarded
+(only files named as above are deleted).
+
+The detector tracks the person from frame to frame (video mode), so its output for a frame
+depends on the frames before it. When it has to start at a frame whose predecessors are cached
+(a resumed or extended run), it is first run again over those predecessors, without writing them:
+a resumed run then sees exactly the masks and landmarks of an uninterrupted one, at the cost of
+the detector's time for the frames already done, once.
 
 A frame in which the detector finds nobody makes that camera sit the frame out ("no person
 detected") and gives no keypoints.
@@ -16,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import time
 from pathlib import Path
 
@@ -26,7 +34,7 @@ from numpy.typing import NDArray
 from twistcap.camera import CameraRig
 from twistcap.io.sources import VideoFrames
 from twistcap.keypoints.mediapipe_pose import DetectorOptions, MediaPipePose
-from twistcap.keypoints.sets import MEDIAPIPE_POSE, KeypointSet
+from twistcap.keypoints.sets import MEDIAPIPE_POSE, KeypointSet, no_detection
 from twistcap.silhouette.views import CameraView, observe
 
 Image = NDArray[np.uint8]
@@ -37,9 +45,12 @@ Array = NDArray[np.float64]
 class DetectionCache:
     """Masks and landmarks of one camera's video, one pair of files per frame."""
 
-    def __init__(self, folder: str | Path, key: dict[str, object]) -> None:
+    def __init__(
+        self, folder: str | Path, key: dict[str, object], image_size: tuple[int, int]
+    ) -> None:
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
+        self.image_size = image_size
         meta = self.folder / "meta.json"
         old = None
         if meta.exists():
@@ -47,9 +58,13 @@ class DetectionCache:
                 old = json.loads(meta.read_text())
             except (OSError, json.JSONDecodeError):
                 old = None
-        if old != key:
-            for f in list(self.folder.glob("*.png")) + list(self.folder.glob("*.kp.npy")):
+        for f in self.folder.iterdir():  # leftovers of an interrupted write
+            if _TMP.fullmatch(f.name):
                 f.unlink()
+        if old != key:
+            for f in self.folder.iterdir():
+                if _OWN.fullmatch(f.name):
+                    f.unlink()
             meta.write_text(json.dumps(key, indent=1))
 
     def _paths(self, frame: int) -> tuple[Path, Path]:
@@ -64,27 +79,42 @@ class DetectionCache:
             kp = np.load(kpath)
         except (OSError, ValueError):
             return None
-        if img is None:
-            return None
+        W, H = self.image_size
+        if img is None or img.shape != (H, W) or kp.shape != (len(MEDIAPIPE_POSE), 3):
+            return None  # unreadable or foreign: computed again
         return img > 127, kp
 
     def put(self, frame: int, mask: Mask, kp: Array) -> None:
         mpath, kpath = self._paths(frame)
         tmp_m = mpath.with_name(mpath.stem + ".tmp.png")
-        cv2.imwrite(str(tmp_m), mask.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_BILEVEL, 1])
+        if not cv2.imwrite(str(tmp_m), mask.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_BILEVEL, 1]):
+            raise OSError(f"{tmp_m}: cannot write the cached mask")
         tmp_k = kpath.with_name(f"{frame:06d}.tmp.npy")
         np.save(tmp_k, kp)
         os.replace(tmp_k, kpath)
         os.replace(tmp_m, mpath)  # the mask last: a frame counts as cached once both exist
 
 
-def _video_key(path: str, frames: int, options: DetectorOptions) -> dict[str, object]:
+CACHE_FORMAT = 1  # bump when what is cached, or how masks are made, changes
+_OWN = re.compile(r"\d{6}\.(png|kp\.npy)")
+_TMP = re.compile(r"\d{6}\.tmp\.(png|npy)")
+
+
+def _cache_key(
+    path: str, n_video: int, first: int, stride: int, options: DetectorOptions
+) -> dict[str, object]:
+    from importlib.metadata import version
+
     st = os.stat(path)
     return {
+        "format": CACHE_FORMAT,
+        "mediapipe": version("mediapipe"),
         "video": str(Path(path).resolve()),
         "bytes": st.st_size,
         "mtime_ns": st.st_mtime_ns,
-        "frames": frames,
+        "frames": n_video,
+        "first": first,
+        "stride": stride,
         **options.key(),
     }
 
@@ -114,7 +144,8 @@ class SegmentedVideoSource:
         self.caches = {
             c: DetectionCache(
                 Path(cache_dir) / c,
-                _video_key(self.video.paths[c], self.video.n_video, self.options),
+                _cache_key(self.video.paths[c], self.video.n_video, first, stride, self.options),
+                (rig[c].width, rig[c].height),
             )
             for c in rig.names
         }
@@ -133,25 +164,32 @@ class SegmentedVideoSource:
         if hit is not None:
             mask, kp = hit
         else:
-            img = self.video.read(c, frame)
-            if img is None:
-                kp = np.full((len(self.keypoint_set), 3), np.nan)
-                kp[:, 2] = 0.0
+            if c not in self._detectors:
+                self._detectors[c] = MediaPipePose(self.options)
+            if self._last.get(c) != (self.frames[k - 1] if k else None):
+                self._detectors[c].reset()  # it tracks from frame to frame: replay the frames
+                for j in range(k):  # before this one (cached, so not written again)
+                    self._run(c, j)
+            mask, kp = self._run(c, k)
+            if mask is None:
                 return None, kp, f"unreadable video frame {frame}"
-            det = self._detectors.get(c)
-            if det is None:
-                det = self._detectors[c] = MediaPipePose(self.options)
-            elif k == 0 or self._last.get(c) != self.frames[k - 1]:
-                det.reset()  # video mode tracks from frame to frame: start over after a jump
-            t0 = time.perf_counter()
-            mask, kp = det.process(img)
-            self.seconds_detecting += time.perf_counter() - t0
-            self.frames_detected += 1
-            self._last[c] = frame
             self.caches[c].put(frame, mask, kp)
         if not mask.any() and not np.any(kp[:, 2] > 0):
             return None, kp, "no person detected"
         return mask, kp, ""
+
+    def _run(self, c: str, k: int) -> tuple[Mask | None, Array]:
+        """The detector on frame ``k`` of camera ``c`` (``None`` mask: unreadable frame)."""
+        frame = self.frames[k]
+        self._last[c] = frame
+        img = self.video.read(c, frame)
+        if img is None:
+            return None, no_detection(len(self.keypoint_set))
+        t0 = time.perf_counter()
+        mask, kp = self._detectors[c].process(img)
+        self.seconds_detecting += time.perf_counter() - t0
+        self.frames_detected += 1
+        return mask, kp
 
     def _frame(self, k: int) -> tuple[list[CameraView], Array]:
         if self._memo is not None and self._memo[0] == k:

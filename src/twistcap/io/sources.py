@@ -10,7 +10,6 @@ for, which uses the frames all cameras have.
 from __future__ import annotations
 
 import glob
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -21,13 +20,9 @@ from numpy.typing import NDArray
 from twistcap.camera import CameraRig
 from twistcap.silhouette.masks import clean_mask, difference_mask, median_background
 from twistcap.silhouette.views import CameraView, observe
+from twistcap.textfiles import natural_key
 
 Image = NDArray[np.uint8]
-
-
-def _natural_key(path: str) -> list[object]:
-    """Sort key that puts ``f_9`` before ``f_10``."""
-    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path)]
 
 
 def _frame_range(n: int, first: int, end: int | None, stride: int) -> list[int]:
@@ -70,7 +65,7 @@ class MaskFolderSource:
         if missing:
             raise ValueError(f"no silhouette folder for camera(s) {missing}")
         self.rig = rig
-        self.files = {c: sorted(glob.glob(patterns[c]), key=_natural_key) for c in rig.names}
+        self.files = {c: sorted(glob.glob(patterns[c]), key=natural_key) for c in rig.names}
         empty = [c for c, f in self.files.items() if not f]
         if empty:
             raise ValueError(

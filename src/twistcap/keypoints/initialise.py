@@ -2,14 +2,16 @@
 initialisation.
 
 Subject fitting (:func:`fit_subject`) scales the model to the person: an overall factor from the
-length of the chain shoulder-hip-knee-ankle (median over the frames, both sides averaged; a long
-chain, so that a detector's offset at one keypoint matters little: MediaPipe's shoulders sit
-above the joint) and one factor per limb segment (upper arm, forearm, thigh, shank: the medians
-of the distances between the keypoints at either end, left and right averaged), relative to the
-overall one, applied by
+torso's three dimensions -- shoulder to hip (both sides averaged), shoulder width and hip width,
+each the median over the frames, as the geometric mean of their ratios to the model's -- and one
+factor per limb segment (upper arm, forearm, thigh, shank: the medians of the distances between
+the keypoints at either end, left and right averaged), relative to the overall one, applied by
 :func:`twistcap.body.proportions.scaled_model`. Factors are clamped to ``[0.8, 1.25]`` (a note says
-so), since a detector's systematic offsets (shoulder keypoints above the joint) would otherwise
-become a different body.
+so), since a detector's systematic offsets would otherwise become a different body. With keypoints
+at the joint centres every ratio is exact and the legs do not change the torso. A detector's
+keypoints are not joint centres: on the lab recording MediaPipe's torso is 1.09 times the
+model's from shoulder to hip, 1.06 across the shoulders and 0.87 across the hips (its shoulders
+sit above and outside the joint, its hips inside); the three together say 1.00.
 
 Automatic initialisation (:func:`initial_pose`) finds the pose of one frame: the root by a rigid
 (Kabsch) alignment of the model's shoulder and hip centres to the triangulated ones, then the
@@ -23,7 +25,6 @@ frame.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,8 +65,9 @@ def _mirror(name: str) -> str:
 @dataclass(frozen=True)
 class SubjectFit:
     """The scaled model and how it was scaled: ``overall`` and per-limb ``limbs`` factors (as
-    :func:`twistcap.body.proportions.scaled_model` takes them), the measured lengths in metres, the
-    number of frames that gave a torso, and notes (clamped factors, missing bones)."""
+    :func:`twistcap.body.proportions.scaled_model` takes them), the measured lengths in metres
+    (torso dimensions side-averaged; limbs per side), the largest number of frames that gave one
+    torso dimension, and notes (clamped factors, missing limbs)."""
 
     model: BodyModel
     overall: float
@@ -98,25 +100,32 @@ def fit_subject(model: BodyModel, kset: KeypointSet, points: Array) -> SubjectFi
 
     notes: list[str] = []
     measured: dict[str, float] = {}
-    ratios = []
+    log_ratios = []
     frames = 0
-    for side in ("Left", "Right"):  # shoulder -> hip -> knee -> ankle
-        chain = [f"{side}Arm", f"{side}UpLeg", f"{side}Leg", f"{side}Foot"]
-        d = np.linalg.norm(np.diff(P[:, [jk[j] for j in chain]], axis=1), axis=2).sum(axis=1)
-        d = d[np.isfinite(d)]
-        frames = max(frames, d.size)
-        if d.size:
-            measured[f"{side} shoulder-hip-knee-ankle"] = float(np.median(d))
-            L = sum(model_length(a, b) for a, b in itertools.pairwise(chain))
-            ratios.append(float(np.median(d)) / L)
-    if not ratios:
+    torso = {
+        "torso length": [("LeftArm", "LeftUpLeg"), ("RightArm", "RightUpLeg")],
+        "shoulder width": [("LeftArm", "RightArm")],
+        "hip width": [("LeftUpLeg", "RightUpLeg")],
+    }
+    for what, pairs in torso.items():
+        ratios = []
+        for a, b in pairs:
+            d, n = _median_distance(P, jk[a], jk[b])
+            frames = max(frames, n)
+            if n:
+                ratios.append(d / model_length(a, b))
+        if ratios:
+            measured[what] = float(np.mean(ratios)) * np.mean([model_length(*p) for p in pairs])
+            log_ratios.append(np.log(np.mean(ratios)))
+    if len(log_ratios) < 3:
         raise InitialisationError(
-            "cannot fit the subject: no frame has a shoulder, hip, knee and ankle keypoint "
-            "seen in two views"
+            "cannot fit the subject: the shoulders and hips were not all seen in two views "
+            f"(measured only {sorted(measured) or 'nothing'})"
         )
-    overall = float(np.clip(np.mean(ratios), *FACTOR_RANGE))
-    if overall != np.mean(ratios):
-        notes.append(f"overall factor {np.mean(ratios):.3f} clamped to {overall:.3f}")
+    raw = float(np.exp(np.mean(log_ratios)))
+    overall = float(np.clip(raw, *FACTOR_RANGE))
+    if overall != raw:
+        notes.append(f"overall factor {raw:.3f} clamped to {overall:.3f}")
     limbs: dict[str, float] = {}
     for seg, (j0, j1) in LIMB_BONES.items():
         fs = []

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from twistcap.keypoints.sets import MEDIAPIPE_POSE
+from twistcap.keypoints.sets import MEDIAPIPE_POSE, no_detection
 from twistcap.silhouette.masks import clean_mask
 
 Image = NDArray[np.uint8]
@@ -138,8 +138,7 @@ class MediaPipePose:
             warnings.simplefilter("ignore", UserWarning)
             result = self._pose.process(rgb)
         self._fresh = False
-        kp = np.full((len(MEDIAPIPE_POSE), 3), np.nan)
-        kp[:, 2] = 0.0
+        kp = no_detection(len(MEDIAPIPE_POSE))
         if result.pose_landmarks is None or result.segmentation_mask is None:
             return np.zeros((H, W), bool), kp
         for i, lm in enumerate(result.pose_landmarks.landmark):

@@ -16,20 +16,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twistcap.camera import CameraRig
-from twistcap.keypoints.sets import OPENPOSE_BODY25, KeypointSet
-from twistcap.textfiles import read_json
+from twistcap.keypoints.sets import OPENPOSE_BODY25, KeypointSet, no_detection
+from twistcap.textfiles import natural_key, read_json
 
 Array = NDArray[np.float64]
 
 
 class KeypointFileError(ValueError):
     """A keypoint file that cannot be used; the message names the file."""
-
-
-def _none(K: int) -> Array:
-    kp = np.full((K, 3), np.nan)
-    kp[:, 2] = 0.0
-    return kp
 
 
 def read_openpose_json(path: str, kset: KeypointSet = OPENPOSE_BODY25) -> Array:
@@ -40,7 +34,7 @@ def read_openpose_json(path: str, kset: KeypointSet = OPENPOSE_BODY25) -> Array:
     if not isinstance(people, list):
         raise KeypointFileError(f"{path}: expected an object with a list 'people'")
     K = len(kset)
-    best, best_area = _none(K), -1.0
+    best, best_area = no_detection(K), -1.0
     for i, person in enumerate(people):
         flat = person.get("pose_keypoints_2d") if isinstance(person, dict) else None
         if not isinstance(flat, list):
@@ -77,14 +71,12 @@ class OpenPoseFolders:
     keypoint_set: KeypointSet = OPENPOSE_BODY25
 
     def __init__(self, rig: CameraRig, patterns: dict[str, str], frames: list[int]) -> None:
-        from twistcap.io.sources import _natural_key
-
         missing = [c for c in rig.names if c not in patterns]
         if missing:
             raise KeypointFileError(f"no keypoint files for camera(s) {missing}")
         self.rig = rig
         self.frames = list(frames)
-        self.files = {c: sorted(glob.glob(patterns[c]), key=_natural_key) for c in rig.names}
+        self.files = {c: sorted(glob.glob(patterns[c]), key=natural_key) for c in rig.names}
         need = max(self.frames) + 1
         short = {c: len(f) for c, f in self.files.items() if len(f) < need}
         if short:

@@ -130,6 +130,14 @@ OPENPOSE_BODY25 = KeypointSet(
 
 KEYPOINT_SETS = {s.name: s for s in (MEDIAPIPE_POSE, OPENPOSE_BODY25)}
 
+
+def no_detection(n_keypoints: int) -> Array:
+    """``(K, 3)`` detections of nothing: NaN pixels, confidence 0."""
+    kp = np.full((n_keypoints, 3), np.nan)
+    kp[:, 2] = 0.0
+    return kp
+
+
 # The model faces -y in its rest pose (the model file's "forward").
 _FORWARD = np.array([0.0, -1.0, 0.0])
 
@@ -195,26 +203,30 @@ def keypoint_points(model: BodyModel, kset: KeypointSet) -> KeypointModelPoints:
     )
 
 
-def check_detections(kp: Array, n_cameras: int, kset: KeypointSet, where: str = "") -> Array:
-    """``kp`` as a float ``(C, K, 3)`` array, checked: shape, confidences in [0, 1], finite
-    pixels wherever the confidence is positive. Raises ``ValueError`` naming ``where``."""
+def check_detections(kp: Array, n_cameras: int, kset: KeypointSet | None, where: str = "") -> Array:
+    """``kp`` as a float ``(C, K, 3)`` array, checked: shape (``K`` the set's size; any with
+    ``kset=None``), confidences in [0, 1], finite pixels wherever the confidence is positive.
+    Raises ``ValueError`` naming ``where``, the camera and the keypoint."""
     a = np.asarray(kp, dtype=np.float64)
     at = f"{where}: " if where else ""
-    if a.shape != (n_cameras, len(kset), 3):
+    K = len(kset) if kset is not None else (a.shape[1] if a.ndim == 3 else -1)
+    what = kset.name if kset is not None else "keypoints"
+    if a.shape != (n_cameras, K, 3) or K < 0:
         raise ValueError(
-            f"{at}keypoints must be ({n_cameras}, {len(kset)}, 3) for {n_cameras} cameras of "
-            f"{kset.name}, got {a.shape}"
+            f"{at}keypoints must be ({n_cameras}, {K if K >= 0 else 'K'}, 3) for {n_cameras} "
+            f"cameras of {what}, got {a.shape}"
         )
+    names = kset.names if kset is not None else tuple(str(i) for i in range(K))
     conf = a[..., 2]
     if not np.all(np.isfinite(conf)) or np.any(conf < 0) or np.any(conf > 1):
         c, k = np.argwhere(~np.isfinite(conf) | (conf < 0) | (conf > 1))[0]
         raise ValueError(
-            f"{at}camera {c}, keypoint {kset.names[k]!r}: confidence {conf[c, k]} not in [0, 1]"
+            f"{at}camera {c}, keypoint {names[k]!r}: confidence {conf[c, k]} not in [0, 1]"
         )
     bad = (conf > 0) & ~np.all(np.isfinite(a[..., :2]), axis=-1)
     if bad.any():
         c, k = np.argwhere(bad)[0]
-        raise ValueError(f"{at}camera {c}, keypoint {kset.names[k]!r}: pixel is not finite")
+        raise ValueError(f"{at}camera {c}, keypoint {names[k]!r}: pixel is not finite")
     return a
 
 
@@ -230,14 +242,23 @@ def keypoint_distances(
     pose of ``kin``; NaN where the detection's confidence is below ``min_confidence`` or the
     point is behind the camera."""
     X = kpp.points.positions(kin)
-    det = detections[:, kpp.keypoint]  # (C, M, 3)
-    out = np.full(det.shape[:2], np.nan)
+    return reprojection_distances(rig, X, detections[:, kpp.keypoint], min_confidence)
+
+
+def reprojection_distances(
+    rig: CameraRig, points: Array, detections: Array, min_confidence: float = 0.0
+) -> Array:
+    """``(C, M)`` pixel distance between detections ``(C, M, 3)`` and the projections of
+    ``points`` ``(M, 3)``; NaN where a detection's confidence is 0 or below ``min_confidence``,
+    a point is NaN, or it lies behind the camera."""
+    out = np.full(detections.shape[:2], np.nan)
+    ok_pt = np.all(np.isfinite(points), axis=1)
     for c, cam in enumerate(rig):
-        sel = det[c, :, 2] >= max(min_confidence, 1e-12)
+        sel = ok_pt & (detections[c, :, 2] >= max(min_confidence, 1e-12))
         if not sel.any():
             continue
-        px, depth = cam.project(X[sel])
-        d = np.linalg.norm(px - det[c, sel, :2], axis=1)
+        px, depth = cam.project(points[sel])
+        d = np.linalg.norm(px - detections[c, sel, :2], axis=1)
         d[depth <= 0] = np.nan
         out[c, sel] = d
     return out

@@ -24,7 +24,12 @@ from numpy.typing import NDArray
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
-from twistcap.keypoints.sets import KeypointSet, keypoint_points, resolve_sides
+from twistcap.keypoints.sets import (
+    KeypointSet,
+    check_detections,
+    keypoint_points,
+    resolve_sides,
+)
 from twistcap.silhouette.correspondences import ContourIndex, Matches, MatchOptions, match_outline
 from twistcap.solve import ModelPoints, SolverOptions, lines_from_pixels, solve_pose
 from twistcap.synth.raster import rasterize_projected
@@ -42,11 +47,14 @@ CUES = ("silhouettes", "keypoints", "both")
 @dataclass(frozen=True)
 class KeypointOptions:
     """How detected keypoints are weighted: detections below ``min_confidence`` are left out;
-    the others weigh ``confidence * min(1, huber_px / distance)``; with both cues the keypoints
-    together carry ``share`` of the total weight. Chosen, not tuned: MediaPipe's landmarks lie
-    10-20 px from the triangulated points on 1920-pixel images (its shoulders sit above the
-    joint), so 20 px is where a keypoint stops being trusted fully, and a quarter of the weight
-    lets keypoints hold limbs that the silhouettes lose without overriding the outline."""
+    the others weigh ``confidence * min(1, huber_px / distance)``; with both cues the weights are
+    scaled so that keypoints within ``huber_px`` together carry ``share`` of the total weight
+    (the scale uses the sum of confidences: keypoints far from the model, e.g. a detection of
+    the other person, keep their lower Huber weight and pull with less). Chosen, not tuned:
+    MediaPipe's landmarks lie 10-20 px from the triangulated points on 1920-pixel images (its
+    shoulders sit above the joint), so 20 px is where a keypoint stops being trusted fully, and
+    a quarter of the weight lets keypoints hold limbs that the silhouettes lose without
+    overriding the outline."""
 
     min_confidence: float = 0.5
     huber_px: float = 20.0
@@ -54,6 +62,11 @@ class KeypointOptions:
     # A camera whose detections fit the model far better with left and right swapped (robust
     # cost below this fraction of the unswapped one) is used swapped; 0 turns the test off.
     mirror_ratio: float = 0.5
+
+    @property
+    def swap_cap_px(self) -> float:
+        """Distances are capped here in the swap test's robust cost."""
+        return 10.0 * self.huber_px
 
     def __post_init__(self) -> None:
         if not 0 < self.share < 1:
@@ -163,7 +176,7 @@ class SilhouetteFitter:
         kin = self.model.kinematics(pose)
         used, d, self.last_mirrored = resolve_sides(
             self.rig, kpp, self.keypoint_set, kin, detections, ko.min_confidence,
-            10.0 * ko.huber_px, ko.mirror_ratio,
+            ko.swap_cap_px, ko.mirror_ratio,
         )  # fmt: skip
         det = used[:, kpp.keypoint]
         c_idx, m_idx = np.nonzero(np.isfinite(d))
@@ -171,7 +184,7 @@ class SilhouetteFitter:
         w = det[c_idx, m_idx, 2] * np.minimum(1.0, ko.huber_px / np.maximum(dist, 1e-9))
         ids = self.model.mesh.n_vertices + m_idx
         counts = np.bincount(c_idx, minlength=len(self.rig)).astype(np.int64)
-        return [ids, c_idx, det[c_idx, m_idx, :2], w, dist], counts
+        return [ids, c_idx, det[c_idx, m_idx, :2], w, dist, det[c_idx, m_idx, 2]], counts
 
     def _thread_pool(self, jobs: int) -> ThreadPoolExecutor | None:
         """The pool that matches cameras in parallel, or ``None`` to match them in turn."""
@@ -218,6 +231,8 @@ class SilhouetteFitter:
         ``None`` for a camera that sits the frame out; ``keypoints`` ``(C, K, 3)`` are the
         detections of the fitter's keypoint set (used when ``cues`` asks for them). Raises
         ``ValueError`` when no camera gives a correspondence."""
+        if keypoints is not None and self.keypoint_set is not None:
+            keypoints = check_detections(keypoints, len(self.rig), self.keypoint_set, "keypoints")
         if self.options.max_rounds < 1:
             raise ValueError("IcpOptions.max_rounds must be at least 1")
         if len(contours) != len(self.rig):
@@ -255,10 +270,12 @@ class SilhouetteFitter:
                 counts[c] = m.vertex.size
             n_sil = int(counts.sum())
             if use_kp:
-                (kid, kc, kpix, kw, kdist), kcounts = self._keypoint_matches(pose, keypoints)
-                if n_sil and kw.sum() > 0:  # keypoints carry `share` of the total weight
+                (kid, kc, kpix, kw, kdist, kconf), kcounts = self._keypoint_matches(pose, keypoints)
+                if n_sil and kconf.sum() > 0:
+                    # keypoints that all fit (Huber weight 1) carry `share` of the total weight;
+                    # the Huber weights of those that do not lower it
                     share = opt.keypoints.share
-                    kw = kw * (share / (1 - share)) * np.concatenate(wts).sum() / kw.sum()
+                    kw = kw * (share / (1 - share)) * np.concatenate(wts).sum() / kconf.sum()
                 vid.append(kid)
                 cam.append(kc)
                 pix.append(kpix)
