@@ -41,3 +41,18 @@ def test_demo_rejects_bad_options(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--models", "hinge"]) == 2
     assert "unknown model(s) ['hinge']" in capsys.readouterr().err
     assert main(["demo", "--out", str(tmp_path), "--noise", "mask_px=abc"]) == 2
+
+
+@pytest.mark.parametrize(("noise", "thicker"), [("dilation", True), ("erosion", False)])
+def test_girth_fitting_follows_grown_and_shrunk_silhouettes(tmp_path, noise, thicker):
+    """With --fit-girth the tracked body thickens for silhouettes grown by 2 px and thins for
+    silhouettes shrunk by 2 px (the studio renders the default human: girth 1 is the truth)."""
+    out = tmp_path / "demo"
+    rc = main(["demo", "--out", str(out), "--frames", "3", "--cameras", "4", "--workers", "1",
+               "--motion", str(CLIP), "--no-video", "--quiet", "--models", "ball",
+               "--noise", noise, "--fit-girth"])  # fmt: skip
+    assert rc == 0
+    for motion in ("cmu_131_01_first40", "fast_arm_rotations"):
+        per = json.loads((out / "ball" / motion / "summary.json").read_text())
+        girth = per["settings"]["girth"]
+        assert (girth > 1.0) if thicker else (girth < 1.0), (motion, girth)

@@ -120,6 +120,7 @@ def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
     assert s["settings"]["cues"] == cues
     assert s["iou"]["min"] > 0.55  # every camera, every frame (0.65 over 100 frames, both cues)
     assert s["keypoint_px"]["median"] < 30.0
+    assert s["triangulation_px"]["median_of_frames"] < 20.0  # the calibration, model-free
     assert s["settings"]["subject"]["frames_used"] == FRAMES
     assert (out / "subject" / "model.json").exists()
     assert not s["lost_frames"]

@@ -158,6 +158,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         resume=args.resume,
         overlay_video=args.video,
+        fit_girth=args.fit_girth,
     )
     t0 = time.perf_counter()
     summary = run_demo(opts)
@@ -184,6 +185,9 @@ def cmd_track(args: argparse.Namespace) -> int:
     kp = summary.get("keypoint_px")
     if kp and kp.get("median") is not None:
         print(f"{'keypoints px':>20}: median {kp['median']:.1f}, mean {kp['mean']:.1f}")
+    tri = summary.get("triangulation_px")
+    if tri and tri.get("median_of_frames") is not None:
+        print(f"{'triangulation px':>20}: median over frames {tri['median_of_frames']:.1f}")
     print(f"wrote the run folder {args.out}")
     return 0
 
@@ -363,6 +367,12 @@ def build_parser() -> argparse.ArgumentParser:
         dest="video",
         action="store_false",
         help="skip the overlay MP4s (PNG overlays are still written)",
+    )
+    demo.add_argument(
+        "--fit-girth",
+        action="store_true",
+        help="fit the tracked body's girth to the first 5 frames' silhouettes of each motion "
+        "before tracking it (subject fitting from silhouettes; default: track the rendered body)",
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)

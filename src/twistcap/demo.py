@@ -23,7 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
+from twistcap.camera import CameraRig
 from twistcap.synth.noise import NoiseSpec
 
 MODELS = ("ball", "revolute3")
@@ -46,6 +48,10 @@ class DemoOptions:
     resume: bool = False
     overlay_video: bool = True
     outline_scale: float = 1.0
+    # fit the tracked body's girth to the silhouettes of each motion's first frames first
+    # (twistcap.track.subject); off by default: the demo tracks the body it rendered
+    fit_girth: bool = False
+    girth_frames: int = 5
 
 
 def default_clip_path() -> Path:
@@ -89,9 +95,6 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
         rig = studio_ring(opts.cameras)
         tracked_ball = apply_to_model(rendered, opts.noise)  # a body that may differ
         tracker_rig = apply_to_rig(rig, opts.noise)  # a calibration that may be off
-        variant = three_revolute_variant(tracked_ball) if kind == "revolute3" else None
-        model = variant.model if variant else tracked_ball
-        to_export = variant.to_ball_pose if variant else None
         icp = IcpOptions(outline_scale=opts.outline_scale, threads=threads)
         run_opts = RunOptions(
             icp=icp,
@@ -102,6 +105,12 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
         out: dict[str, Any] = {}
         for name, (poses, fps) in demo_motions(opts).items():
             source = StudioSource(rendered, rig, poses, opts.noise)
+            body, girth = tracked_ball, None
+            if opts.fit_girth:
+                body, girth = _girth_fitted(tracked_ball, tracker_rig, source, poses[0], icp, opts)
+            variant = three_revolute_variant(body) if kind == "revolute3" else None
+            model = variant.model if variant else body
+            to_export = variant.to_ball_pose if variant else None
             initial = variant.from_ball_pose(poses[0]) if variant else poses[0]
             settings = {
                 "model": kind,
@@ -110,14 +119,34 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "frames": len(poses),
                 "noise": str(opts.noise) or "clean",
                 "icp": asdict(icp),
+                "girth": girth,
             }
             out[name] = run_tracking(
                 model, tracker_rig, source, initial, opts.out / kind / name, fps,
-                run_opts, export_model=tracked_ball, to_export=to_export,
+                run_opts, export_model=body, to_export=to_export,
                 truth=source.truth(), resume=opts.resume, settings=settings,
                 label=f"{kind} {name}",
             )  # fmt: skip
         return out
+
+
+def _girth_fitted(
+    model: BodyModel, rig: CameraRig, source: Any, start: Pose, icp: Any, opts: DemoOptions
+) -> tuple[BodyModel, float]:
+    """``model`` with the girth that fits the first ``opts.girth_frames`` frames of ``source``
+    (tracked from ``start`` with ``model`` itself), and that girth."""
+    from twistcap.track.icp import SilhouetteFitter
+    from twistcap.track.subject import fit_girth
+
+    fitter = SilhouetteFitter(model, rig, icp)
+    frames, pose = [], start
+    for k in range(min(opts.girth_frames, len(source))):
+        views = source.views(k)
+        pose = fitter.fit([v.contour for v in views], pose).pose
+        frames.append((pose, views))
+    fitter.close()
+    gf = fit_girth(model, rig, frames)
+    return gf.model, gf.girth
 
 
 def _combine(per_motion: dict[str, dict[str, Any]]) -> dict[str, Any]:

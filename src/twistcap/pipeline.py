@@ -34,6 +34,7 @@ from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
 from twistcap.io.run_folder import FrameRecord, RunFolder, versions
 from twistcap.keypoints.sets import check_detections, resolve_sides
+from twistcap.keypoints.triangulate import triangulate
 from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
 from twistcap.track.icp import FrameFit, IcpOptions, NoCorrespondences, SilhouetteFitter
@@ -193,6 +194,11 @@ def run_tracking(
                 ]
             )  # fmt: skip
             kpx = swapped = None
+            tri_px = np.nan
+            if detections is not None:
+                tri = triangulate(rig, detections)
+                if tri.used.any():
+                    tri_px = float(np.nanmedian(tri.reprojection_px[tri.used]))
             if detections is not None and fitter.keypoint_points is not None:
                 ko = opt.icp.keypoints
                 _, d, swapped = resolve_sides(
@@ -214,7 +220,7 @@ def run_tracking(
                 FrameRecord(
                     int(numbers[k]), fit.pose, kin.centres_world, fit.rounds, fit.iterations,
                     fit.residual_px, fit.condition, seconds, fit.correspondences, ious, err, rot,
-                    kpx, swapped, index=k, notes=json.dumps(notes) if notes else "",
+                    kpx, swapped, tri_px, index=k, notes=json.dumps(notes) if notes else "",
                 )
             )  # fmt: skip
             t_other += time.perf_counter() - t1
@@ -316,6 +322,11 @@ def summarise(
             c: [int(records[i].frame) for i in np.flatnonzero(S[:, j])]
             for j, c in enumerate(camera_names)
             if S[:, j].any()
+        }
+        T = np.array([r.triangulation_px for r in records])
+        out["triangulation_px"] = {
+            "median_of_frames": float(np.nanmedian(T)) if np.isfinite(T).any() else None,
+            "max_of_frames": float(np.nanmax(T)) if np.isfinite(T).any() else None,
         }
         out["keypoint_px"] = {
             "mean": float(K[ok].mean()) if ok.any() else None,

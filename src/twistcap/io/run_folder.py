@@ -20,7 +20,8 @@ Layout (``DIR/``):
   against ground truth when there is one; with keypoints, the mean distance per camera between
   the detected keypoints and the projections of their model points at the fitted pose (px; a
   view whose detector swapped left and right is measured swapped, and named in
-  ``keypoints_swapped``).
+  ``keypoints_swapped``), and the median reprojection error of the keypoints triangulated from
+  the frame's detections alone, ``triangulation_px`` (a check of the calibration).
 * ``motion.bvh``: the motion for Blender and other tools (see :mod:`twistcap.io.bvh_export`).
 * ``plots/`` and ``overlays/``: written at the end (see :mod:`twistcap.io.figures`).
 """
@@ -73,6 +74,9 @@ class FrameRecord:
     rotation_error_deg: Array | None = None
     keypoint_px: Array | None = None  # (C,) keypoint reprojection error per camera, or None
     keypoint_swapped: NDArray[np.bool_] | None = None  # (C,) detections used left/right swapped
+    # median reprojection error of the keypoints triangulated from this frame's detections alone
+    # (a check of the calibration independent of the model), px, or NaN
+    triangulation_px: float = float("nan")
     index: int = -1  # position in the run's input (``frame`` is the input's own frame number)
     notes: str = ""  # JSON: camera -> why it sat the frame out ("fit": why the fit failed)
 
@@ -178,7 +182,7 @@ class RunFolder:
         cols += [f"iou_{c}" for c in self.cameras]
         if self.keypoints:
             cols += [f"keypoint_px_{c}" for c in self.cameras]
-            cols += ["keypoints_swapped"]
+            cols += ["keypoints_swapped", "triangulation_px"]
         if self.ground_truth:
             cols += ["mpjpe_mm", "max_joint_error_mm", "worst_joint", "mean_rotation_error_deg"]
         return cols
@@ -253,6 +257,7 @@ class RunFolder:
                     cols["rotation_error_deg"][k] if gt else None,
                     cols["keypoint_px"][k] if kp else None,
                     cols["keypoint_swapped"][k] if kp else None,
+                    float(cols["triangulation_px"][k]) if "triangulation_px" in cols else np.nan,
                     int(cols["index"][k]) if "index" in cols else k,
                     str(cols["notes"][k]) if "notes" in cols else "",
                 )
@@ -293,6 +298,8 @@ class RunFolder:
                 if sw is not None
                 else ""
             ]
+            t = rec.triangulation_px
+            row += ["" if not np.isfinite(t) else f"{t:.3f}"]
         if self.ground_truth:
             e = rec.joint_error_mm
             e = e if e is not None else np.full(len(names), np.nan)
@@ -362,6 +369,7 @@ class RunFolder:
                 lambda r: np.zeros(C, bool) if r.keypoint_swapped is None else r.keypoint_swapped,
                 (C,), bool,
             )  # fmt: skip
+            arrays["triangulation_px"] = stack(lambda r: r.triangulation_px, ())
 
         def write(p: Path) -> None:
             with open(p, "wb") as f:
