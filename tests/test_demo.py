@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from twistcap.cli import main
@@ -56,3 +57,51 @@ def test_girth_fitting_follows_grown_and_shrunk_silhouettes(tmp_path, noise, thi
         per = json.loads((out / "ball" / motion / "summary.json").read_text())
         girth = per["settings"]["girth"]
         assert (girth > 1.0) if thicker else (girth < 1.0), (motion, girth)
+
+
+def test_simulated_detector_projects_the_rendered_keypoints():
+    from twistcap.body import load_default_human
+    from twistcap.body.poses import reach_pose, walk_pose
+    from twistcap.camera import studio_ring
+    from twistcap.keypoints.sets import MEDIAPIPE_POSE, keypoint_points
+    from twistcap.synth.studio import SimulatedDetector
+
+    human = load_default_human("decimated")
+    rig = studio_ring(4)
+    poses = [walk_pose(human), reach_pose(human)]
+    exact = SimulatedDetector(human, rig, poses, sigma_px=0.0, dropout=0.0)
+    kpp = keypoint_points(human, MEDIAPIPE_POSE)
+    X = kpp.points.positions(human.kinematics(poses[1]))
+    kp = exact.keypoints(1)
+    for c, cam in enumerate(rig):
+        assert np.allclose(kp[c, kpp.keypoint, :2], cam.project(X)[0], atol=1e-12)
+    assert np.all(kp[:, kpp.keypoint, 2] == 0.9)
+    unmapped = np.setdiff1d(np.arange(len(MEDIAPIPE_POSE)), kpp.keypoint)
+    assert np.all(kp[:, unmapped, 2] == 0)
+    noisy = SimulatedDetector(human, rig, poses, sigma_px=5.0, dropout=0.3, seed=3)
+    a, b = noisy.keypoints(0), noisy.keypoints(0)
+    assert np.array_equal(a, b, equal_nan=True)  # the same frame, the same detections
+    kept = a[:, kpp.keypoint, 2] > 0
+    assert 0.5 < kept.mean() < 0.85
+    err = a[:, kpp.keypoint, :2][kept] - exact.keypoints(0)[:, kpp.keypoint, :2][kept]
+    assert 4.0 < err.std() < 6.0
+
+
+def test_demo_fits_the_body_to_simulated_keypoints(tmp_path, capsys):
+    """The tracked body is 5 % taller with 8 % longer limbs than the rendered one; fitted to
+    exact keypoints it comes back to the rendered proportions."""
+    from twistcap.body import load_default_human
+
+    out = tmp_path / "demo"
+    rc = main(["demo", "--out", str(out), "--frames", "3", "--cameras", "4", "--workers", "1",
+               "--motion", str(CLIP), "--no-video", "--quiet", "--models", "ball",
+               "--noise", "body_model", "--keypoints", "0", "--fit-subject"])  # fmt: skip
+    assert rc == 0
+    per = json.loads((out / "ball" / "fast_arm_rotations" / "summary.json").read_text())
+    subject = per["settings"]["subject"]
+    assert subject["overall"] == pytest.approx(1 / 1.05, rel=2e-3)
+    assert subject["limbs"]["LeftForeArm"] == pytest.approx(1 / 1.08, rel=2e-3)
+    assert subject["height_m"] == pytest.approx(load_default_human().height, rel=5e-3)
+    assert per["keypoint_px"]["max"] < 5.0
+    assert main(["demo", "--out", str(out), "--fit-subject", "--frames", "2"]) == 2
+    assert "--fit-subject needs keypoints" in capsys.readouterr().err

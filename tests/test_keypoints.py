@@ -60,8 +60,11 @@ def test_mirrored_swaps_every_left_and_right_and_nothing_else():
         assert np.array_equal(m[m], np.arange(len(kset)))  # an involution
         for i, j in enumerate(m):
             a, b = kset.names[i], kset.names[j]
-            if i == j:
-                assert not any(s in a.lower() for s in ("left", "right")) or a[0] not in "LR"
+            if i == j:  # no side in the name
+                if kset is MEDIAPIPE_POSE:
+                    assert "left" not in a and "right" not in a, a
+                else:
+                    assert a[0] not in "LR" or a[1].islower(), a  # "LWrist", but "Neck"
             else:
                 swapped = a.replace("left", "#").replace("right", "left").replace("#", "right")
                 if kset is OPENPOSE_BODY25:
@@ -194,6 +197,13 @@ def test_a_camera_with_left_and_right_swapped_is_used_swapped(human, rig, rng):
     assert np.nanmax(raw[2]) > 50 and np.allclose(np.delete(raw, 2, 0), np.delete(d, 2, 0))
     _, _, never = resolve_sides(rig, kpp, MEDIAPIPE_POSE, kin, bad, 0.5, 200.0, 0.0)
     assert not never.any()
+    # only the legs swapped in camera 5 (common for a person seen from the side)
+    legs = kp.copy()
+    legs[5] = kp[5, MEDIAPIPE_POSE.mirrored_part("legs")]
+    assert not np.array_equal(legs[5], kp[5], equal_nan=True)
+    used, d, swapped = resolve_sides(rig, kpp, MEDIAPIPE_POSE, kin, legs, 0.5, 200.0, 0.5)
+    assert swapped.tolist() == [c == 5 for c in range(len(rig))]
+    assert np.array_equal(used, kp, equal_nan=True) and np.nanmax(d) < 6.0
 
 
 def test_both_cues_weigh_keypoints_by_their_share(human, rig):

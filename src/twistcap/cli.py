@@ -159,6 +159,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         resume=args.resume,
         overlay_video=args.video,
         fit_girth=args.fit_girth,
+        keypoints_px=args.keypoints,
+        fit_subject=args.fit_subject,
     )
     t0 = time.perf_counter()
     summary = run_demo(opts)
@@ -373,6 +375,20 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="fit the tracked body's girth to the first 5 frames' silhouettes of each motion "
         "before tracking it (subject fitting from silhouettes; default: track the rendered body)",
+    )
+    demo.add_argument(
+        "--keypoints",
+        type=float,
+        default=None,
+        metavar="SIGMA_PX",
+        help="add a simulated 2D keypoint detector with this pixel noise; keypoints then join "
+        "the silhouettes in A Δ = b (default: silhouettes only)",
+    )
+    demo.add_argument(
+        "--fit-subject",
+        action="store_true",
+        help="fit the tracked body's height and limb lengths to the keypoints triangulated over "
+        "the first 30 frames (needs --keypoints)",
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)

@@ -16,7 +16,7 @@ import multiprocessing
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -52,6 +52,13 @@ class DemoOptions:
     # (twistcap.track.subject); off by default: the demo tracks the body it rendered
     fit_girth: bool = False
     girth_frames: int = 5
+    # a simulated keypoint detector (twistcap.synth.studio.SimulatedDetector) with this pixel
+    # noise: keypoints join the silhouettes (cues "both"); None: silhouettes only
+    keypoints_px: float | None = None
+    # fit the tracked body's lengths to keypoints triangulated over the first frames (needs
+    # keypoints_px)
+    fit_subject: bool = False
+    subject_frames: int = 30
 
 
 def default_clip_path() -> Path:
@@ -95,7 +102,8 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
         rig = studio_ring(opts.cameras)
         tracked_ball = apply_to_model(rendered, opts.noise)  # a body that may differ
         tracker_rig = apply_to_rig(rig, opts.noise)  # a calibration that may be off
-        icp = IcpOptions(outline_scale=opts.outline_scale, threads=threads)
+        cues = "silhouettes" if opts.keypoints_px is None else "both"
+        icp = IcpOptions(outline_scale=opts.outline_scale, threads=threads, cues=cues)
         run_opts = RunOptions(
             icp=icp,
             progress=opts.progress,
@@ -104,10 +112,21 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
         )
         out: dict[str, Any] = {}
         for name, (poses, fps) in demo_motions(opts).items():
-            source = StudioSource(rendered, rig, poses, opts.noise)
-            body, girth = tracked_ball, None
+            studio = StudioSource(rendered, rig, poses, opts.noise)
+            source: Any = studio
+            body, girth, subject = tracked_ball, None, None
+            if opts.keypoints_px is not None:
+                from twistcap.keypoints.openpose import WithKeypoints
+                from twistcap.synth.studio import SimulatedDetector
+
+                detector = SimulatedDetector(
+                    rendered, rig, poses, opts.keypoints_px, seed=opts.noise.seed
+                )
+                source = WithKeypoints(studio, detector)
+            if opts.fit_subject:
+                body, subject = _subject_fitted(body, tracker_rig, source, opts)
             if opts.fit_girth:
-                body, girth = _girth_fitted(tracked_ball, tracker_rig, source, poses[0], icp, opts)
+                body, girth = _girth_fitted(body, tracker_rig, studio, poses[0], icp, opts)
             variant = three_revolute_variant(body) if kind == "revolute3" else None
             model = variant.model if variant else body
             to_export = variant.to_ball_pose if variant else None
@@ -120,11 +139,13 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "noise": str(opts.noise) or "clean",
                 "icp": asdict(icp),
                 "girth": girth,
+                "keypoints_px": opts.keypoints_px,
+                "subject": subject,
             }
             out[name] = run_tracking(
                 model, tracker_rig, source, initial, opts.out / kind / name, fps,
                 run_opts, export_model=body, to_export=to_export,
-                truth=source.truth(), resume=opts.resume, settings=settings,
+                truth=studio.truth(), resume=opts.resume, settings=settings,
                 label=f"{kind} {name}",
             )  # fmt: skip
         return out
@@ -138,7 +159,7 @@ def _girth_fitted(
     from twistcap.track.icp import SilhouetteFitter
     from twistcap.track.subject import fit_girth
 
-    fitter = SilhouetteFitter(model, rig, icp)
+    fitter = SilhouetteFitter(model, rig, replace(icp, cues="silhouettes"))
     frames, pose = [], start
     for k in range(min(opts.girth_frames, len(source))):
         views = source.views(k)
@@ -147,6 +168,20 @@ def _girth_fitted(
     fitter.close()
     gf = fit_girth(model, rig, frames)
     return gf.model, gf.girth
+
+
+def _subject_fitted(
+    model: BodyModel, rig: CameraRig, source: Any, opts: DemoOptions
+) -> tuple[BodyModel, dict[str, Any]]:
+    """``model`` scaled to the keypoints of the first ``opts.subject_frames`` frames of
+    ``source``, triangulated in ``rig`` (:func:`twistcap.keypoints.initialise.fit_subject`)."""
+    from twistcap.keypoints.initialise import fit_subject
+    from twistcap.keypoints.triangulate import triangulate
+
+    n = min(opts.subject_frames, len(source))
+    P = np.stack([triangulate(rig, source.keypoints(k)).points for k in range(n)])
+    sf = fit_subject(model, source.keypoint_set, P)
+    return sf.model, {"overall": sf.overall, "limbs": sf.limbs, "height_m": sf.model.height}
 
 
 def _combine(per_motion: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -184,6 +219,10 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
     bad = [m for m in opts.models if m not in MODELS]
     if bad:
         raise ValueError(f"unknown model(s) {bad}; choose from {list(MODELS)}")
+    if opts.fit_subject and opts.keypoints_px is None:
+        raise ValueError("--fit-subject needs keypoints: add --keypoints SIGMA_PX")
+    if opts.keypoints_px is not None and not opts.keypoints_px >= 0:
+        raise ValueError(f"--keypoints must be >= 0 px, got {opts.keypoints_px}")
     if opts.frames < 1:
         raise ValueError(f"--frames must be at least 1, got {opts.frames}")
     if opts.cameras < 1:

@@ -95,14 +95,15 @@ class OpenPoseFolders:
 
 
 class WithKeypoints:
-    """A frame source with keypoints from another provider (e.g. silhouette folders or videos
-    with a background, plus OpenPose files)."""
+    """A frame source with keypoints from another provider (anything with ``keypoint_set`` and
+    ``keypoints(k)``: OpenPose files beside silhouette folders or videos with a background, or
+    the studio's simulated detector)."""
 
-    def __init__(self, source: Any, provider: OpenPoseFolders) -> None:
+    def __init__(self, source: Any, provider: Any) -> None:
         self.source = source
         self.provider = provider
         self.keypoint_set = provider.keypoint_set
-        self.frames = getattr(source, "frames", None)
+        self.frames = list(getattr(source, "frames", range(len(source))))
 
     def __len__(self) -> int:
         return len(self.source)

@@ -67,10 +67,35 @@ class KeypointSet:
             out.append(self.names.index(twin))
         return np.array(out, np.int64)
 
+    def mirrored_part(self, part: str) -> NDArray[np.int64]:
+        """:attr:`mirrored` restricted to one ``part`` of the body ("arms": shoulders to
+        fingers; "legs": hips to toes; "all"): detectors often swap only the legs of a person
+        seen from the side."""
+        if part == "all":
+            return self.mirrored
+
+        def is_leg(n: str) -> bool:
+            return any(w in n.lower() for w in _PART_WORDS["legs"])
+
+        def in_part(n: str) -> bool:  # "foot_index" is a leg's, not a hand's "index"
+            arm = any(w in n.lower() for w in _PART_WORDS["arms"]) and not is_leg(n)
+            return is_leg(n) if part == "legs" else arm
+
+        m = self.mirrored
+        keep = np.array([not in_part(n) for n in self.names])
+        return np.where(keep, np.arange(len(self.names)), m)
+
     @property
     def mapped(self) -> NDArray[np.int64]:
         """Indices of the keypoints that have a model point, in the set's order."""
         return np.array([i for i, n in enumerate(self.names) if n in self.targets], np.int64)
+
+
+_PART_WORDS = {
+    "arms": ("shoulder", "elbow", "wrist", "pinky", "index", "thumb"),
+    "legs": ("hip", "knee", "ankle", "heel", "foot", "toe"),
+}
+SWAP_PARTS = ("all", "legs", "arms")
 
 
 def _limbs(style: str) -> dict[str, Target]:
@@ -274,19 +299,27 @@ def resolve_sides(
     cap_px: float,
     ratio: float,
 ) -> tuple[Array, Array, NDArray[np.bool_]]:
-    """Per camera, the detections as given or with left and right swapped, whichever fits the
-    model at the pose of ``kin``: swapped when its robust cost (the sum of distances capped at
+    """Per camera, the detections as given or with left and right swapped -- for the whole
+    body, the legs only or the arms only (:data:`SWAP_PARTS`) -- whichever fits the model at the
+    pose of ``kin`` best: a swap is taken when its robust cost (the sum of distances capped at
     ``cap_px``) is below ``ratio`` times the cost as given (``ratio`` 0: never). Returns the
-    detections used ``(C, K, 3)``, their distances ``(C, M)`` (as
-    :func:`keypoint_distances`) and which cameras were swapped ``(C,)``."""
+    detections used ``(C, K, 3)``, their distances ``(C, M)`` (as :func:`keypoint_distances`)
+    and which cameras were swapped ``(C,)``."""
     d = keypoint_distances(rig, kpp, kin, detections, min_confidence)
     swapped = np.zeros(len(rig), bool)
     if ratio <= 0:
         return detections, d, swapped
-    flipped = detections[:, kset.mirrored]
-    dm = keypoint_distances(rig, kpp, kin, flipped, min_confidence)
     cost = np.nansum(np.minimum(d, cap_px), axis=1)
-    cost_m = np.nansum(np.minimum(dm, cap_px), axis=1)
-    swapped = cost_m < ratio * cost
-    used = np.where(swapped[:, None, None], flipped, detections)
-    return used, np.where(swapped[:, None], dm, d), swapped
+    used, best_d, best_cost = detections.copy(), d.copy(), ratio * cost
+    for part in SWAP_PARTS:
+        flipped = detections[:, kset.mirrored_part(part)]
+        dm = keypoint_distances(rig, kpp, kin, flipped, min_confidence)
+        cost_m = np.nansum(np.minimum(dm, cap_px), axis=1)
+        better = cost_m < best_cost
+        used[better], best_d[better], best_cost[better] = (
+            flipped[better],
+            dm[better],
+            cost_m[better],
+        )
+        swapped |= better
+    return used, best_d, swapped

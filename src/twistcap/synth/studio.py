@@ -98,3 +98,58 @@ class StudioSource:
             np.array([k.centres_world for k in kins]),
             np.array([k.G_world_segment[:, :3, :3] for k in kins]),
         )
+
+
+class SimulatedDetector:
+    """A 2D keypoint detector for the studio: the projections of ``model``'s keypoint model
+    points (:func:`twistcap.keypoints.sets.keypoint_points`, MediaPipe Pose's set) at each true
+    pose, with Gaussian pixel noise of ``sigma_px`` and each detection dropped with probability
+    ``dropout`` (confidence 0); kept ones have confidence ``confidence``. Noise for frame ``k``
+    and camera ``c`` draws from a generator seeded by ``(seed, k, c)``.
+
+    It is kinder than a real detector: its keypoints are the model's own points (a real
+    detector's shoulders sit above the joint) and it never swaps left and right."""
+
+    def __init__(
+        self,
+        model: BodyModel,
+        rig: CameraRig,
+        poses: Sequence[Pose],
+        sigma_px: float = 5.0,
+        dropout: float = 0.05,
+        confidence: float = 0.9,
+        seed: int = 0,
+    ) -> None:
+        from twistcap.keypoints.sets import MEDIAPIPE_POSE, keypoint_points
+
+        if not sigma_px >= 0 or not 0 <= dropout < 1 or not 0 < confidence <= 1:
+            raise ValueError(
+                f"sigma_px must be >= 0, dropout in [0, 1) and confidence in (0, 1], got "
+                f"{sigma_px}, {dropout}, {confidence}"
+            )
+        self.keypoint_set = MEDIAPIPE_POSE
+        self.rig = rig
+        self.poses = list(poses)
+        self.model = model
+        self.points = keypoint_points(model, MEDIAPIPE_POSE)
+        self.sigma_px, self.dropout, self.confidence, self.seed = (
+            sigma_px,
+            dropout,
+            confidence,
+            seed,
+        )
+
+    def keypoints(self, k: int) -> NDArray[np.float64]:
+        from twistcap.keypoints.sets import no_detection
+
+        X = self.points.points.positions(self.model.kinematics(self.poses[k]))
+        out = np.stack([no_detection(len(self.keypoint_set)) for _ in self.rig])
+        for c, cam in enumerate(self.rig):
+            rng = np.random.default_rng([self.seed, k, c, 7])
+            px, depth = cam.project(X)
+            px = px + rng.normal(0.0, self.sigma_px, px.shape) if self.sigma_px else px
+            seen = (depth > 0) & (rng.random(len(X)) >= self.dropout) & cam.in_image(px, depth)
+            idx = self.points.keypoint[seen]
+            out[c, idx, :2] = px[seen]
+            out[c, idx, 2] = self.confidence
+        return out
