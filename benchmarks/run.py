@@ -315,11 +315,13 @@ def bench_recording(frames: int = 30) -> None:
         for v, kp in zip(views, kps, strict=True):
             p = fitter.fit([x.contour for x in v], p, kp).pose
         wall = time.perf_counter() - t0
-        parts = ", ".join(f"{k} {t / wall * 100:.0f}%" for k, t in fitter.timings.items())
+        work = sum(fitter.timings.values())  # summed over the threads
+        parts = ", ".join(f"{k} {t / work * 100:.0f}%" for k, t in fitter.timings.items())
+        fitter.close()
         report(
             f"tracking the recording, 4 cameras 1080x1920, cues {cues}, per frame",
             wall / frames, wall / frames,
-            note=f"{frames / wall:.2f} frames/s; {parts}",
+            note=f"{frames / wall:.2f} frames/s; share of the work: {parts}",
         )  # fmt: skip
 
 

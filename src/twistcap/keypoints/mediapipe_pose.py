@@ -64,7 +64,7 @@ def _import_pose_solution() -> Any:
     os.environ.setdefault("GLOG_minloglevel", "2")  # MediaPipe's C++ logging: errors only
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     try:
-        with warnings.catch_warnings():
+        with _native_stderr_silenced(), warnings.catch_warnings():
             warnings.simplefilter("ignore")
             from mediapipe.python.solutions import pose
     except ImportError as e:
