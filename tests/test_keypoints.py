@@ -204,6 +204,14 @@ def test_a_camera_with_left_and_right_swapped_is_used_swapped(human, rig, rng):
     used, d, swapped = resolve_sides(rig, kpp, MEDIAPIPE_POSE, kin, legs, 0.5, 200.0, 0.5)
     assert swapped.tolist() == [c == 5 for c in range(len(rig))]
     assert np.array_equal(used, kp, equal_nan=True) and np.nanmax(d) < 6.0
+    # only the arms swapped in camera 1 ("foot_index" is not a hand's "index": the feet stay)
+    arms = kp.copy()
+    arms[1] = kp[1, MEDIAPIPE_POSE.mirrored_part("arms")]
+    feet = [MEDIAPIPE_POSE.names.index(n) for n in ("left_foot_index", "right_foot_index")]
+    assert np.array_equal(arms[1, feet], kp[1, feet], equal_nan=True)
+    used, d, swapped = resolve_sides(rig, kpp, MEDIAPIPE_POSE, kin, arms, 0.5, 200.0, 0.5)
+    assert swapped.tolist() == [c == 1 for c in range(len(rig))]
+    assert np.array_equal(used, kp, equal_nan=True)
 
 
 def test_both_cues_weigh_keypoints_by_their_share(human, rig):
@@ -387,3 +395,128 @@ def test_bad_keypoint_arrays_are_named(human, rig):
         triangulate(rig, kp)
     with pytest.raises(ValueError, match=r"keypoints must be \(8, 4, 3\) .* got \(3, 4, 3\)"):
         triangulate(rig, kp[:3])
+
+
+def test_triangulation_ends_when_no_subset_fits(rng):
+    """Cameras in a row looking the same way, the first one blind, three detections whose rays
+    diverge: every leave-one-out set is bad too; views are still dropped one per pass until
+    min_views remain (an earlier version looped here for ever)."""
+    from twistcap.camera import Camera, CameraRig, look_at
+
+    cams = []
+    for i in range(4):
+        R, t = look_at([0.6 * i, -4.0, 1.0], [0.6 * i, 0.0, 1.0])
+        K = np.array([[1000.0, 0, 500], [0, 1000.0, 500], [0, 0, 1]])
+        cams.append(Camera(f"c{i}", K, np.zeros(5), R, t, 1000, 1000))
+    rig = CameraRig(tuple(cams))
+    kp = np.zeros((4, 1, 3))
+    kp[1:, 0] = [[100.0, 900.0, 1.0], [900.0, 100.0, 1.0], [500.0, 950.0, 1.0]]
+    tri = triangulate(rig, kp, outlier_px=5.0)
+    assert tri.used.sum() == 2 and not tri.used[0].any()
+
+
+def test_the_per_frame_triangulation_check_names_a_miscalibrated_camera(human, tmp_path):
+    """Exact keypoints from the studio, but the tracker's calibration has camera 2 turned by
+    4°: the triangulation leaves its views out, and its own median error still shows it."""
+    from twistcap import lie
+    from twistcap.camera import Camera, CameraRig
+    from twistcap.keypoints.openpose import WithKeypoints
+    from twistcap.pipeline import RunOptions, run_tracking
+    from twistcap.synth.studio import SimulatedDetector, StudioSource
+
+    rig = studio_ring(4)
+    poses = [walk_pose(human)] * 2
+    source = WithKeypoints(
+        StudioSource(human, rig, poses), SimulatedDetector(human, rig, poses, 0.0, 0.0)
+    )
+    turn = lie.so3_exp(np.array([0.0, np.radians(4.0), 0.0]))
+    cams = list(rig)
+    c2 = cams[2]
+    cams[2] = Camera(c2.name, c2.K, c2.dist, turn @ c2.R_cam_world, turn @ c2.t_cam_world,
+                     c2.width, c2.height)  # fmt: skip
+    opts = RunOptions(progress=False, overlay_video=False, overlay_every=100)
+    s = run_tracking(human, CameraRig(tuple(cams)), source, poses[0], tmp_path / "run", 60.0, opts)
+    per = s["triangulation_px"]["per_camera_median"]
+    assert per["cam02"] > 50.0  # about 4° x 1400 px/rad
+    assert max(per[c] for c in ("cam00", "cam01", "cam03")) < 1e-6
+    with np.load(tmp_path / "run" / "poses.npz") as z:
+        assert z["triangulation_px"].shape == (2, 4)
+
+
+class _StubDetector:
+    """Stands in for MediaPipe: its landmarks depend on every frame it has seen since its last
+    reset (as a tracking detector's do), so a replay that skipped or repeated a frame shows."""
+
+    calls = 0
+
+    def __init__(self, options=None):
+        self.seen = []
+
+    def reset(self):
+        self.seen = []
+
+    def close(self):
+        pass
+
+    def process(self, img):
+        _StubDetector.calls += 1
+        self.seen.append(int(img[0, 0, 0]))
+        kp = np.zeros((len(MEDIAPIPE_POSE), 3))
+        kp[:, 0] = sum(self.seen)
+        kp[:, 1] = len(self.seen)
+        kp[:, 2] = 0.9
+        mask = np.zeros(img.shape[:2], bool)
+        mask[10:30, 10:20] = True
+        return mask, kp
+
+
+def test_segmented_source_replays_the_detector_like_an_uninterrupted_run(tmp_path, monkeypatch):
+    """A stub detector (no MediaPipe needed): frames 0-5 with frame 2 unreadable, then a second
+    source over frames 0-7 on the same cache: the unreadable frame costs no replay, frame 6
+    replays the readable frames before it once, and frames 6-7 equal an uninterrupted run's."""
+    import cv2
+
+    import twistcap.io.segmented as seg
+    from twistcap.io.sources import VideoFrames
+
+    monkeypatch.setattr(seg, "MediaPipePose", _StubDetector)
+    import twistcap.keypoints.mediapipe_pose as mpp
+
+    monkeypatch.setattr(mpp, "mediapipe_available", lambda: True)
+    rig = studio_ring(1, image_size=(64, 48))
+    path = tmp_path / "v.avi"
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (64, 48))
+    for f in range(10):
+        vw.write(np.full((48, 64, 3), 10 * (f + 1), np.uint8))
+    vw.release()
+    real_read = VideoFrames.read
+
+    def read(self, c, index):
+        return None if index == 2 else real_read(self, c, index)
+
+    monkeypatch.setattr(VideoFrames, "read", read)
+    videos = {rig.names[0]: str(path)}
+    whole = seg.SegmentedVideoSource(rig, videos, tmp_path / "whole", end=8)
+    expect = [whole.keypoints(k) for k in range(8)]
+    assert whole.views(2)[0].note == "unreadable video frame 2"
+    first = seg.SegmentedVideoSource(rig, videos, tmp_path / "cache", end=6)
+    for k in range(6):
+        first.keypoints(k)
+    _StubDetector.calls = 0
+    second = seg.SegmentedVideoSource(rig, videos, tmp_path / "cache", end=8)
+    got = [second.keypoints(k) for k in range(8)]
+    assert _StubDetector.calls == 5 + 2  # frames 0, 1, 3, 4, 5 replayed once; 6 and 7 new
+    for k in range(8):
+        assert np.array_equal(got[k], expect[k], equal_nan=True), k
+
+
+def test_segment_input_without_the_video_extra_says_how_to_install_it(monkeypatch, tmp_path):
+    import twistcap.io.segmented as seg
+    import twistcap.keypoints.mediapipe_pose as mpp
+
+    monkeypatch.setattr(mpp, "mediapipe_available", lambda: False)
+    rig = studio_ring(1)
+    with pytest.raises(
+        ValueError, match=r"input kind 'segment': .*pip install 'twistcap\[video\]'"
+    ):
+        seg.SegmentedVideoSource(rig, {rig.names[0]: "nothing.mp4"}, tmp_path)

@@ -120,7 +120,8 @@ def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
     assert s["settings"]["cues"] == cues
     assert s["iou"]["min"] > 0.55  # every camera, every frame (0.65 over 100 frames, both cues)
     assert s["keypoint_px"]["median"] < 30.0
-    assert s["triangulation_px"]["median_of_frames"] < 20.0  # the calibration, model-free
+    tri = s["triangulation_px"]  # the calibration, model-free
+    assert tri["median"] < 20.0 and all(v < 25.0 for v in tri["per_camera_median"].values())
     assert s["settings"]["subject"]["frames_used"] == FRAMES
     assert (out / "subject" / "model.json").exists()
     assert not s["lost_frames"]
@@ -269,8 +270,20 @@ def test_a_resumed_run_keeps_the_fitted_body(detections, tmp_path):
     subject = again["settings"]["subject"]
     assert subject["reused_on_resume"] and subject["girth"] == first["settings"]["subject"]["girth"]
     assert (out / "subject" / "model.decimated.npz").read_bytes() == model_1
+    # resumed with fitting switched off, it still goes on with the body it began with
+    off = cfg.read_text().replace("fit_subject = true", "fit_subject = false")
+    cfg.write_text(off.replace("fit_girth = true", "fit_girth = false"))
+    third = run_config(cfg, out, resume=True, progress=False)
+    assert third["settings"]["subject"]["reused_on_resume"]
+    assert (out / "subject" / "model.decimated.npz").read_bytes() == model_1
+    cfg.write_text(cfg.read_text().replace("fit_subject = false", "fit_subject = true")
+                   .replace("fit_girth = false", "fit_girth = true"))  # fmt: skip
     # a new run without subject fitting leaves no stale body behind
     cfg.write_text(cfg.read_text().replace("fit_subject = true", "fit_subject = false")
                    .replace("fit_girth = true", "fit_girth = false"))  # fmt: skip
     run_config(cfg, out, progress=False)
     assert not (out / "subject" / "model.json").exists()
+    # and that run cannot be resumed with fitting switched on (it would change the body)
+    cfg.write_text(cfg.read_text().replace("fit_girth = false", "fit_girth = true"))
+    with pytest.raises(ConfigError, match="was started without subject fitting"):
+        run_config(cfg, out, resume=True, progress=False)

@@ -188,8 +188,11 @@ def cmd_track(args: argparse.Namespace) -> int:
     if kp and kp.get("median") is not None:
         print(f"{'keypoints px':>20}: median {kp['median']:.1f}, mean {kp['mean']:.1f}")
     tri = summary.get("triangulation_px")
-    if tri and tri.get("median_of_frames") is not None:
-        print(f"{'triangulation px':>20}: median over frames {tri['median_of_frames']:.1f}")
+    if tri and tri.get("median") is not None:
+        cams = ", ".join(
+            f"{c} {v:.1f}" for c, v in tri["per_camera_median"].items() if v is not None
+        )
+        print(f"{'triangulation px':>20}: median {tri['median']:.1f} ({cams})")
     print(f"wrote the run folder {args.out}")
     return 0
 

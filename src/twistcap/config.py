@@ -313,7 +313,8 @@ def _subject_and_start(
     saved = out / "subject" / "model.json"
     fitting = cfg.fit_subject or cfg.fit_girth
     subject: dict[str, Any] | None = None
-    if resume and fitting and saved.exists():
+    started = resume and (out / "poses.npz").exists()
+    if started and saved.exists():  # go on with the body the run began with, whatever is asked
         ball = load_model(saved)
         try:
             old = json.loads((out / "summary.json").read_text())["settings"]["subject"]
@@ -321,6 +322,11 @@ def _subject_and_start(
             old = None
         subject = {**(old or {}), "reused_on_resume": True}
         fitting = False
+    elif started and fitting:
+        raise ConfigError(
+            f"{cfg.path}: {out} was started without subject fitting; resume it with the same "
+            "[model] settings, or start a new run"
+        )
     elif not fitting:
         for f in (saved, saved.with_name("model.decimated.npz")):
             f.unlink(missing_ok=True)
@@ -377,15 +383,17 @@ def _subject_and_start(
         frames, pose = [], start
         if progress:
             print(f"fitting the girth to the first {cfg.girth_frames} frame(s)", file=sys.stderr)
-        for k in range(min(cfg.girth_frames, len(source))):
-            views = source.views(k)
-            kp = source.keypoints(k) if hasattr(source, "keypoints") else None
-            try:
-                pose = fitter.fit([v.contour for v in views], pose, kp).pose
-            except NoCorrespondences:
-                continue  # nothing to fit in this frame
-            frames.append((pose, views))
-        fitter.close()
+        try:
+            for k in range(min(cfg.girth_frames, len(source))):
+                views = source.views(k)
+                kp = source.keypoints(k) if hasattr(source, "keypoints") else None
+                try:
+                    pose = fitter.fit([v.contour for v in views], pose, kp).pose
+                except NoCorrespondences:
+                    continue  # nothing to fit in this frame
+                frames.append((pose, views))
+        finally:
+            fitter.close()
         try:
             gf = fit_girth(ball, rig, frames)
         except ValueError as e:
@@ -461,49 +469,49 @@ def run_config(
 
         patterns = {c: v["keypoints"] for c, v in cfg.cameras.items()}
         source = WithKeypoints(source, OpenPoseFolders(rig, patterns, source.frames))
-    o = cfg.options
-    icp = IcpOptions(
-        outline_scale=o["outline_scale"], max_rounds=o["max_rounds"], cues=o["cues"],
-        keypoints=KeypointOptions(share=o["keypoint_share"]),
-    )  # fmt: skip
-    ball, start, subject = _subject_and_start(cfg, ball, rig, source, icp, Path(out), resume,
-                                              progress)  # fmt: skip
-    variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
-    model = variant.model if variant else ball
-    truth = None
-    if cfg.truth_joints is not None:
-        J = _read_joints_csv(cfg.truth_joints, ball.skeleton.names)
-        need = max(source.frames) + 1
-        if J.shape[0] < need:
-            raise ConfigError(
-                f"{cfg.truth_joints}: holds frames up to {J.shape[0] - 1}, the input needs {need - 1}"
-            )
-        J = J[source.frames]
-        gaps = np.argwhere(np.isnan(J[..., 0]))
-        if gaps.size:
-            k, j = gaps[0]
-            raise ConfigError(
-                f"{cfg.truth_joints}: no row for frame {source.frames[k]}, joint "
-                f"{ball.skeleton.names[j]!r} ({len(gaps)} rows missing)"
-            )
-        truth = GroundTruth(J, None)
-    lost_px = o["lost_px"] or 0.01 * max(float(np.hypot(c.width, c.height)) for c in rig)
-    opts = RunOptions(
-        icp=icp,
-        lost_px=lost_px,
-        stop_when_lost=o["stop_when_lost"],
-        overlay_video=o["overlay_video"],
-        overlay_every=o["overlay_every"],
-        overlay_per_camera=cfg.input_kind != "masks",
-        progress=progress,
-    )
-    settings = {"config": str(cfg.path), "model": cfg.model_kind, "input": cfg.input_kind,
-                "frames": [cfg.first, cfg.end], "stride": cfg.stride,
-                "calibration_findings": findings, "cues": o["cues"],
-                "initial_pose": cfg.initial_pose, "subject": subject,
-                "lost_px": lost_px}  # fmt: skip
-    initial = variant.from_ball_pose(start) if variant else start
-    try:
+    try:  # the videos and the detectors are closed however the run ends
+        o = cfg.options
+        icp = IcpOptions(
+            outline_scale=o["outline_scale"], max_rounds=o["max_rounds"], cues=o["cues"],
+            keypoints=KeypointOptions(share=o["keypoint_share"]),
+        )  # fmt: skip
+        ball, start, subject = _subject_and_start(cfg, ball, rig, source, icp, Path(out), resume,
+                                                  progress)  # fmt: skip
+        variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
+        model = variant.model if variant else ball
+        truth = None
+        if cfg.truth_joints is not None:
+            J = _read_joints_csv(cfg.truth_joints, ball.skeleton.names)
+            need = max(source.frames) + 1
+            if J.shape[0] < need:
+                raise ConfigError(
+                    f"{cfg.truth_joints}: holds frames up to {J.shape[0] - 1}, the input needs {need - 1}"
+                )
+            J = J[source.frames]
+            gaps = np.argwhere(np.isnan(J[..., 0]))
+            if gaps.size:
+                k, j = gaps[0]
+                raise ConfigError(
+                    f"{cfg.truth_joints}: no row for frame {source.frames[k]}, joint "
+                    f"{ball.skeleton.names[j]!r} ({len(gaps)} rows missing)"
+                )
+            truth = GroundTruth(J, None)
+        lost_px = o["lost_px"] or 0.01 * max(float(np.hypot(c.width, c.height)) for c in rig)
+        opts = RunOptions(
+            icp=icp,
+            lost_px=lost_px,
+            stop_when_lost=o["stop_when_lost"],
+            overlay_video=o["overlay_video"],
+            overlay_every=o["overlay_every"],
+            overlay_per_camera=cfg.input_kind != "masks",
+            progress=progress,
+        )
+        settings = {"config": str(cfg.path), "model": cfg.model_kind, "input": cfg.input_kind,
+                    "frames": [cfg.first, cfg.end], "stride": cfg.stride,
+                    "calibration_findings": findings, "cues": o["cues"],
+                    "initial_pose": cfg.initial_pose, "subject": subject,
+                    "lost_px": lost_px}  # fmt: skip
+        initial = variant.from_ball_pose(start) if variant else start
         return run_tracking(
             model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,
             to_export=variant.to_ball_pose if variant else None, truth=truth, resume=resume,

@@ -13,7 +13,6 @@ summary under ``motions``. The two models run in parallel processes when ``worke
 from __future__ import annotations
 
 import multiprocessing
-import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
@@ -27,6 +26,7 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
 from twistcap.synth.noise import NoiseSpec
+from twistcap.track.icp import usable_cores
 
 MODELS = ("ball", "revolute3")
 DEFAULT_CLIP = "cmu_131_01.bvh"
@@ -156,16 +156,21 @@ def _girth_fitted(
 ) -> tuple[BodyModel, float]:
     """``model`` with the girth that fits the first ``opts.girth_frames`` frames of ``source``
     (tracked from ``start`` with ``model`` itself), and that girth."""
-    from twistcap.track.icp import SilhouetteFitter
+    from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
     from twistcap.track.subject import fit_girth
 
     fitter = SilhouetteFitter(model, rig, replace(icp, cues="silhouettes"))
     frames, pose = [], start
-    for k in range(min(opts.girth_frames, len(source))):
-        views = source.views(k)
-        pose = fitter.fit([v.contour for v in views], pose).pose
-        frames.append((pose, views))
-    fitter.close()
+    try:
+        for k in range(min(opts.girth_frames, len(source))):
+            views = source.views(k)
+            try:
+                pose = fitter.fit([v.contour for v in views], pose).pose
+            except NoCorrespondences:
+                continue  # nothing to fit in this frame
+            frames.append((pose, views))
+    finally:
+        fitter.close()
     gf = fit_girth(model, rig, frames)
     return gf.model, gf.girth
 
@@ -233,7 +238,7 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
         method = "fork" if sys.platform.startswith("linux") else "spawn"
         ctx = multiprocessing.get_context(method)
         n = min(opts.workers, len(opts.models))
-        threads = max(1, (os.cpu_count() or 1) // n)  # the processes share the cores
+        threads = max(1, usable_cores() // n)  # the processes share the cores
         with ProcessPoolExecutor(n, mp_context=ctx) as pool:
             futures = {m: pool.submit(_run_model, m, opts, threads) for m in opts.models}
             results = {m: f.result() for m, f in futures.items()}

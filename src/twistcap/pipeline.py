@@ -194,11 +194,10 @@ def run_tracking(
                 ]
             )  # fmt: skip
             kpx = swapped = None
-            tri_px = np.nan
+            tri_px = None
             if detections is not None:
-                tri = triangulate(rig, detections)
-                if tri.used.any():
-                    tri_px = float(np.nanmedian(tri.reprojection_px[tri.used]))
+                e = triangulate(rig, detections).reprojection_px  # (C, K), dropped views too
+                tri_px = np.array([np.nanmedian(r) if np.isfinite(r).any() else np.nan for r in e])
             if detections is not None and fitter.keypoint_points is not None:
                 ko = opt.icp.keypoints
                 _, d, swapped = resolve_sides(
@@ -323,10 +322,17 @@ def summarise(
             for j, c in enumerate(camera_names)
             if S[:, j].any()
         }
-        T = np.array([r.triangulation_px for r in records])
+        T = np.array(
+            [np.full(len(camera_names), np.nan) if r.triangulation_px is None
+             else r.triangulation_px for r in records]
+        )  # fmt: skip
+        ok_t = np.isfinite(T)
         out["triangulation_px"] = {
-            "median_of_frames": float(np.nanmedian(T)) if np.isfinite(T).any() else None,
-            "max_of_frames": float(np.nanmax(T)) if np.isfinite(T).any() else None,
+            "median": float(np.median(T[ok_t])) if ok_t.any() else None,
+            "per_camera_median": {
+                c: (float(np.nanmedian(T[:, i])) if ok_t[:, i].any() else None)
+                for i, c in enumerate(camera_names)
+            },
         }
         out["keypoint_px"] = {
             "mean": float(K[ok].mean()) if ok.any() else None,

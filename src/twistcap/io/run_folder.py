@@ -20,8 +20,9 @@ Layout (``DIR/``):
   against ground truth when there is one; with keypoints, the mean distance per camera between
   the detected keypoints and the projections of their model points at the fitted pose (px; a
   view whose detector swapped left and right is measured swapped, and named in
-  ``keypoints_swapped``), and the median reprojection error of the keypoints triangulated from
-  the frame's detections alone, ``triangulation_px`` (a check of the calibration).
+  ``keypoints_swapped``), and per camera the median reprojection error of the keypoints
+  triangulated from the frame's detections alone, ``triangulation_px_<camera>`` (a check of the
+  calibration; views the triangulation left out count too, so a wrong camera shows).
 * ``motion.bvh``: the motion for Blender and other tools (see :mod:`twistcap.io.bvh_export`).
 * ``plots/`` and ``overlays/``: written at the end (see :mod:`twistcap.io.figures`).
 """
@@ -74,9 +75,10 @@ class FrameRecord:
     rotation_error_deg: Array | None = None
     keypoint_px: Array | None = None  # (C,) keypoint reprojection error per camera, or None
     keypoint_swapped: NDArray[np.bool_] | None = None  # (C,) detections used left/right swapped
-    # median reprojection error of the keypoints triangulated from this frame's detections alone
-    # (a check of the calibration independent of the model), px, or NaN
-    triangulation_px: float = float("nan")
+    # (C,) per camera, the median reprojection error of the keypoints triangulated from this
+    # frame's detections alone, over all its detections with a point (also the views the
+    # triangulation left out): a check of the calibration that does not involve the model
+    triangulation_px: Array | None = None
     index: int = -1  # position in the run's input (``frame`` is the input's own frame number)
     notes: str = ""  # JSON: camera -> why it sat the frame out ("fit": why the fit failed)
 
@@ -182,7 +184,8 @@ class RunFolder:
         cols += [f"iou_{c}" for c in self.cameras]
         if self.keypoints:
             cols += [f"keypoint_px_{c}" for c in self.cameras]
-            cols += ["keypoints_swapped", "triangulation_px"]
+            cols += ["keypoints_swapped"]
+            cols += [f"triangulation_px_{c}" for c in self.cameras]
         if self.ground_truth:
             cols += ["mpjpe_mm", "max_joint_error_mm", "worst_joint", "mean_rotation_error_deg"]
         return cols
@@ -257,7 +260,7 @@ class RunFolder:
                     cols["rotation_error_deg"][k] if gt else None,
                     cols["keypoint_px"][k] if kp else None,
                     cols["keypoint_swapped"][k] if kp else None,
-                    float(cols["triangulation_px"][k]) if "triangulation_px" in cols else np.nan,
+                    cols["triangulation_px"][k] if "triangulation_px" in cols else None,
                     int(cols["index"][k]) if "index" in cols else k,
                     str(cols["notes"][k]) if "notes" in cols else "",
                 )
@@ -299,7 +302,8 @@ class RunFolder:
                 else ""
             ]
             t = rec.triangulation_px
-            row += ["" if not np.isfinite(t) else f"{t:.3f}"]
+            t = t if t is not None else np.full(len(rec.iou), np.nan)
+            row += ["" if not np.isfinite(v) else f"{v:.3f}" for v in t]
         if self.ground_truth:
             e = rec.joint_error_mm
             e = e if e is not None else np.full(len(names), np.nan)
@@ -369,7 +373,10 @@ class RunFolder:
                 lambda r: np.zeros(C, bool) if r.keypoint_swapped is None else r.keypoint_swapped,
                 (C,), bool,
             )  # fmt: skip
-            arrays["triangulation_px"] = stack(lambda r: r.triangulation_px, ())
+            arrays["triangulation_px"] = stack(
+                lambda r: np.full(C, np.nan) if r.triangulation_px is None else r.triangulation_px,
+                (C,),
+            )
 
         def write(p: Path) -> None:
             with open(p, "wb") as f:

@@ -103,12 +103,16 @@ _TMP = re.compile(r"\d{6}\.tmp\.(png|npy)")
 def _cache_key(
     path: str, n_video: int, first: int, stride: int, options: DetectorOptions
 ) -> dict[str, object]:
-    from importlib.metadata import version
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
+        mp_version = version("mediapipe")
+    except PackageNotFoundError:
+        mp_version = "not installed"
     st = os.stat(path)
     return {
         "format": CACHE_FORMAT,
-        "mediapipe": version("mediapipe"),
+        "mediapipe": mp_version,
         "video": str(Path(path).resolve()),
         "bytes": st.st_size,
         "mtime_ns": st.st_mtime_ns,
@@ -137,6 +141,10 @@ class SegmentedVideoSource:
         lengths: str = "error",
         detector: DetectorOptions | None = None,
     ) -> None:
+        from twistcap.keypoints.mediapipe_pose import INSTALL_HINT, mediapipe_available
+
+        if not mediapipe_available():
+            raise ValueError(f"input kind 'segment': {INSTALL_HINT}")
         self.rig = rig
         self.video = VideoFrames(rig, videos, first, end, stride, lengths)
         self.frames = self.video.frames
@@ -164,31 +172,31 @@ class SegmentedVideoSource:
         if hit is not None:
             mask, kp = hit
         else:
+            img = self.video.read(c, frame)
+            if img is None:  # the detector skips it, as it did in any earlier run
+                return None, no_detection(len(self.keypoint_set)), f"unreadable video frame {frame}"
             if c not in self._detectors:
                 self._detectors[c] = MediaPipePose(self.options)
             if self._last.get(c) != (self.frames[k - 1] if k else None):
                 self._detectors[c].reset()  # it tracks from frame to frame: replay the frames
                 for j in range(k):  # before this one (cached, so not written again)
-                    self._run(c, j)
-            mask, kp = self._run(c, k)
-            if mask is None:
-                return None, kp, f"unreadable video frame {frame}"
+                    prior = self.video.read(c, self.frames[j])
+                    if prior is not None:
+                        self._run(c, j, prior)
+                    self._last[c] = self.frames[j]
+            mask, kp = self._run(c, k, img)
             self.caches[c].put(frame, mask, kp)
         if not mask.any() and not np.any(kp[:, 2] > 0):
             return None, kp, "no person detected"
         return mask, kp, ""
 
-    def _run(self, c: str, k: int) -> tuple[Mask | None, Array]:
-        """The detector on frame ``k`` of camera ``c`` (``None`` mask: unreadable frame)."""
-        frame = self.frames[k]
-        self._last[c] = frame
-        img = self.video.read(c, frame)
-        if img is None:
-            return None, no_detection(len(self.keypoint_set))
+    def _run(self, c: str, k: int, img: Image) -> tuple[Mask, Array]:
+        """The detector on frame ``k`` of camera ``c``, whose picture is ``img``."""
         t0 = time.perf_counter()
         mask, kp = self._detectors[c].process(img)
         self.seconds_detecting += time.perf_counter() - t0
         self.frames_detected += 1
+        self._last[c] = self.frames[k]
         return mask, kp
 
     def _frame(self, k: int) -> tuple[list[CameraView], Array]:

@@ -98,7 +98,10 @@ def triangulate(
         drop = (worst > outlier_px) & (used.sum(axis=0) > min_views)
         if not drop.any():
             break
-        best_c = np.zeros(K, np.int64)
+        # by default the view with the largest error goes (always a used one); leaving another
+        # view out replaces it when that fits the rest better
+        err = reprojection_distances(rig, X, np.where(used[..., None], kp, 0.0))
+        best_c = np.argmax(np.where(used, np.nan_to_num(err, nan=np.inf), -1.0), axis=0)
         best = np.full(K, np.inf)
         for c in range(C):  # leave camera c out for the keypoints it sees
             without = used.copy()
@@ -107,6 +110,7 @@ def triangulate(
             better = drop & used[c] & (w < best)
             best[better], best_c[better] = w[better], c
         k = np.flatnonzero(drop)
+        assert used[best_c[k], k].all()  # every pass drops a view: the loop ends
         used[best_c[k], k] = False
         X, worst = solve(used)
     used &= (used.sum(axis=0) >= min_views)[None, :]

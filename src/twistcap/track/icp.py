@@ -37,6 +37,14 @@ from twistcap.synth.raster import rasterize_projected
 Array = NDArray[np.float64]
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (affinity and container limits), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 class NoCorrespondences(ValueError):
     """No camera gave a silhouette correspondence in a frame."""
 
@@ -111,6 +119,10 @@ class IcpOptions:
     )
 
     def __post_init__(self) -> None:
+        if self.threads < 0:
+            raise ValueError(
+                f"IcpOptions.threads must be >= 0 (0: one per core), got {self.threads}"
+            )
         if self.cues not in CUES:
             raise ValueError(f"IcpOptions.cues must be one of {CUES}, got {self.cues!r}")
 
@@ -188,7 +200,7 @@ class SilhouetteFitter:
 
     def _thread_pool(self, jobs: int) -> ThreadPoolExecutor | None:
         """The pool that matches cameras in parallel, or ``None`` to match them in turn."""
-        n = self.options.threads or (os.cpu_count() or 1)
+        n = self.options.threads or usable_cores()
         if n <= 1 or jobs <= 1:
             return None
         if self._pool is None:
