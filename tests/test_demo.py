@@ -57,6 +57,15 @@ def test_girth_fitting_follows_grown_and_shrunk_silhouettes(tmp_path, noise, thi
         per = json.loads((out / "ball" / motion / "summary.json").read_text())
         girth = per["settings"]["girth"]
         assert (girth > 1.0) if thicker else (girth < 1.0), (motion, girth)
+    if thicker:  # the fitted body is the one tracked: it covers the grown silhouettes better
+        plain = tmp_path / "plain"
+        main(["demo", "--out", str(plain), "--frames", "3", "--cameras", "4", "--workers", "1",
+              "--motion", str(CLIP), "--no-video", "--quiet", "--models", "ball",
+              "--noise", noise])  # fmt: skip
+        for motion in ("cmu_131_01_first40", "fast_arm_rotations"):
+            fitted = json.loads((out / "ball" / motion / "summary.json").read_text())
+            unfitted = json.loads((plain / "ball" / motion / "summary.json").read_text())
+            assert fitted["iou"]["mean"] > unfitted["iou"]["mean"] + 0.01
 
 
 def test_simulated_detector_projects_the_rendered_keypoints():
