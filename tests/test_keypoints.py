@@ -458,6 +458,9 @@ class _StubDetector:
     def close(self):
         pass
 
+    def release_stderr(self):
+        pass
+
     def process(self, img):
         _StubDetector.calls += 1
         self.seen.append(int(img[0, 0, 0]))

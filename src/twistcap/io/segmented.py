@@ -177,14 +177,17 @@ class SegmentedVideoSource:
                 return None, no_detection(len(self.keypoint_set)), f"unreadable video frame {frame}"
             if c not in self._detectors:
                 self._detectors[c] = MediaPipePose(self.options)
-            if self._last.get(c) != (self.frames[k - 1] if k else None):
-                self._detectors[c].reset()  # it tracks from frame to frame: replay the frames
-                for j in range(k):  # before this one (cached, so not written again)
-                    prior = self.video.read(c, self.frames[j])
-                    if prior is not None:
-                        self._run(c, j, prior)
-                    self._last[c] = self.frames[j]
-            mask, kp = self._run(c, k, img)
+            try:
+                if self._last.get(c) != (self.frames[k - 1] if k else None):
+                    self._detectors[c].reset()  # it tracks from frame to frame: replay the
+                    for j in range(k):  # frames before this one (cached: not written again)
+                        prior = self.video.read(c, self.frames[j])
+                        if prior is not None:
+                            self._run(c, j, prior)
+                        self._last[c] = self.frames[j]
+                mask, kp = self._run(c, k, img)
+            finally:
+                self._detectors[c].release_stderr()  # also when Ctrl-C stops the replay
             self.caches[c].put(frame, mask, kp)
         if not mask.any() and not np.any(kp[:, 2] > 0):
             return None, kp, "no person detected"

@@ -104,13 +104,19 @@ class MediaPipePose:
         self.options = options or DetectorOptions()
         self._pose_module = _import_pose_solution()
         self._pose: Any = None
+        self._quiet = contextlib.ExitStack()
         self.reset()
 
     def reset(self) -> None:
         if self._pose is not None:
             self._pose.close()
         o = self.options
-        with _native_stderr_silenced():
+        # silent from here to the end of the first frame: the graph's threads print their
+        # start-up notices in between
+        self._quiet.close()
+        self._quiet = contextlib.ExitStack()
+        self._quiet.enter_context(_native_stderr_silenced())
+        try:
             self._pose = self._pose_module.Pose(
                 static_image_mode=not o.smooth,
                 model_complexity=o.model_complexity,
@@ -118,9 +124,16 @@ class MediaPipePose:
                 smooth_segmentation=o.smooth,
                 min_detection_confidence=o.min_detection_confidence,
             )
-        self._fresh = True
+        except BaseException:
+            self._quiet.close()
+            raise
+
+    def release_stderr(self) -> None:
+        """Give stderr back now (it is silenced from a reset to the end of the next frame)."""
+        self._quiet.close()
 
     def close(self) -> None:
+        self._quiet.close()
         if self._pose is not None:
             self._pose.close()
             self._pose = None
@@ -133,11 +146,12 @@ class MediaPipePose:
             raise ValueError(f"expected a colour image (H, W, 3), got {frame_bgr.shape}")
         H, W = frame_bgr.shape[:2]
         rgb = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2RGB)
-        quiet = _native_stderr_silenced() if self._fresh else contextlib.nullcontext()
-        with quiet, warnings.catch_warnings():  # and protobuf's deprecation notice
-            warnings.simplefilter("ignore", UserWarning)
-            result = self._pose.process(rgb)
-        self._fresh = False
+        try:
+            with warnings.catch_warnings():  # protobuf's deprecation notice
+                warnings.simplefilter("ignore", UserWarning)
+                result = self._pose.process(rgb)
+        finally:
+            self._quiet.close()  # stderr back after the first frame
         kp = no_detection(len(MEDIAPIPE_POSE))
         if result.pose_landmarks is None or result.segmentation_mask is None:
             return np.zeros((H, W), bool), kp
