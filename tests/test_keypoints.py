@@ -523,3 +523,24 @@ def test_segment_input_without_the_video_extra_says_how_to_install_it(monkeypatc
         ValueError, match=r"input kind 'segment': .*pip install 'twistcap\[video\]'"
     ):
         seg.SegmentedVideoSource(rig, {rig.names[0]: "nothing.mp4"}, tmp_path)
+
+
+def test_threads_give_the_same_fit_with_both_cues(human, rig, rng):
+    from twistcap.silhouette.views import observe
+    from twistcap.synth.raster import rasterize
+
+    target = walk_pose(human)
+    verts = human.vertices(target)
+    views = [observe(rasterize(cam, verts, human.mesh.faces).mask) for cam in rig]
+    kp, _ = detections_of(rig, human, MEDIAPIPE_POSE, target, 3.0, rng)
+    kp[4] = kp[4, MEDIAPIPE_POSE.mirrored]  # one swapped view, so the swap test has work
+    fits = []
+    for threads in (1, 3):
+        f = SilhouetteFitter(human, rig, IcpOptions(cues="both", threads=threads), MEDIAPIPE_POSE)
+        fits.append(f.fit([v.contour for v in views], walk_pose(human), kp))
+        assert f.last_mirrored.tolist() == [c == 4 for c in range(len(rig))]
+        f.close()
+    assert np.array_equal(
+        fits[0].pose.to_vector(human.skeleton), fits[1].pose.to_vector(human.skeleton)
+    )
+    assert np.array_equal(fits[0].correspondences, fits[1].correspondences)
