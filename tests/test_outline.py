@@ -55,3 +55,34 @@ def test_model_outline_vertices_are_visible_and_on_the_silhouette_edge(human):
     assert np.mean(depth_vertex <= seen + 0.03) > 0.95
     # sanity: the outline is a small part of the mesh
     assert len(ids) < 0.2 * human.mesh.n_vertices
+
+
+def _model_outline_reference(camera, verts, faces):
+    """The outline in plain numpy, as it was written before the compiled kernel: the boundary
+    pixels of the rendering, each one's visible triangle, its vertex nearest to the pixel."""
+    r = rasterize(camera, verts, faces, crop=True)
+    local = boundary_pixels(r.mask)
+    px = camera.project(verts)[0]
+    tri = faces[r.face[local[:, 1], local[:, 0]]]
+    bp = local + np.asarray(r.origin)
+    inner = (bp[:, 0] > 0) & (bp[:, 1] > 0) & (bp[:, 0] < camera.width - 1)
+    inner &= bp[:, 1] < camera.height - 1
+    tri, bp = tri[inner], bp[inner]
+    d = np.linalg.norm(px[tri] - bp[:, None, :], axis=2)
+    ids = np.unique(tri[np.arange(tri.shape[0]), np.argmin(d, axis=1)])
+    return ids, px[ids]
+
+
+def test_compiled_outline_equals_the_numpy_definition(human):
+    from twistcap.body.poses import t_pose, walk_pose
+    from twistcap.camera import Camera, look_at
+
+    near = Camera("near", np.array([[900.0, 0, 320], [0, 900.0, 240], [0, 0, 1]]), np.zeros(5),
+                  *look_at([0.0, -1.6, 1.2], [0.0, 0.0, 1.0]), 640, 480)  # fmt: skip
+    for pose in (reach_pose(human), walk_pose(human), t_pose(human)):
+        verts = human.vertices(pose)
+        for cam in [*studio_ring(4), near]:  # "near" cuts the body at the image border
+            ids, px = model_outline(cam, verts, human.mesh.faces)
+            ref_ids, ref_px = _model_outline_reference(cam, verts, human.mesh.faces)
+            assert ids.size > 100
+            assert np.array_equal(ids, ref_ids) and np.array_equal(px, ref_px)

@@ -4,7 +4,10 @@ hidden behind the body."""
 
 from __future__ import annotations
 
+import math
+
 import cv2
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -64,23 +67,45 @@ def model_outline(
     """
     rcam = camera if raster_camera is None else raster_camera
     r = rasterize(rcam, vertices_world, faces, crop=True) if raster is None else raster
-    local = boundary_pixels(r.mask)  # in the raster's region
-    if local.size == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros((0, 2))
     px = camera.project(vertices_world)[0] if pixels is None else pixels
     if raster_pixels is not None:
         rpx = raster_pixels
     else:
         rpx = px if rcam is camera else rcam.project(vertices_world)[0]
-    tri = faces[r.face[local[:, 1], local[:, 0]]]  # (N, 3) vertex ids of the visible triangle
-    bp = local + np.asarray(r.origin)
-    # where the image border cuts the rendering, its boundary is not the body's outline
-    inner = (bp[:, 0] > 0) & (bp[:, 1] > 0) & (bp[:, 0] < rcam.width - 1)
-    inner &= bp[:, 1] < rcam.height - 1
-    tri, bp = tri[inner], bp[inner]
-    if bp.size == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros((0, 2))
-    d = np.linalg.norm(rpx[tri] - bp[:, None, :], axis=2)
-    chosen = tri[np.arange(tri.shape[0]), np.argmin(d, axis=1)]
-    ids = np.unique(chosen)
+    marked = np.zeros(rpx.shape[0], dtype=np.bool_)
+    u0, v0 = r.origin
+    _outline_kernel(
+        r.face, np.ascontiguousarray(faces, dtype=np.int64),
+        np.ascontiguousarray(rpx, dtype=np.float64), u0, v0, rcam.width, rcam.height, marked,
+    )  # fmt: skip
+    ids = np.flatnonzero(marked)
     return ids, px[ids]
+
+
+@numba.njit(cache=True, nogil=True)
+def _outline_kernel(face, faces, rpx, u0, v0, width, height, marked):
+    """Mark, for every boundary pixel of the rendered silhouette (``face`` ``(h, w)`` of a crop
+    at ``(u0, v0)``; a pixel whose 4-neighbour is empty or outside the crop) not on the image
+    border, the vertex of its visible triangle nearest to the pixel (the first on ties)."""
+    h, w = face.shape
+    for v in range(h):
+        for u in range(w):
+            f = face[v, u]
+            if f < 0:
+                continue
+            if (
+                v > 0 and face[v - 1, u] >= 0 and v < h - 1 and face[v + 1, u] >= 0
+                and u > 0 and face[v, u - 1] >= 0 and u < w - 1 and face[v, u + 1] >= 0
+            ):  # fmt: skip
+                continue  # all four neighbours inside: not on the boundary
+            bu, bv = u + u0, v + v0
+            if bu <= 0 or bv <= 0 or bu >= width - 1 or bv >= height - 1:
+                continue  # the image border cuts the rendering there, not the body
+            best, best_d = -1, np.inf
+            for i in range(3):
+                q = faces[f, i]
+                du, dv = rpx[q, 0] - bu, rpx[q, 1] - bv
+                d = math.sqrt(du * du + dv * dv)
+                if d < best_d:
+                    best, best_d = q, d
+            marked[best] = True
