@@ -420,7 +420,7 @@ def test_the_per_frame_triangulation_check_names_a_miscalibrated_camera(human, t
     4°: the triangulation leaves its views out, and its own median error still shows it."""
     from twistcap import lie
     from twistcap.camera import Camera, CameraRig
-    from twistcap.keypoints.openpose import WithKeypoints
+    from twistcap.io.sources import WithKeypoints
     from twistcap.pipeline import RunOptions, run_tracking
     from twistcap.synth.studio import SimulatedDetector, StudioSource
 

@@ -376,26 +376,12 @@ def _subject_and_start(
         if k:
             subject = {**(subject or {}), "initial_pose_from_frame": k}
     if cfg.fit_girth and fitting:
-        from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
-        from twistcap.track.subject import fit_girth
+        from twistcap.track.subject import fit_girth_to_source
 
-        fitter = SilhouetteFitter(ball, rig, icp, getattr(source, "keypoint_set", None))
-        frames, pose = [], start
         if progress:
             print(f"fitting the girth to the first {cfg.girth_frames} frame(s)", file=sys.stderr)
         try:
-            for k in range(min(cfg.girth_frames, len(source))):
-                views = source.views(k)
-                kp = source.keypoints(k) if hasattr(source, "keypoints") else None
-                try:
-                    pose = fitter.fit([v.contour for v in views], pose, kp).pose
-                except NoCorrespondences:
-                    continue  # nothing to fit in this frame
-                frames.append((pose, views))
-        finally:
-            fitter.close()
-        try:
-            gf = fit_girth(ball, rig, frames)
+            gf = fit_girth_to_source(ball, rig, source, start, icp, cfg.girth_frames)
         except ValueError as e:
             raise ConfigError(f"{cfg.path}: cannot fit the girth: {e}") from None
         ball = gf.model
@@ -465,7 +451,8 @@ def run_config(
                 cfg.stride, cfg.lengths, DetectorOptions(model_complexity=cfg.model_complexity),
             )  # fmt: skip
     if any("keypoints" in v for v in cfg.cameras.values()):
-        from twistcap.keypoints.openpose import OpenPoseFolders, WithKeypoints
+        from twistcap.io.sources import WithKeypoints
+        from twistcap.keypoints.openpose import OpenPoseFolders
 
         patterns = {c: v["keypoints"] for c, v in cfg.cameras.items()}
         source = WithKeypoints(source, OpenPoseFolders(rig, patterns, source.frames))

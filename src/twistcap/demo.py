@@ -15,7 +15,7 @@ from __future__ import annotations
 import multiprocessing
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -116,7 +116,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
             source: Any = studio
             body, girth, subject = tracked_ball, None, None
             if opts.keypoints_px is not None:
-                from twistcap.keypoints.openpose import WithKeypoints
+                from twistcap.io.sources import WithKeypoints
                 from twistcap.synth.studio import SimulatedDetector
 
                 detector = SimulatedDetector(
@@ -156,22 +156,9 @@ def _girth_fitted(
 ) -> tuple[BodyModel, float]:
     """``model`` with the girth that fits the first ``opts.girth_frames`` frames of ``source``
     (tracked from ``start`` with ``model`` itself), and that girth."""
-    from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
-    from twistcap.track.subject import fit_girth
+    from twistcap.track.subject import fit_girth_to_source
 
-    fitter = SilhouetteFitter(model, rig, replace(icp, cues="silhouettes"))
-    frames, pose = [], start
-    try:
-        for k in range(min(opts.girth_frames, len(source))):
-            views = source.views(k)
-            try:
-                pose = fitter.fit([v.contour for v in views], pose).pose
-            except NoCorrespondences:
-                continue  # nothing to fit in this frame
-            frames.append((pose, views))
-    finally:
-        fitter.close()
-    gf = fit_girth(model, rig, frames)
+    gf = fit_girth_to_source(model, rig, source, start, icp, opts.girth_frames)
     return gf.model, gf.girth
 
 

@@ -10,7 +10,6 @@ box is taken (the subject is usually the nearest person; the others are in the b
 from __future__ import annotations
 
 import glob
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -92,27 +91,3 @@ class OpenPoseFolders:
                 for c in self.rig.names
             ]
         )
-
-
-class WithKeypoints:
-    """A frame source with keypoints from another provider (anything with ``keypoint_set`` and
-    ``keypoints(k)``: OpenPose files beside silhouette folders or videos with a background, or
-    the studio's simulated detector)."""
-
-    def __init__(self, source: Any, provider: Any) -> None:
-        self.source = source
-        self.provider = provider
-        self.keypoint_set = provider.keypoint_set
-        self.frames = list(getattr(source, "frames", range(len(source))))
-
-    def __len__(self) -> int:
-        return len(self.source)
-
-    def views(self, k: int) -> Any:
-        return self.source.views(k)
-
-    def image(self, k: int, c: int) -> Any:
-        return self.source.image(k, c)
-
-    def keypoints(self, k: int) -> Array:
-        return self.provider.keypoints(k)

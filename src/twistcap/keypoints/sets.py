@@ -16,6 +16,7 @@ default (:class:`twistcap.track.icp.KeypointOptions`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,7 +49,7 @@ class KeypointSet:
     def __len__(self) -> int:
         return len(self.names)
 
-    @property
+    @cached_property
     def mirrored(self) -> NDArray[np.int64]:
         """The index permutation that swaps left and right (detectors confuse the sides of a
         person seen from behind or from the side): keypoint ``i`` of the mirrored detections is
@@ -65,12 +66,19 @@ class KeypointSet:
                     twin = n.replace(a, b)  # "mouth_left"
                     break
             out.append(self.names.index(twin))
-        return np.array(out, np.int64)
+        return _read_only(np.array(out, np.int64))
 
     def mirrored_part(self, part: str) -> NDArray[np.int64]:
         """:attr:`mirrored` restricted to one ``part`` of the body ("arms": shoulders to
         fingers; "legs": hips to toes; "all"): detectors often swap only the legs of a person
-        seen from the side."""
+        seen from the side. Computed once per set (the tracker asks every round)."""
+        return self._swap_permutations[part]
+
+    @cached_property
+    def _swap_permutations(self) -> dict[str, NDArray[np.int64]]:
+        return {part: _read_only(self._mirrored_part(part)) for part in SWAP_PARTS}
+
+    def _mirrored_part(self, part: str) -> NDArray[np.int64]:
         if part == "all":
             return self.mirrored
 
@@ -85,10 +93,18 @@ class KeypointSet:
         keep = np.array([not in_part(n) for n in self.names])
         return np.where(keep, np.arange(len(self.names)), m)
 
-    @property
+    @cached_property
     def mapped(self) -> NDArray[np.int64]:
         """Indices of the keypoints that have a model point, in the set's order."""
-        return np.array([i for i, n in enumerate(self.names) if n in self.targets], np.int64)
+        return _read_only(
+            np.array([i for i, n in enumerate(self.names) if n in self.targets], np.int64)
+        )
+
+
+def _read_only(a: NDArray) -> NDArray:
+    """``a``, made read-only (shared by every caller of a cached property)."""
+    a.flags.writeable = False
+    return a
 
 
 _PART_WORDS = {
@@ -305,7 +321,8 @@ def resolve_sides(
     ``cap_px``) is below ``ratio`` times the cost as given (``ratio`` 0: never). Returns the
     detections used ``(C, K, 3)``, their distances ``(C, M)`` (as :func:`keypoint_distances`)
     and which cameras were swapped ``(C,)``."""
-    d = keypoint_distances(rig, kpp, kin, detections, min_confidence)
+    X = kpp.points.positions(kin)  # once for every hypothesis
+    d = reprojection_distances(rig, X, detections[:, kpp.keypoint], min_confidence)
     swapped = np.zeros(len(rig), bool)
     if ratio <= 0:
         return detections, d, swapped
@@ -313,7 +330,7 @@ def resolve_sides(
     used, best_d, best_cost = detections.copy(), d.copy(), ratio * cost
     for part in SWAP_PARTS:
         flipped = detections[:, kset.mirrored_part(part)]
-        dm = keypoint_distances(rig, kpp, kin, flipped, min_confidence)
+        dm = reprojection_distances(rig, X, flipped[:, kpp.keypoint], min_confidence)
         cost_m = np.nansum(np.minimum(dm, cap_px), axis=1)
         better = cost_m < best_cost
         used[better], best_d[better], best_cost[better] = (

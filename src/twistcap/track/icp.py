@@ -21,8 +21,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from twistcap.body.kinematics import Kinematics
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
+from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
 from twistcap.keypoints.sets import (
     KeypointSet,
@@ -178,14 +180,13 @@ class SilhouetteFitter:
         self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0}
 
     def _keypoint_matches(
-        self, pose: Pose, detections: NDArray[np.float64]
+        self, kin: Kinematics, detections: NDArray[np.float64]
     ) -> tuple[list[NDArray], NDArray[np.int64]]:
-        """Keypoint correspondences at ``pose``: point ids, cameras, pixels, weights, distances
-        (px), and the count per camera."""
+        """Keypoint correspondences at the pose of ``kin``: point ids, cameras, pixels, weights,
+        distances (px), confidences, and the count per camera."""
         kpp = self.keypoint_points
         assert kpp is not None
         ko = self.options.keypoints
-        kin = self.model.kinematics(pose)
         used, d, self.last_mirrored = resolve_sides(
             self.rig, kpp, self.keypoint_set, kin, detections, ko.min_confidence,
             ko.swap_cap_px, ko.mirror_ratio,
@@ -262,7 +263,8 @@ class SilhouetteFitter:
         use_sil = opt.cues != "keypoints"
         use_kp = opt.cues != "silhouettes" and keypoints is not None
         for rounds in range(1, opt.max_rounds + 1):
-            verts = self.model.vertices(pose)
+            kin = self.model.kinematics(pose)  # once per round, for the mesh and the keypoints
+            verts = skin_vertices(kin, self.model.mesh)
             vid, cam, pix, wts, dist = [], [], [], [], []
             active = [c for c in range(len(self.rig)) if use_sil and contours[c] is not None]
             counts[:] = 0
@@ -282,7 +284,7 @@ class SilhouetteFitter:
                 counts[c] = m.vertex.size
             n_sil = int(counts.sum())
             if use_kp:
-                (kid, kc, kpix, kw, kdist, kconf), kcounts = self._keypoint_matches(pose, keypoints)
+                (kid, kc, kpix, kw, kdist, kconf), kcounts = self._keypoint_matches(kin, keypoints)
                 if n_sil and kconf.sum() > 0:
                     # keypoints that all fit (Huber weight 1) carry `share` of the total weight;
                     # the Huber weights of those that do not lower it

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,9 @@ from twistcap.body.proportions import thickened_model
 from twistcap.camera import CameraRig
 from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
+
+if TYPE_CHECKING:
+    from twistcap.track.icp import IcpOptions
 
 GIRTH_GRID = tuple(np.round(np.arange(0.8, 1.501, 0.05), 2))
 
@@ -69,3 +73,38 @@ def fit_girth(
     values: NDArray[np.float64] = np.asarray(list(scores))
     at_end = best in (float(values.min()), float(values.max()))
     return GirthFit(thickened_model(model, best), best, scores, at_end)
+
+
+def fit_girth_to_source(
+    model: BodyModel,
+    rig: CameraRig,
+    source: Any,
+    start: Pose,
+    icp: IcpOptions,
+    n_frames: int,
+    grid: Sequence[float] = GIRTH_GRID,
+) -> GirthFit:
+    """:func:`fit_girth` on the first ``n_frames`` frames of a frame source, their poses tracked
+    from ``start`` with ``model`` itself (with the source's keypoints when it has them and
+    ``icp.cues`` asks for them); frames without any match are left out."""
+    from dataclasses import replace
+
+    from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
+
+    kset = getattr(source, "keypoint_set", None)
+    if kset is None and icp.cues != "silhouettes":
+        icp = replace(icp, cues="silhouettes")
+    fitter = SilhouetteFitter(model, rig, icp, kset)
+    frames, pose = [], start
+    try:
+        for k in range(min(n_frames, len(source))):
+            views = source.views(k)
+            kp = source.keypoints(k) if kset is not None else None
+            try:
+                pose = fitter.fit([v.contour for v in views], pose, kp).pose
+            except NoCorrespondences:
+                continue  # nothing to fit in this frame
+            frames.append((pose, views))
+    finally:
+        fitter.close()
+    return fit_girth(model, rig, frames, grid)
