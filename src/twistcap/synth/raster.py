@@ -69,18 +69,32 @@ class Raster:
         return out
 
 
-@numba.njit(cache=True, nogil=True)
-def _edge_run(lo, hi, umin, w, s):
-    """Narrow the run ``[lo, hi]`` of a row to where the edge function ``w + s (u - umin)`` can
-    be non-negative, widened by one pixel for rounding (the exact test stays in the pixel loop).
-    An edge parallel to the row that excludes it makes the run empty."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def _span(klo, khi, w, s, c):
+    """Narrow ``[klo, khi]`` to the integers k with ``w + s k >= c``, where w, s and c are exact
+    integers held in float64 (an edge function at the row's first pixel, its step per pixel, and
+    the threshold): the bound from a float division, corrected by one exact test each way (the
+    division's rounding can move it by at most one where it matters, inside the row). An edge
+    parallel to the row either keeps the row or empties it."""
     if s > 0.0:
-        lo = max(lo, umin + math.floor(-w / s) - 1)
+        k = math.ceil((c - w) / s)
+        if w + s * (k - 1) >= c:
+            k -= 1
+        elif w + s * k < c:
+            k += 1
+        if k > klo:
+            klo = k
     elif s < 0.0:
-        hi = min(hi, umin + math.floor(w / -s) + 1)
-    elif w < 0.0:
-        hi = lo - 1
-    return lo, hi
+        k = math.floor((c - w) / s)
+        if w + s * (k + 1) >= c:
+            k += 1
+        elif w + s * k < c:
+            k -= 1
+        if k < khi:
+            khi = k
+    elif w < c:
+        khi = klo - 1
+    return klo, khi
 
 
 @numba.njit(cache=True, nogil=True)
@@ -132,14 +146,14 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
         tl0 = (dy0 < 0.0) or (dy0 == 0.0 and dx0 > 0.0)
         tl1 = (dy1 < 0.0) or (dy1 == 0.0 and dx1 > 0.0)
         tl2 = (dy2 < 0.0) or (dy2 == 0.0 and dx2 > 0.0)
-        b0 = -0.5 if tl0 else 0.5
-        b1 = -0.5 if tl1 else 0.5
-        b2 = -0.5 if tl2 else 0.5
         iz0, iz1, iz2 = 1.0 / z0, 1.0 / z1, 1.0 / z2
         inv_area = 1.0 / area
-        # Edge functions are affine in (u, v) and exact integers here. Per row, each edge bounds
-        # the run of covered pixels from one side; the exact test is kept inside the run (the
-        # run is widened by one pixel each side, so rounding of the bounds cannot lose a pixel).
+        # The edge functions are affine in (u, v) and exact integers here, so "w > 0, or w == 0
+        # on a top-left edge" is w >= c with c = 0 or 1. Each row's run of covered pixels is
+        # found exactly from the three edges (no test per pixel).
+        c0 = 0.0 if tl0 else 1.0
+        c1 = 0.0 if tl1 else 1.0
+        c2 = 0.0 if tl2 else 1.0
         s0 = -dy0 * sub
         s1 = -dy1 * sub
         s2 = -dy2 * sub
@@ -149,28 +163,20 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
             w0 = dx0 * (py - ay0) - dy0 * (pu0 - ax0)
             w1 = dx1 * (py - ay1) - dy1 * (pu0 - ax1)
             w2 = dx2 * (py - ay2) - dy2 * (pu0 - ax2)
-            lo = umin
-            hi = umax
-            if umax - umin >= 16:  # narrow triangles: testing every pixel is cheaper
-                lo, hi = _edge_run(lo, hi, umin, w0, s0)
-                lo, hi = _edge_run(lo, hi, umin, w1, s1)
-                lo, hi = _edge_run(lo, hi, umin, w2, s2)
-            if lo > hi:
+            klo, khi = _span(0, umax - umin, w0, s0, c0)
+            klo, khi = _span(klo, khi, w1, s1, c1)
+            klo, khi = _span(klo, khi, w2, s2, c2)
+            if klo > khi:
                 continue
-            k = lo - umin
-            w0 += s0 * k
-            w1 += s1 * k
-            w2 += s2 * k
-            drow = inv_depth[v - v0]
-            frow = face_out[v - v0]
-            for u in range(lo, hi + 1):
-                # the edge functions are integers: "w > 0, or w == 0 on a top-left edge" is
-                # one comparison with a threshold of -0.5 or 0.5
-                if w0 > b0 and w1 > b1 and w2 > b2:
-                    inv_z = (w0 * iz0 + w1 * iz1 + w2 * iz2) * inv_area
-                    if inv_z > drow[u - u0]:  # nearer (1/z is larger)
-                        drow[u - u0] = inv_z
-                        frow[u - u0] = f
+            w0 += s0 * klo
+            w1 += s1 * klo
+            w2 += s2 * klo
+            r = v - v0
+            for u in range(umin + klo - u0, umin + khi - u0 + 1):
+                inv_z = (w0 * iz0 + w1 * iz1 + w2 * iz2) * inv_area
+                if inv_z > inv_depth[r, u]:  # nearer (1/z is larger)
+                    inv_depth[r, u] = inv_z
+                    face_out[r, u] = f
                 w0 += s0
                 w1 += s1
                 w2 += s2
