@@ -12,6 +12,7 @@ from twistcap.body.baseline import mirrored_angles, revolute_rotation
 from twistcap.experiments.convergence import (
     TARGET_RIGHT_SHOULDER,
     convergence_poses,
+    partway_pose,
     run_convergence,
 )
 from twistcap.experiments.grid import grid_angles, grid_starts, grid_target, run_grid
@@ -76,6 +77,15 @@ def test_convergence_experiment_reports_what_it_measured(tmp_path, setup):
         assert m["monotonic"] == bool(np.all(np.diff(m["errors"]) <= 0))
         if m["converged"]:
             assert m["max_vertex_error_m"] < 1e-6, name
+    # the sweep's last row is the experiment itself; its first errors grow with the fraction
+    sweep = on_disk["sweep"]
+    assert [r["fraction"] for r in sweep] == [0.25, 0.5, 0.75, 1.0]
+    for name in ("ball", "revolute3"):
+        assert sweep[-1][name]["iterations"] == on_disk["models"][name]["iterations"]
+    first = [r["ball"]["initial_error_m"] for r in sweep]
+    assert first == sorted(first) and first[-1] == pytest.approx(
+        on_disk["models"]["ball"]["errors"][0]
+    )
     sh = summary["right_shoulder"]
     assert len(sh["revolute_angles"]) == on_disk["models"]["revolute3"]["iterations"] + 1
     assert len(sh["ball_scaled_axis"]) == on_disk["models"]["ball"]["iterations"] + 1
@@ -90,6 +100,29 @@ def test_convergence_experiment_reports_what_it_measured(tmp_path, setup):
         "poses.png",
     ):
         assert (tmp_path / f).stat().st_size > 10_000
+
+
+def test_partway_pose_follows_each_geodesic(setup):
+    from scipy.spatial.transform import Rotation, Slerp
+
+    start, target = convergence_poses(setup)
+    np.testing.assert_allclose(
+        partway_pose(start, target, 0.0).rotations, start.rotations, atol=1e-12
+    )
+    end = partway_pose(start, target, 1.0)
+    np.testing.assert_allclose(end.rotations, target.rotations, atol=1e-12)
+    np.testing.assert_allclose(end.root, target.root, atol=1e-12)
+    f = 0.3
+    mid = partway_pose(start, target, f)
+    j = setup.ball.skeleton.index("RightArm")
+    slerp = Slerp([0.0, 1.0], Rotation.from_matrix([start.rotations[j], target.rotations[j]]))
+    np.testing.assert_allclose(mid.rotations[j], slerp([f]).as_matrix()[0], atol=1e-12)
+    # the root's rotation is slerped as well; its centre moves on a screw
+    slerp = Slerp([0.0, 1.0], Rotation.from_matrix([start.root[:3, :3], target.root[:3, :3]]))
+    np.testing.assert_allclose(mid.root[:3, :3], slerp([f]).as_matrix()[0], atol=1e-12)
+    np.testing.assert_allclose(
+        mid.angles, start.angles + f * (target.angles - start.angles), atol=1e-15
+    )
 
 
 def test_grid_targets_follow_the_grid(setup):

@@ -118,6 +118,13 @@ def cmd_experiment_convergence(args: argparse.Namespace) -> int:
     for name, m in summary["models"].items():
         print(f"{name:10s} {m['iterations']:10d} {m['converged']!s:>9s} {m['monotonic']!s:>9s} "
               f"{m['errors'][0]:15.3e} {m['errors'][-1]:15.3e} {max(m['conditions']):11.3g}")  # fmt: skip
+    print("\npart of the way to the target (iterations; * not converged):")
+    print(f"{'fraction':>8s} {'first error [m]':>15s} {'ball':>6s} {'revolute3':>9s}")
+    for row in summary["sweep"]:
+        its = [f"{row[k]['iterations']}{'' if row[k]['converged'] else '*'}"
+               for k in ("ball", "revolute3")]  # fmt: skip
+        print(f"{row['fraction']:8.2f} {row['ball']['initial_error_m']:15.3e} {its[0]:>6s} "
+              f"{its[1]:>9s}")  # fmt: skip
     print(f"wrote {out}/summary.json and the figures")
     return 0
 

@@ -10,6 +10,9 @@ identical geometry. Written to ``DIR``:
   ``errors`` (mean point-to-ray distance in metres per iteration, Eq. 15, first entry at the
   start), ``conditions`` (cond(A) per iteration) and the final pose error; the right shoulder's
   parameters per iteration; the settings.
+* ``sweep``: the same solve towards targets part of the way from the start to the target
+  (``SWEEP_FRACTIONS`` of each joint's geodesic, see :func:`partway_pose`), for both models:
+  how the iteration count grows with the size of the motion.
 * ``error_vs_iterations.png`` (Fig. 5b), ``revolute_angles.png`` (Fig. 6a),
   ``ball_scaled_axis.png`` (Fig. 6b), ``poses.png`` (Fig. 5a: start and target).
 """
@@ -32,6 +35,9 @@ from twistcap.experiments.setup import PAPER_SOLVER, Setup, make_setup, section4
 from twistcap.solve import SolverOptions, solve_pose
 
 TARGET_RIGHT_SHOULDER = np.array([0.7, np.pi / 2 - 0.1, -0.9])  # (theta1, theta2, theta3), rad
+# Fractions of the start-to-target motion in the sweep (fixed before any run; 1 is the
+# experiment itself).
+SWEEP_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 
 
 def convergence_poses(setup: Setup) -> tuple[Pose, Pose]:
@@ -43,6 +49,41 @@ def convergence_poses(setup: Setup) -> tuple[Pose, Pose]:
     rot = target.rotations.copy()
     rot[ball.skeleton.index("RightArm")] = revolute_rotation(TARGET_RIGHT_SHOULDER)
     return start, target.replace(rotations=rot)
+
+
+def partway_pose(start: Pose, target: Pose, fraction: float) -> Pose:
+    """The ball-model pose ``fraction`` of the way from ``start`` to ``target`` along each
+    parameter's geodesic: the root by ``exp(f log(g_t g_s^-1)) g_s`` (a constant world-frame
+    twist), each ball joint by ``R_s exp(f log(R_s^T R_t))``, angles linearly."""
+    f = float(fraction)
+    root = lie.se3_exp(f * lie.se3_log(target.root @ lie.se3_inverse(start.root))) @ start.root
+    rel = np.einsum("jba,jbc->jac", start.rotations, target.rotations)  # R_s^T R_t
+    rot = start.rotations @ lie.so3_exp(f * lie.so3_log(rel))
+    ang = start.angles + f * (target.angles - start.angles)
+    return Pose(root, rot, ang)
+
+
+def _sweep(setup: Setup, start_b: Pose, target_b: Pose, opts: SolverOptions) -> list[dict]:
+    start_r = setup.variant.from_ball_pose(start_b)
+    rows = []
+    for f in SWEEP_FRACTIONS:
+        target = partway_pose(start_b, target_b, f)
+        lines_b, lines_r = section4_lines(setup, target)
+        row: dict[str, Any] = {"fraction": f}
+        for name, model, start, lines in (
+            ("ball", setup.ball, start_b, lines_b),
+            ("revolute3", setup.revolute, start_r, lines_r),
+        ):
+            res = solve_pose(model.skeleton, start, lines, opts)
+            row[name] = {
+                "iterations": res.iterations,
+                "converged": bool(res.converged),
+                "monotonic": bool(np.all(np.diff(res.errors) <= 0)),
+                "initial_error_m": float(res.errors[0]),
+                "final_error_m": float(res.errors[-1]),
+            }
+        rows.append(row)
+    return rows
 
 
 def _pose_error(setup: Setup, model: str, pose: Pose, target_ball: Pose) -> dict[str, float]:
@@ -101,6 +142,7 @@ def run_convergence(out: Path, options: SolverOptions = PAPER_SOLVER) -> dict[st
         "experiment": "convergence (Section 4, Fig. 5b and 6)",
         "models": models,
         "right_shoulder": shoulder,
+        "sweep": _sweep(setup, start_b, target_b, options),
         "settings": {
             "start": "walk pose (mid-stride)",
             "target": "reach pose, right shoulder (theta1, theta2, theta3) = "

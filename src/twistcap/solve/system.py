@@ -27,10 +27,11 @@ from numpy.typing import NDArray
 
 from twistcap.body.kinematics import Kinematics
 from twistcap.body.skeleton import JointKind, Skeleton
-from twistcap.lie import cross, hat_so3
+from twistcap.lie import hat_so3
 from twistcap.solve.constraints import LineConstraints
 
 Array = NDArray[np.float64]
+_ROOT, _BALL, _SADDLE = int(JointKind.ROOT), int(JointKind.BALL), int(JointKind.SADDLE)
 
 
 def segment_forms(skeleton: Skeleton, kin: Kinematics) -> tuple[Array, Array]:
@@ -39,39 +40,54 @@ def segment_forms(skeleton: Skeleton, kin: Kinematics) -> tuple[Array, Array]:
 
     root (v, omega): ``C = [I, 0]``, ``D = [0, I]``; ball joint: ``C = hat(q)``, ``D = I``;
     saddle or revolute axis ``a``: ``C = q x a``, ``D = a`` (``q``, ``a`` at the current pose).
+    A segment is moved by its whole chain, so its forms hold the blocks of every ancestor joint.
     """
     J = skeleton.n_joints
     P = skeleton.n_dof
-    Cj = np.zeros((J, 3, P))
-    Dj = np.zeros((J, 3, P))
-    offsets = skeleton.dof_offsets
-    kinds = skeleton.kinds
-    q = kin.centres_world
-    eye = np.eye(3)
-    for j in np.flatnonzero(kinds == JointKind.ROOT):
-        o = offsets[j]
-        Cj[j, :, o : o + 3] = eye
-        Dj[j, :, o + 3 : o + 6] = eye
-    ball = np.flatnonzero(kinds == JointKind.BALL)
-    cols = offsets[ball][:, None] + np.arange(3)
-    Cj[ball[:, None], :, cols] = np.swapaxes(
-        hat_so3(q[ball]), 1, 2
-    )  # fancy indexing puts cols first
-    Dj[ball[:, None], :, cols] = eye
-    for a in (0, 1):
-        js = np.flatnonzero(
-            (kinds == JointKind.SADDLE) | ((kinds == JointKind.REVOLUTE) & (a == 0))
-        )
-        if js.size == 0:
-            continue
-        axis = kin.axes_world[js, a]
-        Cj[js, :, offsets[js] + a] = cross(q[js], axis)
-        Dj[js, :, offsets[js] + a] = axis
-    # A segment is moved by its whole chain: sum the joint forms over the ancestors.
-    mask = skeleton.chain_mask.astype(np.float64)  # (J segments, J joints)
-    C = (mask @ Cj.reshape(J, 3 * P)).reshape(J, 3, P)
-    D = (mask @ Dj.reshape(J, 3 * P)).reshape(J, 3, P)
+    C = np.zeros((J, 3, P))
+    D = np.zeros((J, 3, P))
+    _forms_kernel(
+        skeleton.kinds, skeleton.dof_offsets, skeleton.parents,
+        np.ascontiguousarray(kin.centres_world), np.ascontiguousarray(kin.axes_world), C, D,
+    )  # fmt: skip
     return C, D
+
+
+@numba.njit(cache=True)
+def _forms_kernel(kinds, offsets, parents, q, axes, C, D):
+    """Fill ``C``, ``D`` (zeros on entry) for :func:`segment_forms`: each joint's block, copied
+    into the segment's own forms and those of all its descendants (walking up from each
+    segment)."""
+    for s in range(kinds.shape[0]):
+        j = s
+        while j >= 0:
+            o = offsets[j]
+            kind = kinds[j]
+            if kind == _ROOT:  # (v, omega)
+                for a in range(3):
+                    C[s, a, o + a] = 1.0
+                    D[s, a, o + 3 + a] = 1.0
+            elif kind == _BALL:  # C = hat(q), D = I
+                q0, q1, q2 = q[j, 0], q[j, 1], q[j, 2]
+                C[s, 0, o + 1] = -q2
+                C[s, 0, o + 2] = q1
+                C[s, 1, o + 0] = q2
+                C[s, 1, o + 2] = -q0
+                C[s, 2, o + 0] = -q1
+                C[s, 2, o + 1] = q0
+                for a in range(3):
+                    D[s, a, o + a] = 1.0
+            else:  # saddle (two axes) or revolute (one): C = q x a, D = a
+                n_axes = 2 if kind == _SADDLE else 1
+                for k in range(n_axes):
+                    a0, a1, a2 = axes[j, k, 0], axes[j, k, 1], axes[j, k, 2]
+                    C[s, 0, o + k] = q[j, 1] * a2 - q[j, 2] * a1
+                    C[s, 1, o + k] = q[j, 2] * a0 - q[j, 0] * a2
+                    C[s, 2, o + k] = q[j, 0] * a1 - q[j, 1] * a0
+                    D[s, 0, o + k] = a0
+                    D[s, 1, o + k] = a1
+                    D[s, 2, o + k] = a2
+            j = parents[j]
 
 
 @numba.njit(cache=True)
@@ -246,8 +262,8 @@ def normal_equations(
     Cf = C.reshape(3 * J, P)
     Df = D.reshape(3 * J, P)
     M0f, M1f, M2f = (x.reshape(3 * J, 3 * J) for x in (M0, M1, M2))
-    cross = Cf.T @ M1f @ Df
-    AtA = Cf.T @ M0f @ Cf + Df.T @ M2f @ Df - cross - cross.T
+    mixed = Cf.T @ M1f @ Df
+    AtA = Cf.T @ M0f @ Cf + Df.T @ M2f @ Df - mixed - mixed.T
     AtA = 0.5 * (AtA + AtA.T)
     Atb = -(Cf.T @ me.ravel()) - Df.T @ mxe.ravel()
     return NormalEquations(AtA, Atb, dist)
