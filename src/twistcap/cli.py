@@ -168,6 +168,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         fit_girth=args.fit_girth,
         keypoints_px=args.keypoints,
         fit_subject=args.fit_subject,
+        recover_limbs=args.recover_limbs,
     )
     t0 = time.perf_counter()
     summary = run_demo(opts)
@@ -399,6 +400,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="fit the tracked body's height and limb lengths to the keypoints triangulated over "
         "the first 30 frames (needs --keypoints)",
+    )
+    demo.add_argument(
+        "--recover-limbs",
+        action="store_true",
+        help="after each frame's fit, refit an arm or leg that lies outside the silhouettes "
+        "from restarts of its shoulder or hip, keeping a restart that explains the silhouettes "
+        "better (default: off)",
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)

@@ -75,7 +75,7 @@ _KEYS = {
               "model_complexity"},
     "truth": {"joints"},
     "options": {"outline_scale", "max_rounds", "stop_when_lost", "overlay_video",
-                "overlay_every", "cues", "keypoint_share", "lost_px"},
+                "overlay_every", "cues", "keypoint_share", "lost_px", "recover_limbs"},
 }  # fmt: skip
 
 
@@ -163,6 +163,7 @@ def load_config(path: str | Path) -> TrackConfig:
         "cues": _get(o, "cues", w_o, str, "both" if has_keypoints else "silhouettes"),
         "keypoint_share": _get(o, "keypoint_share", w_o, float, 0.25),
         "lost_px": _get(o, "lost_px", w_o, float, 0.0),  # 0: 1 % of the image diagonal
+        "recover_limbs": _get(o, "recover_limbs", w_o, bool, False),
     }
     if options["lost_px"] < 0:
         raise ConfigError(f"{w_o}: lost_px must be >= 0 (0: 1 % of the image diagonal)")
@@ -403,6 +404,7 @@ def run_config(
     from twistcap.pipeline import RunOptions, run_tracking
     from twistcap.track.icp import IcpOptions, KeypointOptions
     from twistcap.track.metrics import GroundTruth
+    from twistcap.track.recovery import RecoveryOptions
 
     cfg = load_config(path)
     rig: CameraRig = load_calibration(cfg.calibration)
@@ -492,12 +494,13 @@ def run_config(
             overlay_every=o["overlay_every"],
             overlay_per_camera=cfg.input_kind != "masks",
             progress=progress,
+            recovery=RecoveryOptions(enabled=o["recover_limbs"]),
         )
         settings = {"config": str(cfg.path), "model": cfg.model_kind, "input": cfg.input_kind,
                     "frames": [cfg.first, cfg.end], "stride": cfg.stride,
                     "calibration_findings": findings, "cues": o["cues"],
                     "initial_pose": cfg.initial_pose, "subject": subject,
-                    "lost_px": lost_px}  # fmt: skip
+                    "lost_px": lost_px, "recover_limbs": o["recover_limbs"]}  # fmt: skip
         initial = variant.from_ball_pose(start) if variant else start
         return run_tracking(
             model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,

@@ -59,6 +59,9 @@ class DemoOptions:
     # keypoints_px)
     fit_subject: bool = False
     subject_frames: int = 30
+    # after each frame's fit, refit a limb that lies outside the silhouettes from restarts
+    # (twistcap.track.recovery); off by default
+    recover_limbs: bool = False
 
 
 def default_clip_path() -> Path:
@@ -96,6 +99,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
     from twistcap.synth.noise import apply_to_model, apply_to_rig
     from twistcap.synth.studio import StudioSource
     from twistcap.track.icp import IcpOptions
+    from twistcap.track.recovery import RecoveryOptions
 
     with threadpool_limits(1):  # small dense algebra; BLAS threads only contend here
         rendered = load_default_human("decimated")
@@ -109,6 +113,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
             progress=opts.progress,
             progress_position=opts.models.index(kind),
             overlay_video=opts.overlay_video,
+            recovery=RecoveryOptions(enabled=opts.recover_limbs),
         )
         out: dict[str, Any] = {}
         for name, (poses, fps) in demo_motions(opts).items():
@@ -141,6 +146,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "girth": girth,
                 "keypoints_px": opts.keypoints_px,
                 "subject": subject,
+                "recover_limbs": opts.recover_limbs,
             }
             out[name] = run_tracking(
                 model, tracker_rig, source, initial, opts.out / kind / name, fps,
@@ -239,6 +245,7 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
             "motion": str(opts.motion) if opts.motion else f"embedded {DEFAULT_CLIP}",
             "noise": str(opts.noise) or "clean",
             "outline_scale": opts.outline_scale,
+            "recover_limbs": opts.recover_limbs,
         },
         "versions": versions(),
         "runs": {m: _combine(r) for m, r in results.items()},

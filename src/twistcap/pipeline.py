@@ -39,6 +39,7 @@ from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
 from twistcap.track.icp import FrameFit, IcpOptions, NoCorrespondences, SilhouetteFitter
 from twistcap.track.metrics import GroundTruth, rotation_errors_deg
+from twistcap.track.recovery import RecoveryOptions, recover_limbs
 from twistcap.track.sequence import lost_reason
 
 Array = NDArray[np.float64]
@@ -83,6 +84,7 @@ class RunOptions:
     overlay_cameras: int = 4  # the first this many cameras appear in the overlays
     progress: bool = True
     progress_position: int = 0  # the progress bar's line (parallel runs use one each)
+    recovery: RecoveryOptions = field(default_factory=RecoveryOptions)  # lost-limb restarts
 
 
 def _model_mask(rig: CameraRig, c: int, vertices: Array, faces: NDArray[np.int64]) -> CroppedMask:
@@ -162,6 +164,7 @@ def run_tracking(
     failure: BaseException | None = None
     t_start = time.perf_counter()
     t_other = 0.0
+    recoveries: dict[str, Any] = {}  # this session's limb recoveries, by frame number
     bar = tqdm(
         total=n_frames, initial=start, disable=not opt.progress, desc=label or "tracking",
         unit="frame", leave=False, position=opt.progress_position,
@@ -179,6 +182,14 @@ def run_tracking(
             except NoCorrespondences as e:  # no camera gave a match: keep the pose, say why
                 fit = FrameFit(pose, 0, 0, np.nan, np.zeros(len(rig), np.int64), np.nan)
                 notes["fit"] = str(e)
+            if opt.recovery.enabled and fit.rounds > 0:
+                fit, rec = recover_limbs(fitter, views, fit, opt.recovery, detections)
+                if rec.suspects:
+                    recoveries[str(int(numbers[k]))] = {
+                        "suspects": list(rec.suspects), "replaced_by": rec.replaced_by,
+                        "iou_before": round(rec.iou_before, 4),
+                        "iou_after": round(rec.iou_after, 4), "restarts": rec.restarts,
+                    }  # fmt: skip
             seconds = time.perf_counter() - t0
             t1 = time.perf_counter()
             if reference is None and fit.correspondences.sum() > 0:
@@ -246,6 +257,16 @@ def run_tracking(
         **summarise(recs, export_model.skeleton.names, rig.names, opt, reference),
         "fps": len(recs) / fit_s if fit_s > 0 else None,
         "cameras_sat_out": {str(r.frame): json.loads(r.notes) for r in recs if r.notes},
+        **(
+            {
+                "limb_recoveries_this_session": recoveries,
+                "limbs_replaced_this_session": sum(
+                    1 for r in recoveries.values() if r["replaced_by"]
+                ),
+            }
+            if opt.recovery.enabled
+            else {}
+        ),
         "timings": {
             "wall_s_this_session": wall,
             "tracking_s_per_stage_this_session": dict(fitter.timings),

@@ -1,0 +1,194 @@
+"""Recovering a lost limb: a search over a few restarts of the frame's ICP.
+
+ICP is a local method. When an arm or a leg falls behind the person (a silhouette that no longer
+separates it from the body, a blob that holds a foot), the matches near it stop pulling it back
+and the limb stays where the image has no person. After a frame's fit, this module measures, per
+limb, the share of the limb's rendered pixels that fall outside the observed silhouettes (summed
+over the cameras). A limb above ``RecoveryOptions.suspect_share`` is suspect: the frame is fitted
+again from restarts in which only that limb's root joint (shoulder or hip) is turned by
+``angles_rad`` about each of its three parameter directions, both ways (for a ball joint the
+world axes through its centre; for three revolute joints each angle). A restart replaces the fit
+when its silhouette IoU, averaged over the cameras, is higher by more than ``min_gain``.
+
+The IoU is the observation, so the choice needs no ground truth; a restart only wins where it
+explains more of the silhouettes than the fit it replaces.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.body.kinematics import apply_update
+from twistcap.body.model import BodyModel
+from twistcap.body.pose import Pose
+from twistcap.body.skinning import skin_vertices
+from twistcap.camera import CameraRig
+from twistcap.silhouette.views import CameraView, CroppedMask
+from twistcap.synth.raster import rasterize
+from twistcap.track.icp import FrameFit, SilhouetteFitter
+
+Array = NDArray[np.float64]
+
+LIMB_ROOTS = ("LeftArm", "RightArm", "LeftUpLeg", "RightUpLeg")
+
+
+@dataclass(frozen=True)
+class RecoveryOptions:
+    """Options of :func:`recover_limbs` (off unless ``enabled``).
+
+    Chosen before measuring, not tuned: a quarter of a limb outside every silhouette is far more
+    than the 1-2 px of a well-tracked outline; restarts of 0.4 and 0.8 rad cover the motion of a
+    fast limb between frames at 60 fps several times over; one percentage point of IoU is about
+    the change that one misplaced forearm makes in the studio's views."""
+
+    enabled: bool = False
+    suspect_share: float = 0.25
+    angles_rad: tuple[float, ...] = (0.4, 0.8)
+    min_gain: float = 0.01
+    limbs: tuple[str, ...] = LIMB_ROOTS
+
+    def __post_init__(self) -> None:
+        if not 0 < self.suspect_share < 1:
+            raise ValueError(
+                f"RecoveryOptions.suspect_share must lie in (0, 1), got {self.suspect_share}"
+            )
+        if not self.angles_rad or any(not a > 0 for a in self.angles_rad):
+            raise ValueError(f"RecoveryOptions.angles_rad must be positive, got {self.angles_rad}")
+        if self.min_gain < 0:
+            raise ValueError(f"RecoveryOptions.min_gain must be >= 0, got {self.min_gain}")
+
+
+@dataclass(frozen=True)
+class Limb:
+    """A limb of a skeleton: ``name`` (its root joint in the ball model), ``dofs`` the root's
+    parameters (one ball joint's three, or three revolute joints' one each) and ``segments``
+    ``(J,)`` bool, the segments it carries."""
+
+    name: str
+    dofs: NDArray[np.int64]
+    segments: NDArray[np.bool_]
+
+
+def limbs_of(model: BodyModel, names: Sequence[str] = LIMB_ROOTS) -> list[Limb]:
+    """The limbs ``names`` of ``model`` (a ball-joint model or its three-revolute variant, whose
+    joints are named ``<name>.r1`` ... ``<name>.r3``); names the model lacks are skipped."""
+    sk = model.skeleton
+    out = []
+    for name in names:
+        joints = [j for j, n in enumerate(sk.names) if n == name or n.startswith(name + ".r")]
+        if not joints:
+            continue
+        dofs = np.concatenate([sk.dof_offsets[j] + np.arange(sk.dofs[j]) for j in joints]).astype(
+            np.int64
+        )
+        segments = sk.chain_mask[:, joints[0]].copy()  # the root's subtree
+        out.append(Limb(name, dofs, segments))
+    return out
+
+
+def _rendered(
+    model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[CameraView]
+) -> list[tuple[NDArray[np.int32], tuple[int, int], CroppedMask] | None]:
+    verts = skin_vertices(model.kinematics(pose), model.mesh)
+    out: list[tuple[NDArray[np.int32], tuple[int, int], CroppedMask] | None] = []
+    for cam, view in zip(rig, views, strict=True):
+        if view.contour is None or view.mask is None:
+            out.append(None)
+            continue
+        r = rasterize(cam, verts, model.mesh.faces, crop=True)
+        out.append((r.face, r.origin, view.mask))
+    return out
+
+
+def _observed(mask: CroppedMask, origin: tuple[int, int], shape: tuple[int, int]) -> NDArray:
+    """The observed mask over the region ``shape`` ``(h, w)`` at ``origin`` of a rendering."""
+    h, w = shape
+    out = np.zeros((h, w), dtype=bool)
+    (mu, mv), (ru, rv) = mask.origin, origin
+    mh, mw = mask.bits.shape
+    u0, v0 = max(mu, ru), max(mv, rv)
+    u1, v1 = min(mu + mw, ru + w), min(mv + mh, rv + h)
+    if u1 > u0 and v1 > v0:
+        out[v0 - rv : v1 - rv, u0 - ru : u1 - ru] = mask.bits[v0 - mv : v1 - mv, u0 - mu : u1 - mu]
+    return out
+
+
+def silhouette_scores(
+    model: BodyModel,
+    rig: CameraRig,
+    pose: Pose,
+    views: Sequence[CameraView],
+    limbs: Sequence[Limb],
+) -> tuple[float, Array]:
+    """``(mean IoU over the cameras with a silhouette, (L,) share of each limb's rendered pixels
+    outside the observed silhouettes, summed over those cameras)``."""
+    face_segment = model.mesh.dominant_segment[model.mesh.faces[:, 0]]
+    ious = []
+    outside = np.zeros(len(limbs))
+    total = np.zeros(len(limbs))
+    for item in _rendered(model, rig, pose, views):
+        if item is None:
+            continue
+        face, origin, mask = item
+        model_px = face >= 0
+        seen = _observed(mask, origin, face.shape)
+        inter = int((model_px & seen).sum())
+        union = int(model_px.sum()) + mask.area - inter
+        ious.append(inter / union if union else 1.0)
+        seg = face_segment[face[model_px]]
+        off = ~seen[model_px]
+        for i, limb in enumerate(limbs):
+            on_limb = limb.segments[seg]
+            total[i] += on_limb.sum()
+            outside[i] += (on_limb & off).sum()
+    share = np.divide(outside, total, out=np.zeros_like(outside), where=total > 0)
+    return (float(np.mean(ious)) if ious else float("nan")), share
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """What :func:`recover_limbs` did in a frame: the limbs found suspect, the one restarted
+    (``""``: none replaced the fit), and the mean IoU before and after."""
+
+    suspects: tuple[str, ...]
+    replaced_by: str
+    iou_before: float
+    iou_after: float
+    restarts: int
+
+
+def recover_limbs(
+    fitter: SilhouetteFitter,
+    views: Sequence[CameraView],
+    fit: FrameFit,
+    options: RecoveryOptions,
+    keypoints: NDArray[np.float64] | None = None,
+) -> tuple[FrameFit, Recovery]:
+    """Check ``fit`` (the frame's fit from ``views``) for lost limbs and, for each suspect one,
+    refit from restarts (see the module docstring); returns the fit to keep and a record."""
+    model, rig = fitter.model, fitter.rig
+    limbs = limbs_of(model, options.limbs)
+    iou0, share = silhouette_scores(model, rig, fit.pose, views, limbs)
+    suspects = [limb for limb, s in zip(limbs, share, strict=True) if s > options.suspect_share]
+    best, best_iou, best_name, restarts = fit, iou0, "", 0
+    contours = [v.contour for v in views]
+    n_dof = model.skeleton.n_dof
+    for limb in suspects:
+        for angle in options.angles_rad:
+            for d in limb.dofs:
+                for sign in (1.0, -1.0):
+                    delta = np.zeros(n_dof)
+                    delta[d] = sign * angle
+                    start = apply_update(model.skeleton, fit.pose, delta)
+                    trial = fitter.fit(contours, start, keypoints)
+                    restarts += 1
+                    score, _ = silhouette_scores(model, rig, trial.pose, views, limbs)
+                    if score > best_iou + options.min_gain:
+                        best, best_iou, best_name = trial, score, limb.name
+    return best, Recovery(
+        tuple(limb.name for limb in suspects), best_name, iou0, best_iou, restarts
+    )

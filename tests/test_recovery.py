@@ -1,0 +1,123 @@
+"""Lost-limb recovery: suspect limbs found from the silhouettes, restarts that bring them back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from twistcap.body import three_revolute_variant
+from twistcap.body.kinematics import apply_update
+from twistcap.body.poses import walk_pose
+from twistcap.camera import studio_ring
+from twistcap.synth.studio import StudioSource
+from twistcap.track.icp import FrameFit, IcpOptions, SilhouetteFitter
+from twistcap.track.recovery import (
+    RecoveryOptions,
+    limbs_of,
+    recover_limbs,
+    silhouette_scores,
+)
+
+RIG = studio_ring()
+
+
+def _turned(model, pose, joint: str, axis: int, angle: float):
+    """``pose`` with the ball joint ``joint`` turned by ``angle`` about world axis ``axis``."""
+    sk = model.skeleton
+    delta = np.zeros(sk.n_dof)
+    delta[sk.dof_offsets[sk.index(joint)] + axis] = angle
+    return apply_update(sk, pose, delta)
+
+
+def test_limbs_of_both_models_name_the_same_segments(human):
+    sk = human.skeleton
+    limbs = {limb.name: limb for limb in limbs_of(human)}
+    assert set(limbs) == {"LeftArm", "RightArm", "LeftUpLeg", "RightUpLeg"}
+    left_arm = limbs["LeftArm"]
+    assert left_arm.dofs.tolist() == list(sk.dof_offsets[sk.index("LeftArm")] + np.arange(3))
+    carried = {sk.names[s] for s in np.flatnonzero(left_arm.segments)}
+    assert carried == {"LeftArm", "LeftForeArm", "LeftHand"}
+    variant = three_revolute_variant(human).model
+    rl = {limb.name: limb for limb in limbs_of(variant)}["LeftArm"]
+    vs = variant.skeleton
+    assert rl.dofs.tolist() == [vs.dof_offsets[vs.index(f"LeftArm.r{i}")] for i in (1, 2, 3)]
+    carried = {vs.names[s] for s in np.flatnonzero(rl.segments)}
+    assert carried == {"LeftArm.r1", "LeftArm.r2", "LeftArm.r3", "LeftForeArm", "LeftHand"}
+
+
+def test_silhouette_scores_find_the_limb_that_is_off(human):
+    truth = walk_pose(human)
+    views = StudioSource(human, RIG, [truth]).views(0)
+    limbs = limbs_of(human)
+    iou, share = silhouette_scores(human, RIG, truth, views, limbs)
+    assert iou == pytest.approx(1.0, abs=1e-12)  # the studio renders with the same rasteriser
+    np.testing.assert_allclose(share, 0.0, atol=1e-12)
+    off = _turned(human, truth, "LeftArm", 0, 0.8)
+    iou_off, share_off = silhouette_scores(human, RIG, off, views, limbs)
+    names = [limb.name for limb in limbs]
+    assert iou_off < 0.97
+    assert share_off[names.index("LeftArm")] > 0.25
+    for name in ("RightArm", "LeftUpLeg", "RightUpLeg"):
+        assert share_off[names.index(name)] < 0.02, name
+
+
+def test_a_lost_arm_is_brought_back_and_a_good_fit_is_left_alone(human):
+    truth = walk_pose(human)
+    views = StudioSource(human, RIG, [truth]).views(0)
+    fitter = SilhouetteFitter(human, RIG, IcpOptions(threads=1))
+    opts = RecoveryOptions(enabled=True)
+    # a fit whose left arm is lost: turned 0.8 rad away from the silhouettes
+    lost = _turned(human, truth, "LeftArm", 0, 0.8)
+    zeros = np.zeros(len(RIG), np.int64)
+    fit = FrameFit(lost, 1, 1, 1.0, zeros, 1.0)
+    kept, rec = recover_limbs(fitter, views, fit, opts)
+    assert rec.suspects == ("LeftArm",)
+    assert rec.replaced_by == "LeftArm"
+    assert rec.restarts == 12  # 2 angles x 3 directions x 2 signs
+    assert rec.iou_after > rec.iou_before + opts.min_gain
+    err = np.linalg.norm(
+        human.kinematics(kept.pose).centres_world - human.kinematics(truth).centres_world, axis=1
+    )
+    assert err.max() < 0.01  # metres: every joint back, the hand included
+    # the truth itself has nothing suspect: the fit is returned as it is
+    good = FrameFit(truth, 1, 1, 0.0, zeros, 1.0)
+    same, rec = recover_limbs(fitter, views, good, opts)
+    assert same is good and rec.suspects == () and rec.restarts == 0
+    fitter.close()
+
+
+def test_recovery_options_are_checked():
+    for bad in ({"suspect_share": 0.0}, {"angles_rad": ()}, {"angles_rad": (-0.1,)},
+                {"min_gain": -1.0}):  # fmt: skip
+        with pytest.raises(ValueError, match="RecoveryOptions"):
+            RecoveryOptions(**bad)
+
+
+def test_run_tracking_restarts_a_lost_arm_and_says_so(human, tmp_path):
+    """A run that starts with the left arm turned 1.2 rad away: plain ICP keeps it lost, the
+    restarts bring it back in the first frame, and the run's summary records it."""
+    from twistcap.pipeline import RunOptions, run_tracking
+
+    rig = studio_ring(4)
+    truth = walk_pose(human)
+    source = StudioSource(human, rig, [truth, truth])
+    start = _turned(human, truth, "LeftArm", 0, 1.2)
+    worst = {}
+    for enabled in (False, True):
+        opts = RunOptions(
+            icp=IcpOptions(threads=1), progress=False, overlay_video=False,
+            recovery=RecoveryOptions(enabled=enabled),
+        )  # fmt: skip
+        s = run_tracking(
+            human, rig, source, start, tmp_path / str(enabled), 60.0, opts, truth=source.truth()
+        )
+        worst[enabled] = s["max_joint_error_mm"]
+        if enabled:
+            rec = s["limb_recoveries_this_session"]["0"]
+            assert rec["suspects"] == ["LeftArm"] and rec["replaced_by"] == "LeftArm"
+            assert rec["iou_after"] > rec["iou_before"] + 0.01
+            assert s["limbs_replaced_this_session"] == 1
+        else:
+            assert "limb_recoveries_this_session" not in s
+    assert worst[False] > 150.0  # millimetres: plain ICP leaves the arm lost
+    assert worst[True] < 50.0
