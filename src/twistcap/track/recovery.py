@@ -29,7 +29,7 @@ from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
 from twistcap.silhouette.views import CameraView, CroppedMask
 from twistcap.synth.raster import rasterize
-from twistcap.track.icp import FrameFit, SilhouetteFitter
+from twistcap.track.icp import FrameFit, NoCorrespondences, SilhouetteFitter
 
 Array = NDArray[np.float64]
 
@@ -184,8 +184,12 @@ def recover_limbs(
                     delta = np.zeros(n_dof)
                     delta[d] = sign * angle
                     start = apply_update(model.skeleton, fit.pose, delta)
-                    trial = fitter.fit(contours, start, keypoints)
-                    restarts += 1
+                    try:
+                        trial = fitter.fit(contours, start, keypoints)
+                    except NoCorrespondences:  # the restart matched nothing: not a candidate
+                        continue
+                    finally:
+                        restarts += 1
                     score, _ = silhouette_scores(model, rig, trial.pose, views, limbs)
                     if score > best_iou + options.min_gain:
                         best, best_iou, best_name = trial, score, limb.name
