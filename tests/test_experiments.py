@@ -117,9 +117,13 @@ def test_partway_pose_follows_each_geodesic(setup):
     j = setup.ball.skeleton.index("RightArm")
     slerp = Slerp([0.0, 1.0], Rotation.from_matrix([start.rotations[j], target.rotations[j]]))
     np.testing.assert_allclose(mid.rotations[j], slerp([f]).as_matrix()[0], atol=1e-12)
-    # the root's rotation is slerped as well; its centre moves on a screw
-    slerp = Slerp([0.0, 1.0], Rotation.from_matrix([start.root[:3, :3], target.root[:3, :3]]))
-    np.testing.assert_allclose(mid.root[:3, :3], slerp([f]).as_matrix()[0], atol=1e-12)
+    # the root moves on the screw from start to target: g_s expm(f logm(g_s^-1 g_t)), computed
+    # here with scipy's matrix exponential and logarithm
+    from scipy.linalg import expm, logm
+
+    screw = start.root @ expm(f * np.real(logm(np.linalg.inv(start.root) @ target.root)))
+    np.testing.assert_allclose(mid.root, screw, atol=1e-10)
+    np.testing.assert_allclose(partway_pose(start, target, 0.0).root, start.root, atol=1e-12)
     np.testing.assert_allclose(
         mid.angles, start.angles + f * (target.angles - start.angles), atol=1e-15
     )

@@ -9,6 +9,7 @@ from twistcap.body import three_revolute_variant
 from twistcap.body.kinematics import apply_update
 from twistcap.body.poses import walk_pose
 from twistcap.camera import studio_ring
+from twistcap.synth.raster import rasterize
 from twistcap.synth.studio import StudioSource
 from twistcap.track.icp import FrameFit, IcpOptions, SilhouetteFitter
 from twistcap.track.recovery import (
@@ -56,6 +57,14 @@ def test_silhouette_scores_find_the_limb_that_is_off(human):
     iou_off, share_off = silhouette_scores(human, RIG, off, views, limbs)
     names = [limb.name for limb in limbs]
     assert iou_off < 0.97
+    # the mean IoU is the views' own IoU of the full-image masks
+    verts = human.vertices(off)
+    reference = []
+    for cam, view in zip(RIG, views, strict=True):
+        model_mask = rasterize(cam, verts, human.mesh.faces).mask
+        seen = view.mask.full()
+        reference.append((model_mask & seen).sum() / (model_mask | seen).sum())
+    assert iou_off == pytest.approx(float(np.mean(reference)), abs=1e-12)
     assert share_off[names.index("LeftArm")] > 0.25
     for name in ("RightArm", "LeftUpLeg", "RightUpLeg"):
         assert share_off[names.index(name)] < 0.02, name
@@ -83,6 +92,37 @@ def test_a_lost_arm_is_brought_back_and_a_good_fit_is_left_alone(human):
     good = FrameFit(truth, 1, 1, 0.0, zeros, 1.0)
     same, rec = recover_limbs(fitter, views, good, opts)
     assert same is good and rec.suspects == () and rec.restarts == 0
+    fitter.close()
+
+
+def test_the_three_revolute_variant_recovers_too(human):
+    variant = three_revolute_variant(human)
+    model = variant.model
+    truth_b = walk_pose(human)
+    truth = variant.from_ball_pose(truth_b)
+    views = StudioSource(human, RIG, [truth_b]).views(0)
+    sk = model.skeleton
+    delta = np.zeros(sk.n_dof)
+    delta[sk.dof_offsets[sk.index("LeftArm.r1")]] = 0.8
+    lost = apply_update(sk, truth, delta)
+    fitter = SilhouetteFitter(model, RIG, IcpOptions(threads=1))
+    zeros = np.zeros(len(RIG), np.int64)
+    kept, rec = recover_limbs(fitter, views, FrameFit(lost, 1, 1, 1.0, zeros, 1.0),
+                              RecoveryOptions(enabled=True))  # fmt: skip
+    fitter.close()
+    assert rec.suspects == ("LeftArm",) and rec.replaced_by == "LeftArm"
+    err = np.linalg.norm(
+        model.kinematics(kept.pose).centres_world - model.kinematics(truth).centres_world, axis=1
+    )
+    assert err.max() < 0.01
+
+
+def test_a_model_without_the_limbs_is_refused(human):
+    fitter = SilhouetteFitter(human, RIG, IcpOptions(threads=1))
+    views = StudioSource(human, RIG, [walk_pose(human)]).views(0)
+    fit = FrameFit(walk_pose(human), 1, 1, 0.0, np.zeros(len(RIG), np.int64), 1.0)
+    with pytest.raises(ValueError, match="none of the limbs"):
+        recover_limbs(fitter, views, fit, RecoveryOptions(enabled=True, limbs=("Tail",)))
     fitter.close()
 
 

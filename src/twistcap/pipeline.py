@@ -39,7 +39,7 @@ from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
 from twistcap.track.icp import FrameFit, IcpOptions, NoCorrespondences, SilhouetteFitter
 from twistcap.track.metrics import GroundTruth, rotation_errors_deg
-from twistcap.track.recovery import RecoveryOptions, recover_limbs
+from twistcap.track.recovery import RecoveryOptions, limbs_of, recover_limbs
 from twistcap.track.sequence import lost_reason
 
 Array = NDArray[np.float64]
@@ -129,6 +129,10 @@ def run_tracking(
         )
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
+    if opt.recovery.enabled and not limbs_of(model, opt.recovery.limbs):
+        raise ValueError(
+            f"limb recovery is on, but the model has none of the limbs {list(opt.recovery.limbs)}"
+        )
     kset = getattr(source, "keypoint_set", None)
     folder = RunFolder(
         out, model, rig.names, fps, ground_truth=truth is not None, resume=resume,

@@ -5,8 +5,9 @@ separates it from the body, a blob that holds a foot), the matches near it stop 
 and the limb stays where the image has no person. After a frame's fit, this module measures, per
 limb, the share of the limb's rendered pixels that fall outside the observed silhouettes (summed
 over the cameras). A limb above ``RecoveryOptions.suspect_share`` is suspect: the frame is fitted
-again from restarts in which only that limb's root joint (shoulder or hip) is turned by
-``angles_rad`` about each of its three parameter directions, both ways (for a ball joint the
+again from restarts (12 per suspect limb by default) in which only that limb's root joint
+(shoulder or hip) is turned by ``angles_rad`` about each of its three parameter directions, both
+ways (for a ball joint the
 world axes through its centre; for three revolute joints each angle). A restart replaces the fit
 when its silhouette IoU, averaged over the cameras, is higher by more than ``min_gain``.
 
@@ -169,12 +170,22 @@ def recover_limbs(
     keypoints: NDArray[np.float64] | None = None,
 ) -> tuple[FrameFit, Recovery]:
     """Check ``fit`` (the frame's fit from ``views``) for lost limbs and, for each suspect one,
-    refit from restarts (see the module docstring); returns the fit to keep and a record."""
+    refit from restarts (see the module docstring); returns the fit to keep and a record.
+
+    Every suspect limb's restarts start from ``fit``, and the best restart of all is kept (at
+    most one limb is replaced per frame). Raises ``ValueError`` when the model has none of
+    ``options.limbs``."""
     model, rig = fitter.model, fitter.rig
     limbs = limbs_of(model, options.limbs)
+    if not limbs:
+        raise ValueError(
+            f"limb recovery: the model has none of the limbs {list(options.limbs)} (joints "
+            "named like the default human's, or <name>.r1..r3 in a three-revolute variant)"
+        )
     iou0, share = silhouette_scores(model, rig, fit.pose, views, limbs)
     suspects = [limb for limb, s in zip(limbs, share, strict=True) if s > options.suspect_share]
     best, best_iou, best_name, restarts = fit, iou0, "", 0
+    mirrored = fitter.last_mirrored.copy()  # the keypoint sides of the fit that is kept
     contours = [v.contour for v in views]
     n_dof = model.skeleton.n_dof
     for limb in suspects:
@@ -193,6 +204,8 @@ def recover_limbs(
                     score, _ = silhouette_scores(model, rig, trial.pose, views, limbs)
                     if score > best_iou + options.min_gain:
                         best, best_iou, best_name = trial, score, limb.name
+                        mirrored = fitter.last_mirrored.copy()
+    fitter.last_mirrored = mirrored
     return best, Recovery(
         tuple(limb.name for limb in suspects), best_name, iou0, best_iou, restarts
     )
