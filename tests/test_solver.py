@@ -397,3 +397,28 @@ def test_joint_limits_keep_every_iterate_inside(human, rng):
     # clamping leaves in-range angles alone
     inside = Pose.identity(sk)
     assert np.array_equal(clamp_to_limits(sk, inside).angles, inside.angles)
+
+
+def test_lines_through_points_pass_through_them_and_name_bad_input(human):
+    pts = ModelPoints.from_mesh(human.mesh)
+    targets = human.vertices(human.rest_pose())
+    lines = lines_through_points(RIG, pts, targets)
+    assert len(lines) == len(RIG) * len(pts)  # every camera sees every point of the studio
+    X = targets[lines.point_index]
+    assert lie.point_line_distance(X, lines.n, lines.m).max() < 1e-9
+    # each ray leaves its own camera's centre
+    for c, cam in enumerate(RIG):
+        sel = lines.camera == c
+        d = lie.point_line_distance(np.broadcast_to(cam.centre_world, X[sel].shape), lines.n[sel],
+                                    lines.m[sel])  # fmt: skip
+        assert d.max() < 1e-12
+    bad = targets.copy()
+    bad[7, 1] = np.nan
+    with pytest.raises(CorrespondenceError, match="point 7 is NaN"):
+        lines_through_points(RIG, pts, bad)
+    with pytest.raises(CorrespondenceError, match="weights must be"):
+        lines_through_points(RIG, pts, targets, weights=np.ones(3))
+    w = np.ones(len(pts))
+    w[0] = -1.0
+    with pytest.raises(CorrespondenceError, match="finite and >= 0"):
+        lines_through_points(RIG, pts, targets, weights=w)

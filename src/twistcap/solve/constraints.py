@@ -223,13 +223,31 @@ def lines_through_points(
     T = np.asarray(targets_world, dtype=np.float64)
     if T.shape != (len(points), 3):
         raise CorrespondenceError(f"targets_world must be ({len(points)}, 3), got {T.shape}")
-    pis, cis, pxs = [], [], []
-    for c, cam in enumerate(rig):
+    if not np.all(np.isfinite(T)):
+        raise CorrespondenceError(f"targets_world: point {_first_bad_row(T)} is NaN or infinite")
+    pis, cis, ns, ms = [], [], [], []
+    for c, cam in enumerate(rig):  # the rays camera by camera, as lines_from_pixels makes them
         px, depth = cam.project(T)
         ok = depth > 0
+        n, m = cam.backproject(px[ok])
         pis.append(np.flatnonzero(ok))
-        cis.append(np.full(int(ok.sum()), c))
-        pxs.append(px[ok])
+        cis.append(np.full(n.shape[0], c, dtype=np.int64))
+        ns.append(n)
+        ms.append(m)
     pi = np.concatenate(pis)
-    w = None if weights is None else np.asarray(weights, dtype=np.float64)[pi]
-    return lines_from_pixels(rig, points, pi, np.concatenate(cis), np.concatenate(pxs), w)
+    if pi.size == 0:
+        raise CorrespondenceError(
+            "there are no correspondences (every point is behind the cameras)"
+        )
+    if weights is None:
+        w = np.ones(pi.size)
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (len(points),):
+            raise CorrespondenceError(f"weights must be ({len(points)},), got {w.shape}")
+        w = w[pi]
+        if not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise CorrespondenceError("weights must be finite and >= 0")
+    return LineConstraints(
+        points, pi.astype(np.int64), np.concatenate(ns), np.concatenate(ms), w, np.concatenate(cis)
+    )
