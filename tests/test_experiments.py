@@ -11,6 +11,7 @@ from twistcap import lie
 from twistcap.body.baseline import mirrored_angles, revolute_rotation
 from twistcap.experiments.convergence import (
     TARGET_RIGHT_SHOULDER,
+    arm_rotation_pair,
     convergence_poses,
     partway_pose,
     run_convergence,
@@ -86,6 +87,18 @@ def test_convergence_experiment_reports_what_it_measured(tmp_path, setup):
     assert first == sorted(first) and first[-1] == pytest.approx(
         on_disk["models"]["ball"]["errors"][0]
     )
+    # the pair from the arm rotations: frame 0 and a frame near the revolute singularity
+    pair = on_disk["arm_rotation_pair"]
+    assert pair["frames"][0] == 0 and pair["frames"][1] > 0
+    assert abs(abs(pair["right_shoulder_theta2"]) - np.pi / 2) < 0.15
+    a, b, _ = arm_rotation_pair(setup)
+    lines_b, _ = section4_lines(setup, b)
+    first = point_line_distances(setup.ball.kinematics(a), lines_b).mean()
+    for name, m in pair["models"].items():
+        assert len(m["errors"]) == m["iterations"] + 1
+        assert m["errors"][0] == pytest.approx(first, rel=1e-12)
+        if m["converged"]:
+            assert m["errors"][-1] < 1e-9, name
     sh = summary["right_shoulder"]
     assert len(sh["revolute_angles"]) == on_disk["models"]["revolute3"]["iterations"] + 1
     assert len(sh["ball_scaled_axis"]) == on_disk["models"]["ball"]["iterations"] + 1

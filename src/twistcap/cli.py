@@ -125,6 +125,13 @@ def cmd_experiment_convergence(args: argparse.Namespace) -> int:
                for k in ("ball", "revolute3")]  # fmt: skip
         print(f"{row['fraction']:8.2f} {row['ball']['initial_error_m']:15.3e} {its[0]:>6s} "
               f"{its[1]:>9s}")  # fmt: skip
+    pair = summary["arm_rotation_pair"]
+    its = [f"{pair['models'][k]['iterations']}{'' if pair['models'][k]['converged'] else '*'}"
+           f"{'' if pair['models'][k]['monotonic'] else ' (not monotonic)'}"
+           for k in ("ball", "revolute3")]  # fmt: skip
+    print(f"\nfast arm rotations, frames {pair['frames'][0]} and {pair['frames'][1]} "
+          f"(right shoulder theta2 = {pair['right_shoulder_theta2']:.3f}): ball {its[0]}, "
+          f"revolute3 {its[1]} iterations")  # fmt: skip
     print(f"wrote {out}/summary.json and the figures")
     return 0
 

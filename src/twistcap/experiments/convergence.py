@@ -10,6 +10,8 @@ identical geometry. Written to ``DIR``:
   ``errors`` (mean point-to-ray distance in metres per iteration, Eq. 15, first entry at the
   start), ``conditions`` (cond(A) per iteration) and the final pose error; the right shoulder's
   parameters per iteration; the settings.
+* ``arm_rotation_pair``: the same solve between two distant frames of the generated fast arm
+  rotations (:func:`arm_rotation_pair`), closer to the paper's pair from its arm sequence.
 * ``sweep``: the same solve towards targets part of the way from the start to the target
   (``SWEEP_FRACTIONS`` of each joint's geodesic, see :func:`partway_pose`), for both models:
   how the iteration count grows with the size of the motion.
@@ -86,6 +88,62 @@ def _sweep(setup: Setup, start_b: Pose, target_b: Pose, opts: SolverOptions) -> 
     return rows
 
 
+# The paper's pair is "two distant frame poses of one of the real sequences" (fast arm
+# rotations). Ours, fixed before the first run: in the generated fast arm rotations' default 4 s
+# (240 frames at 60 fps), the frame whose right shoulder is within ARM_PAIR_THETA2_TOL of the
+# revolute model's singularity (|theta2| = pi/2) and whose vertices lie farthest (mean distance)
+# from frame 0's; the pair is frame 0 and that frame.
+ARM_PAIR_FRAMES = 240
+ARM_PAIR_THETA2_TOL = 0.15
+
+
+def arm_rotation_pair(setup: Setup) -> tuple[Pose, Pose, dict[str, Any]]:
+    """``(start, target, description)``: two distant frames of the fast arm rotations (see
+    ``ARM_PAIR_FRAMES``), ball-model poses."""
+    from twistcap.synth.motions import fast_arm_rotations
+
+    poses = fast_arm_rotations(setup.ball, ARM_PAIR_FRAMES)
+    i2 = setup.variant.triples["RightArm"][1]
+    theta2 = np.array([setup.variant.from_ball_pose(p).angles[i2, 0] for p in poses])
+    near = np.flatnonzero(np.abs(np.abs(theta2) - np.pi / 2) < ARM_PAIR_THETA2_TOL)
+    first = setup.ball.vertices(poses[0])
+    dist = [
+        float(np.linalg.norm(setup.ball.vertices(poses[k]) - first, axis=1).mean()) for k in near
+    ]
+    k = int(near[int(np.argmax(dist))])
+    return (
+        poses[0],
+        poses[k],
+        {
+            "frames": [0, k],
+            "right_shoulder_theta2": float(theta2[k]),
+            "mean_vertex_distance_m": max(dist),
+        },
+    )
+
+
+def _solve_pair(setup: Setup, start_b: Pose, target_b: Pose, opts: SolverOptions) -> dict[str, Any]:
+    lines_b, lines_r = section4_lines(setup, target_b)
+    out: dict[str, Any] = {}
+    for name, model, start, lines in (
+        ("ball", setup.ball, start_b, lines_b),
+        ("revolute3", setup.revolute, setup.variant.from_ball_pose(start_b), lines_r),
+    ):
+        res = solve_pose(model.skeleton, start, lines, opts)
+        out[name] = {
+            "iterations": res.iterations,
+            "converged": bool(res.converged),
+            "monotonic": bool(np.all(np.diff(res.errors) <= 0)),
+            "errors": res.errors.tolist(),
+        }
+    return out
+
+
+def _arm_pair(setup: Setup, opts: SolverOptions) -> dict[str, Any]:
+    start, target, about = arm_rotation_pair(setup)
+    return {**about, "models": _solve_pair(setup, start, target, opts)}
+
+
 def _pose_error(setup: Setup, model: str, pose: Pose, target_ball: Pose) -> dict[str, float]:
     m = setup.ball if model == "ball" else setup.revolute
     p = pose if model == "ball" else setup.variant.to_ball_pose(pose)
@@ -143,6 +201,7 @@ def run_convergence(out: Path, options: SolverOptions = PAPER_SOLVER) -> dict[st
         "models": models,
         "right_shoulder": shoulder,
         "sweep": _sweep(setup, start_b, target_b, options),
+        "arm_rotation_pair": _arm_pair(setup, options),
         "settings": {
             "start": "walk pose (mid-stride)",
             "target": "reach pose, right shoulder (theta1, theta2, theta3) = "
