@@ -544,3 +544,25 @@ def test_threads_give_the_same_fit_with_both_cues(human, rig, rng):
         fits[0].pose.to_vector(human.skeleton), fits[1].pose.to_vector(human.skeleton)
     )
     assert np.array_equal(fits[0].correspondences, fits[1].correspondences)
+
+
+def test_fit_lengths_finds_the_rendered_size(human):
+    """The studio renders a body 6 % smaller with 4 % longer limbs than the tracked one: the
+    silhouettes give both factors back to about the fine grid's step (0.02), and the fitted
+    body explains them far better than the unfitted one."""
+    from twistcap.body.proportions import scaled_model
+    from twistcap.camera import studio_ring
+    from twistcap.synth.studio import StudioSource
+    from twistcap.track.icp import IcpOptions
+    from twistcap.track.subject import fit_lengths_to_source
+
+    rig4 = studio_ring(4)
+    pose = walk_pose(human)
+    source = StudioSource(scaled_model(human, 0.94, 1.04), rig4, [pose])
+    lf = fit_lengths_to_source(human, rig4, source, pose, IcpOptions(threads=1), 1)
+    assert abs(lf.overall - 0.94) <= 0.025 and abs(lf.limbs - 1.04) <= 0.025
+    assert not lf.at_grid_end
+    assert lf.scores[(lf.overall, lf.limbs)] > lf.scores[(1.0, 1.0)] + 0.02
+    assert len(lf.scores) <= 25 + 8
+    with pytest.raises(ValueError, match="positive factors"):
+        fit_lengths_to_source(human, rig4, source, pose, IcpOptions(threads=1), 1, (0.0,))

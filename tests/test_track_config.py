@@ -321,3 +321,22 @@ def test_mask_files_sort_naturally(tmp_path):
 
     names = ["f_10.png", "f_9.png", "f_100.png", "f_1.png"]
     assert sorted(names, key=natural_key) == ["f_1.png", "f_9.png", "f_10.png", "f_100.png"]
+
+
+def test_lengths_fitted_from_the_silhouettes_are_the_rendered_ones(example, tmp_path):
+    """The studio example renders the default human itself: fitting height and limb length to
+    its silhouettes gives factors 1 and 1, recorded with the body the run tracked."""
+    cfg = example / "track.toml"
+    text = cfg.read_text()
+    for old, new in (("fit_lengths = false", "fit_lengths = true"),
+                     ("girth_frames = 5", "girth_frames = 1")):  # fmt: skip
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    cfg.write_text(text)
+    out = tmp_path / "run"
+    summary = run_config(cfg, out, progress=False)
+    subject = summary["settings"]["subject"]
+    assert subject["silhouette_overall"] == 1.0 and subject["silhouette_limbs"] == 1.0
+    ious = {(o, f): v for o, f, v in subject["lengths_iou"]}
+    assert ious[(1.0, 1.0)] == max(ious.values()) and ious[(1.0, 1.0)] > ious[(0.95, 1.0)] + 0.02
+    assert (out / "subject" / "model.json").exists()

@@ -173,6 +173,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         resume=args.resume,
         overlay_video=args.video,
         fit_girth=args.fit_girth,
+        fit_lengths=args.fit_lengths,
         keypoints_px=args.keypoints,
         fit_subject=args.fit_subject,
         recover_limbs=args.recover_limbs,
@@ -407,6 +408,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="fit the tracked body's height and limb lengths to the keypoints triangulated over "
         "the first 30 frames (needs --keypoints)",
+    )
+    demo.add_argument(
+        "--fit-lengths",
+        action="store_true",
+        help="fit the tracked body's height and limb length to the first 5 frames' silhouettes "
+        "of each motion before tracking it (every candidate size tracked; slow: about 33 x 5 "
+        "frame fits per motion; default: the rendered body's)",
     )
     demo.add_argument(
         "--recover-limbs",

@@ -49,7 +49,8 @@ class TrackConfig:
     fit_subject: bool = False
     subject_frames: int = 30
     fit_girth: bool = False
-    girth_frames: int = 5
+    girth_frames: int = 5  # also the frames the lengths are fitted to
+    fit_lengths: bool = False
     cache: Path | None = None  # kind "segment": where masks and keypoints are cached
     model_complexity: int = 1
 
@@ -69,7 +70,8 @@ def _get(table: dict[str, Any], key: str, where: str, kind: type, default: Any =
 
 _KEYS = {
     "": {"calibration", "model", "initial_pose", "input", "truth", "options"},
-    "model": {"file", "kind", "fit_subject", "subject_frames", "fit_girth", "girth_frames"},
+    "model": {"file", "kind", "fit_subject", "subject_frames", "fit_girth", "girth_frames",
+              "fit_lengths"},
     "initial_pose": {"file"},
     "input": {"kind", "fps", "frames", "stride", "lengths", "threshold", "cameras", "cache",
               "model_complexity"},
@@ -190,6 +192,7 @@ def load_config(path: str | Path) -> TrackConfig:
     subject_frames = _get(model, "subject_frames", w_m, int, 30)
     fit_girth = _get(model, "fit_girth", w_m, bool, False)
     girth_frames = _get(model, "girth_frames", w_m, int, 5)
+    fit_lengths = _get(model, "fit_lengths", w_m, bool, False)
     if subject_frames < 1 or girth_frames < 1:
         raise ConfigError(f"{w_m}: subject_frames and girth_frames must be >= 1")
     if (fit_subject or init == "auto") and not has_keypoints:
@@ -224,6 +227,7 @@ def load_config(path: str | Path) -> TrackConfig:
         subject_frames=subject_frames,
         fit_girth=fit_girth,
         girth_frames=girth_frames,
+        fit_lengths=fit_lengths,
         cache=rel(cache) if cache else None,
         model_complexity=complexity,
     )
@@ -312,7 +316,7 @@ def _subject_and_start(
     from twistcap.body.poses import t_pose
 
     saved = out / "subject" / "model.json"
-    fitting = cfg.fit_subject or cfg.fit_girth
+    fitting = cfg.fit_subject or cfg.fit_girth or cfg.fit_lengths
     subject: dict[str, Any] | None = None
     started = resume and (out / "poses.npz").exists()
     if started and saved.exists():  # go on with the body the run began with, whatever is asked
@@ -376,6 +380,21 @@ def _subject_and_start(
             raise ConfigError(f"{cfg.path}: cannot find the first pose; " + "; ".join(errors))
         if k:
             subject = {**(subject or {}), "initial_pose_from_frame": k}
+    if cfg.fit_lengths and fitting:
+        from twistcap.track.subject import fit_lengths_to_source
+
+        if progress:
+            print(f"fitting the height and limb length to the first {cfg.girth_frames} "
+                  "frame(s)", file=sys.stderr)  # fmt: skip
+        try:
+            lf = fit_lengths_to_source(ball, rig, source, start, icp, cfg.girth_frames)
+        except ValueError as e:
+            raise ConfigError(f"{cfg.path}: cannot fit the lengths: {e}") from None
+        ball = lf.model
+        subject = {**(subject or {}), "silhouette_overall": lf.overall,
+                   "silhouette_limbs": lf.limbs, "lengths_at_grid_end": lf.at_grid_end,
+                   "lengths_iou": [[o, f, v] for (o, f), v in lf.scores.items()],
+                   "height_m": ball.height, "model_file": "subject/model.json"}  # fmt: skip
     if cfg.fit_girth and fitting:
         from twistcap.track.subject import fit_girth_to_source
 

@@ -52,6 +52,9 @@ class DemoOptions:
     # (twistcap.track.subject); off by default: the demo tracks the body it rendered
     fit_girth: bool = False
     girth_frames: int = 5
+    # fit the tracked body's height and limb length to the silhouettes of each motion's first
+    # frames (twistcap.track.subject.fit_lengths_to_source; before the girth when both are on)
+    fit_lengths: bool = False
     # a simulated keypoint detector (twistcap.synth.studio.SimulatedDetector) with this pixel
     # noise: keypoints join the silhouettes (cues "both"); None: silhouettes only
     keypoints_px: float | None = None
@@ -130,6 +133,9 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 source = WithKeypoints(studio, detector)
             if opts.fit_subject:
                 body, subject = _subject_fitted(body, tracker_rig, source, opts)
+            lengths = None
+            if opts.fit_lengths:
+                body, lengths = _lengths_fitted(body, tracker_rig, studio, poses[0], icp, opts)
             if opts.fit_girth:
                 body, girth = _girth_fitted(body, tracker_rig, studio, poses[0], icp, opts)
             variant = three_revolute_variant(body) if kind == "revolute3" else None
@@ -144,6 +150,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "noise": str(opts.noise) or "clean",
                 "icp": asdict(icp),
                 "girth": girth,
+                "lengths": lengths,
                 "keypoints_px": opts.keypoints_px,
                 "subject": subject,
                 "recover_limbs": opts.recover_limbs,
@@ -166,6 +173,18 @@ def _girth_fitted(
 
     gf = fit_girth_to_source(model, rig, source, start, icp, opts.girth_frames)
     return gf.model, gf.girth
+
+
+def _lengths_fitted(
+    model: BodyModel, rig: CameraRig, source: Any, start: Pose, icp: Any, opts: DemoOptions
+) -> tuple[BodyModel, dict[str, Any]]:
+    """``model`` with the overall scale and limb factor that fit the first ``opts.girth_frames``
+    frames of ``source`` (each candidate tracked from ``start``), and those factors."""
+    from twistcap.track.subject import fit_lengths_to_source
+
+    lf = fit_lengths_to_source(model, rig, source, start, icp, opts.girth_frames)
+    return lf.model, {"overall": lf.overall, "limbs": lf.limbs, "at_grid_end": lf.at_grid_end,
+                      "height_m": lf.model.height}  # fmt: skip
 
 
 def _subject_fitted(

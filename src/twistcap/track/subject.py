@@ -1,4 +1,4 @@
-"""Subject fitting from the silhouettes: how thick the person is.
+"""Subject fitting from the silhouettes: how thick the person is, and how tall and long-limbed.
 
 Keypoints give lengths (:func:`twistcap.keypoints.initialise.fit_subject`) but not girth: a
 muscular or heavy person's silhouette is wider than the default human's at any pose. Here the
@@ -7,6 +7,13 @@ the first frames: the pose of each frame is fitted once with the unthickened mod
 factor of a grid is scored by the mean silhouette IoU over those frames and cameras at those
 poses, and the best one is kept (the grid's step is the resolution; a factor at the grid's end
 is reported as such, since the best may lie beyond it).
+
+Lengths (:func:`fit_lengths_to_source`) cannot be scored that way: poses fitted with a body of
+the wrong size bend to make up for it, and at those poses the right size scores barely better
+(measured: one 1 % step per refit). So every candidate size, an overall scale and a limb-length
+factor (:func:`twistcap.body.proportions.scaled_model`), is tracked over the first frames itself
+and scored by the mean IoU it reaches, on a coarse grid and then on a finer one around the best
+(the two factors trade off against each other, so they are searched together).
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
-from twistcap.body.proportions import thickened_model
+from twistcap.body.proportions import scaled_model, thickened_model
 from twistcap.camera import CameraRig
 from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
@@ -29,6 +36,8 @@ if TYPE_CHECKING:
     from twistcap.track.icp import IcpOptions
 
 GIRTH_GRID = tuple(np.round(np.arange(0.8, 1.501, 0.05), 2))
+LENGTH_GRID = (0.90, 0.95, 1.0, 1.05, 1.10)  # overall scale and limb factor, the coarse grid
+LENGTH_FINE_STEP = 0.02  # then the best's neighbours at this step
 
 
 @dataclass(frozen=True)
@@ -87,6 +96,16 @@ def fit_girth_to_source(
     """:func:`fit_girth` on the first ``n_frames`` frames of a frame source, their poses tracked
     from ``start`` with ``model`` itself (with the source's keypoints when it has them and
     ``icp.cues`` asks for them); frames without any match are left out."""
+    frames = tracked_frames(model, rig, source, start, icp, n_frames)
+    return fit_girth(model, rig, frames, grid)
+
+
+def tracked_frames(
+    model: BodyModel, rig: CameraRig, source: Any, start: Pose, icp: IcpOptions, n_frames: int
+) -> list[tuple[Pose, Sequence[CameraView]]]:
+    """The first ``n_frames`` frames of a frame source with their poses tracked from ``start``
+    with ``model`` (with the source's keypoints when it has them and ``icp.cues`` asks for
+    them); frames without any match are left out."""
     from dataclasses import replace
 
     from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
@@ -107,4 +126,63 @@ def fit_girth_to_source(
             frames.append((pose, views))
     finally:
         fitter.close()
-    return fit_girth(model, rig, frames, grid)
+    return frames
+
+
+@dataclass(frozen=True)
+class LengthFit:
+    """The rescaled model, its overall scale and limb factor (relative to the input model), the
+    mean IoU of every candidate tried (``(overall, limbs)``), and whether the best lies on the
+    coarse grid's edge (the truth may lie beyond it)."""
+
+    model: BodyModel
+    overall: float
+    limbs: float
+    scores: dict[tuple[float, float], float]
+    at_grid_end: bool
+
+
+def fit_lengths_to_source(
+    model: BodyModel,
+    rig: CameraRig,
+    source: Any,
+    start: Pose,
+    icp: IcpOptions,
+    n_frames: int,
+    grid: Sequence[float] = LENGTH_GRID,
+    fine_step: float = LENGTH_FINE_STEP,
+) -> LengthFit:
+    """The ``(overall, limbs)`` factors whose model, tracked over the first ``n_frames`` frames
+    of ``source`` from ``start``, overlaps their silhouettes best: every pair of ``grid``, then
+    the best pair's neighbours ``fine_step`` away (see the module docstring). Costs
+    ``(len(grid)^2 + 8) n_frames`` frame fits."""
+    values = sorted(float(g) for g in grid)
+    if not values or any(not g > 0 for g in values) or not fine_step > 0:
+        raise ValueError(
+            f"the length grid must hold positive factors and the fine step be positive, got "
+            f"{list(grid)} and {fine_step}"
+        )
+    scores: dict[tuple[float, float], float] = {}
+
+    def score(key: tuple[float, float]) -> float:
+        key = (round(key[0], 6), round(key[1], 6))
+        if key not in scores:
+            m = scaled_model(model, key[0], key[1])
+            frames = tracked_frames(m, rig, source, start, icp, n_frames)
+            scores[key] = mean_iou(m, rig, frames) if frames else float("-inf")
+        return scores[key]
+
+    coarse = max(((o, f) for o in values for f in values), key=score)
+    fine = [
+        (coarse[0] + i * fine_step, coarse[1] + j * fine_step)
+        for i in (-1, 0, 1) for j in (-1, 0, 1)
+        if coarse[0] + i * fine_step > 0 and coarse[1] + j * fine_step > 0
+    ]  # fmt: skip
+    for key in fine:
+        score(key)
+    best = max(scores, key=lambda k: scores[k])
+    ends = (values[0], values[-1])
+    return LengthFit(
+        scaled_model(model, best[0], best[1]), best[0], best[1], scores,
+        coarse[0] in ends or coarse[1] in ends,
+    )  # fmt: skip
