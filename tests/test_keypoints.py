@@ -547,9 +547,9 @@ def test_threads_give_the_same_fit_with_both_cues(human, rig, rng):
 
 
 def test_fit_lengths_finds_the_rendered_size(human):
-    """The studio renders a body 6 % smaller with 4 % longer limbs than the tracked one: the
-    silhouettes give both factors back to about the fine grid's step (0.02), and the fitted
-    body explains them far better than the unfitted one."""
+    """The studio renders a body 3 % smaller with 3 % longer limbs than the tracked one, off
+    the coarse grid: the silhouettes give both factors back to within the fine grid's step
+    (0.02), and the fitted body explains them far better than the unfitted one."""
     from twistcap.body.proportions import scaled_model
     from twistcap.camera import studio_ring
     from twistcap.synth.studio import StudioSource
@@ -558,11 +558,15 @@ def test_fit_lengths_finds_the_rendered_size(human):
 
     rig4 = studio_ring(4)
     pose = walk_pose(human)
-    source = StudioSource(scaled_model(human, 0.94, 1.04), rig4, [pose])
+    source = StudioSource(scaled_model(human, 0.97, 1.03), rig4, [pose])
     lf = fit_lengths_to_source(human, rig4, source, pose, IcpOptions(threads=1), 1)
-    assert abs(lf.overall - 0.94) <= 0.025 and abs(lf.limbs - 1.04) <= 0.025
+    assert abs(lf.overall - 0.97) <= 0.02 + 1e-9 and abs(lf.limbs - 1.03) <= 0.02 + 1e-9
     assert not lf.at_grid_end
-    assert lf.scores[(lf.overall, lf.limbs)] > lf.scores[(1.0, 1.0)] + 0.02
-    assert len(lf.scores) <= 25 + 8
+    assert len(lf.scores) == 25 + 8  # the coarse grid and the best's eight neighbours
+    coarse = [k for k in lf.scores if k[0] in (0.9, 0.95, 1.0, 1.05, 1.1) and
+              k[1] in (0.9, 0.95, 1.0, 1.05, 1.1)]  # fmt: skip
+    assert len(coarse) == 25
+    assert lf.scores[(lf.overall, lf.limbs)] >= max(lf.scores[k] for k in coarse)
+    assert lf.scores[(lf.overall, lf.limbs)] > lf.scores[(1.0, 1.0)] + 0.01
     with pytest.raises(ValueError, match="positive factors"):
         fit_lengths_to_source(human, rig4, source, pose, IcpOptions(threads=1), 1, (0.0,))

@@ -340,3 +340,6 @@ def test_lengths_fitted_from_the_silhouettes_are_the_rendered_ones(example, tmp_
     ious = {(o, f): v for o, f, v in subject["lengths_iou"]}
     assert ious[(1.0, 1.0)] == max(ious.values()) and ious[(1.0, 1.0)] > ious[(0.95, 1.0)] + 0.02
     assert (out / "subject" / "model.json").exists()
+    cfg.write_text(text.replace("fit_lengths = true", "fit_lengths = true\nfit_subject = true"))
+    with pytest.raises(ConfigError, match="fit_subject and fit_lengths"):
+        run_config(cfg, tmp_path / "both", progress=False)

@@ -414,7 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="fit the tracked body's height and limb length to the first 5 frames' silhouettes "
         "of each motion before tracking it (every candidate size tracked; slow: about 33 x 5 "
-        "frame fits per motion; default: the rendered body's)",
+        "frame fits per motion and model; default: the rendered body's)",
     )
     demo.add_argument(
         "--recover-limbs",

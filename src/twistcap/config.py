@@ -193,6 +193,11 @@ def load_config(path: str | Path) -> TrackConfig:
     fit_girth = _get(model, "fit_girth", w_m, bool, False)
     girth_frames = _get(model, "girth_frames", w_m, int, 5)
     fit_lengths = _get(model, "fit_lengths", w_m, bool, False)
+    if fit_subject and fit_lengths:
+        raise ConfigError(
+            f"{w_m}: fit_subject and fit_lengths both fit the height and limb lengths (from the "
+            "keypoints and from the silhouettes); set one of them"
+        )
     if subject_frames < 1 or girth_frames < 1:
         raise ConfigError(f"{w_m}: subject_frames and girth_frames must be >= 1")
     if (fit_subject or init == "auto") and not has_keypoints:

@@ -63,7 +63,7 @@ def mean_iou(
             r = rasterize(cam, verts, model.mesh.faces, crop=True)
             scores.append(iou(CroppedMask(r.mask, r.origin, (cam.width, cam.height)), view.mask))
     if not scores:
-        raise ValueError("no camera view with a silhouette to fit the girth to")
+        raise ValueError("no camera view with a silhouette to fit the body to")
     return float(np.mean(scores))
 
 
@@ -132,8 +132,9 @@ def tracked_frames(
 @dataclass(frozen=True)
 class LengthFit:
     """The rescaled model, its overall scale and limb factor (relative to the input model), the
-    mean IoU of every candidate tried (``(overall, limbs)``), and whether the best lies on the
-    coarse grid's edge (the truth may lie beyond it)."""
+    mean IoU of every candidate tried (``(overall, limbs)``), and whether a factor lies at or
+    beyond the coarse grid's ends (the fine step may go one step past them; the truth may lie
+    farther)."""
 
     model: BodyModel
     overall: float
@@ -155,7 +156,9 @@ def fit_lengths_to_source(
     """The ``(overall, limbs)`` factors whose model, tracked over the first ``n_frames`` frames
     of ``source`` from ``start``, overlaps their silhouettes best: every pair of ``grid``, then
     the best pair's neighbours ``fine_step`` away (see the module docstring). Costs
-    ``(len(grid)^2 + 8) n_frames`` frame fits."""
+    ``(len(grid)^2 + 8) n_frames`` frame fits. Every candidate starts from ``start`` as it is:
+    a limb factor moves the feet (scaled_model keeps the pelvis), and the fit makes up for it.
+    A candidate is scored over the frames it could fit; ``ValueError`` when none could."""
     values = sorted(float(g) for g in grid)
     if not values or any(not g > 0 for g in values) or not fine_step > 0:
         raise ValueError(
@@ -173,6 +176,10 @@ def fit_lengths_to_source(
         return scores[key]
 
     coarse = max(((o, f) for o in values for f in values), key=score)
+    if not np.isfinite(scores[(round(coarse[0], 6), round(coarse[1], 6))]):
+        raise ValueError(
+            f"no frame of the first {n_frames} could be fitted with any candidate size"
+        )
     fine = [
         (coarse[0] + i * fine_step, coarse[1] + j * fine_step)
         for i in (-1, 0, 1) for j in (-1, 0, 1)
@@ -181,8 +188,8 @@ def fit_lengths_to_source(
     for key in fine:
         score(key)
     best = max(scores, key=lambda k: scores[k])
-    ends = (values[0], values[-1])
+    lo, hi = values[0] + 1e-9, values[-1] - 1e-9
     return LengthFit(
         scaled_model(model, best[0], best[1]), best[0], best[1], scores,
-        coarse[0] in ends or coarse[1] in ends,
+        any(not lo < x < hi for x in best),
     )  # fmt: skip
