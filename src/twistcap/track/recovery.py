@@ -7,9 +7,9 @@ limb, the share of the limb's rendered pixels that fall outside the observed sil
 over the cameras). A limb above ``RecoveryOptions.suspect_share`` is suspect: the frame is fitted
 again from restarts (12 per suspect limb by default) in which only that limb's root joint
 (shoulder or hip) is turned by ``angles_rad`` about each of its three parameter directions, both
-ways (for a ball joint the
-world axes through its centre; for three revolute joints each angle). A restart replaces the fit
-when its silhouette IoU, averaged over the cameras, is higher by more than ``min_gain``.
+ways (for a ball joint the world axes through its centre; for three revolute joints each angle).
+A restart replaces the fit when its silhouette IoU, averaged over the cameras, is higher by more
+than ``min_gain``.
 
 The IoU is the observation, so the choice needs no ground truth; a restart only wins where it
 explains more of the silhouettes than the fit it replaces.
@@ -41,10 +41,11 @@ LIMB_ROOTS = ("LeftArm", "RightArm", "LeftUpLeg", "RightUpLeg")
 class RecoveryOptions:
     """Options of :func:`recover_limbs` (off unless ``enabled``).
 
-    Chosen before measuring, not tuned: a quarter of a limb outside every silhouette is far more
-    than the 1-2 px of a well-tracked outline; restarts of 0.4 and 0.8 rad cover the motion of a
-    fast limb between frames at 60 fps several times over; one percentage point of IoU is about
-    the change that one misplaced forearm makes in the studio's views."""
+    Chosen before measuring, not tuned: a quarter of a limb's rendered pixels outside the
+    silhouettes is far more than the 1-2 px of a well-tracked outline; restarts of 0.4 and
+    0.8 rad cover the motion of a fast limb between frames at 60 fps several times over; one
+    percentage point of IoU is about the change that one misplaced forearm makes in the studio's
+    views."""
 
     enabled: bool = False
     suspect_share: float = 0.25
