@@ -66,24 +66,13 @@ def partway_pose(start: Pose, target: Pose, fraction: float) -> Pose:
 
 
 def _sweep(setup: Setup, start_b: Pose, target_b: Pose, opts: SolverOptions) -> list[dict]:
-    start_r = setup.variant.from_ball_pose(start_b)
     rows = []
     for f in SWEEP_FRACTIONS:
-        target = partway_pose(start_b, target_b, f)
-        lines_b, lines_r = section4_lines(setup, target)
+        solved = _solve_pair(setup, start_b, partway_pose(start_b, target_b, f), opts)
         row: dict[str, Any] = {"fraction": f}
-        for name, model, start, lines in (
-            ("ball", setup.ball, start_b, lines_b),
-            ("revolute3", setup.revolute, start_r, lines_r),
-        ):
-            res = solve_pose(model.skeleton, start, lines, opts)
-            row[name] = {
-                "iterations": res.iterations,
-                "converged": bool(res.converged),
-                "monotonic": bool(np.all(np.diff(res.errors) <= 0)),
-                "initial_error_m": float(res.errors[0]),
-                "final_error_m": float(res.errors[-1]),
-            }
+        for name, m in solved.items():
+            errors = m.pop("errors")
+            row[name] = {**m, "initial_error_m": errors[0], "final_error_m": errors[-1]}
         rows.append(row)
     return rows
 

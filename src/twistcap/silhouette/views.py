@@ -60,6 +60,21 @@ class CroppedMask:
     def area(self) -> int:
         return int(self.bits.sum())
 
+    def region(self, origin: tuple[int, int], shape: tuple[int, int]) -> Mask:
+        """``shape`` ``(h, w)`` the mask over the pixels ``u0 <= u < u0 + w``,
+        ``v0 <= v < v0 + h`` of the image, ``origin = (u0, v0)`` (False outside its box)."""
+        h, w = shape
+        out = np.zeros((h, w), dtype=bool)
+        (mu, mv), (ru, rv) = self.origin, origin
+        mh, mw = self.bits.shape
+        u0, v0 = max(mu, ru), max(mv, rv)
+        u1, v1 = min(mu + mw, ru + w), min(mv + mh, rv + h)
+        if u1 > u0 and v1 > v0:
+            out[v0 - rv : v1 - rv, u0 - ru : u1 - ru] = self.bits[
+                v0 - mv : v1 - mv, u0 - mu : u1 - mu
+            ]
+        return out
+
     def full(self) -> Mask:
         """``(H, W)`` the whole mask."""
         W, H = self.image_size

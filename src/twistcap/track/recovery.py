@@ -28,7 +28,7 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
-from twistcap.silhouette.views import CameraView, CroppedMask
+from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.synth.raster import rasterize
 from twistcap.track.icp import FrameFit, NoCorrespondences, SilhouetteFitter
 
@@ -92,33 +92,6 @@ def limbs_of(model: BodyModel, names: Sequence[str] = LIMB_ROOTS) -> list[Limb]:
     return out
 
 
-def _rendered(
-    model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[CameraView]
-) -> list[tuple[NDArray[np.int32], tuple[int, int], CroppedMask] | None]:
-    verts = skin_vertices(model.kinematics(pose), model.mesh)
-    out: list[tuple[NDArray[np.int32], tuple[int, int], CroppedMask] | None] = []
-    for cam, view in zip(rig, views, strict=True):
-        if view.contour is None or view.mask is None:
-            out.append(None)
-            continue
-        r = rasterize(cam, verts, model.mesh.faces, crop=True)
-        out.append((r.face, r.origin, view.mask))
-    return out
-
-
-def _observed(mask: CroppedMask, origin: tuple[int, int], shape: tuple[int, int]) -> NDArray:
-    """The observed mask over the region ``shape`` ``(h, w)`` at ``origin`` of a rendering."""
-    h, w = shape
-    out = np.zeros((h, w), dtype=bool)
-    (mu, mv), (ru, rv) = mask.origin, origin
-    mh, mw = mask.bits.shape
-    u0, v0 = max(mu, ru), max(mv, rv)
-    u1, v1 = min(mu + mw, ru + w), min(mv + mh, rv + h)
-    if u1 > u0 and v1 > v0:
-        out[v0 - rv : v1 - rv, u0 - ru : u1 - ru] = mask.bits[v0 - mv : v1 - mv, u0 - mu : u1 - mu]
-    return out
-
-
 def silhouette_scores(
     model: BodyModel,
     rig: CameraRig,
@@ -128,19 +101,21 @@ def silhouette_scores(
 ) -> tuple[float, Array]:
     """``(mean IoU over the cameras with a silhouette, (L,) share of each limb's rendered pixels
     outside the observed silhouettes, summed over those cameras)``."""
-    face_segment = model.mesh.dominant_segment[model.mesh.faces[:, 0]]
+    faces = model.mesh.faces
+    face_segment = model.mesh.dominant_segment[faces[:, 0]]
+    verts = skin_vertices(model.kinematics(pose), model.mesh)
     ious = []
     outside = np.zeros(len(limbs))
     total = np.zeros(len(limbs))
-    for item in _rendered(model, rig, pose, views):
-        if item is None:
+    for cam, view in zip(rig, views, strict=True):
+        mask = view.mask
+        if view.contour is None or mask is None:
             continue
-        face, origin, mask = item
+        r = rasterize(cam, verts, faces, crop=True)
+        face, origin = r.face, r.origin
         model_px = face >= 0
-        seen = _observed(mask, origin, face.shape)
-        inter = int((model_px & seen).sum())
-        union = int(model_px.sum()) + mask.area - inter
-        ious.append(inter / union if union else 1.0)
+        ious.append(iou(CroppedMask(model_px, origin, mask.image_size), mask))
+        seen = mask.region(origin, face.shape)
         seg = face_segment[face[model_px]]
         off = ~seen[model_px]
         for i, limb in enumerate(limbs):

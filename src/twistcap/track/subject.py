@@ -176,7 +176,7 @@ def fit_lengths_to_source(
         return scores[key]
 
     coarse = max(((o, f) for o in values for f in values), key=score)
-    if not np.isfinite(scores[(round(coarse[0], 6), round(coarse[1], 6))]):
+    if not np.isfinite(score(coarse)):  # cached
         raise ValueError(
             f"no frame of the first {n_frames} could be fitted with any candidate size"
         )
