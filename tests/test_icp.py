@@ -86,6 +86,35 @@ def test_one_frame_fit_recovers_a_perturbed_pose(human, rng):
     assert np.array_equal(fit3.correspondences, fit.correspondences)
 
 
+def test_tangent_planes_fit_recovers_a_perturbed_pose_and_match_the_contour_tangents(human, rng):
+    """Matches as planes through the contour's tangent lines (MatchOptions.tangent_planes):
+    each match carries the tangent of its contour pixel, and the fit from a start 0.15 rad off
+    brings the joints back at least as close as the rays do."""
+    from twistcap.silhouette.views import observe
+
+    target = fast_arm_rotations(human, n_frames=30)[20]
+    verts = human.vertices(target)
+    views = [observe(rasterize(c, verts, human.mesh.faces).mask) for c in RIG]
+    contours = [v.contour for v in views]
+    m = match_outline(RIG[2], human.vertices(human.rest_pose()), human.mesh.faces, contours[2])
+    nearest = contours[2].tree.query(m.pixels)[1]
+    np.testing.assert_array_equal(m.tangents, contours[2].tangents[nearest])
+    assert np.all(np.abs(np.linalg.norm(m.tangents, axis=1) - 1.0) < 1e-12)
+    sk = human.skeleton
+    rot = target.rotations.copy()
+    for j in sk.joints_of_kind(JointKind.BALL):
+        axis = rng.normal(size=3)
+        rot[j] = lie.so3_exp(0.15 * axis / np.linalg.norm(axis)) @ rot[j]
+    start = Pose(lie.se3_from_rt(np.eye(3), [0.03, -0.02, 0.01]) @ target.root, rot, target.angles)
+    errors = {}
+    for planes in (False, True):
+        opts = IcpOptions(max_rounds=15, threads=1, match=MatchOptions(tangent_planes=planes))
+        fit = SilhouetteFitter(human, RIG, opts).fit(contours, start)
+        d = human.joint_centres(fit.pose) - human.joint_centres(target)
+        errors[planes] = np.linalg.norm(d, axis=1).mean()
+    assert errors[True] < 0.02 and errors[True] <= errors[False], errors
+
+
 def test_fit_needs_one_contour_per_camera(human):
     fitter = SilhouetteFitter(human, RIG)
     with pytest.raises(ValueError, match="got contours for 2 cameras, the rig has 8"):

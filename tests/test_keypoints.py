@@ -231,9 +231,9 @@ def test_both_cues_weigh_keypoints_by_their_share(human, rig):
     def share_of_keypoints(detections):
         captured = {}
 
-        def spy(rig_, points, ids, cams, pix, w):
+        def spy(rig_, points, ids, cams, pix, w, tangents=None):
             captured["ids"], captured["w"] = np.asarray(ids), np.asarray(w)
-            return real(rig_, points, ids, cams, pix, w)
+            return real(rig_, points, ids, cams, pix, w, tangents)
 
         icp.lines_from_pixels = spy
         try:

@@ -6,7 +6,12 @@ import numpy as np
 
 from twistcap.body.poses import reach_pose
 from twistcap.camera import studio_ring
-from twistcap.silhouette.outline import boundary_pixels, mask_contours, model_outline
+from twistcap.silhouette.outline import (
+    boundary_pixels,
+    boundary_tangents,
+    mask_contours,
+    model_outline,
+)
 from twistcap.synth.raster import rasterize
 
 
@@ -29,6 +34,33 @@ def test_boundary_matches_a_direct_definition(rng):
     direct = mask & ~(p[:-2, 1:-1] & p[2:, 1:-1] & p[1:-1, :-2] & p[1:-1, 2:])
     v, u = np.nonzero(direct)
     np.testing.assert_array_equal(boundary_pixels(mask), np.stack([u, v], axis=1))
+
+
+def test_boundary_tangents_of_a_disc_and_a_slanted_edge_follow_the_closed_form():
+    """On a disc the tangent is perpendicular to the radius; on a half-plane bounded by a line
+    at 30 degrees it is the line's direction; a one-pixel speck has none."""
+    H = W = 160
+    v, u = np.mgrid[:H, :W]
+    disc = (u - 80.3) ** 2 + (v - 79.6) ** 2 < 50.0**2
+    px = boundary_pixels(disc)
+    t = boundary_tangents(disc, px)
+    radial = px - np.array([80.3, 79.6])
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1.0, atol=1e-12)
+    # the staircase of pixels tilts the smoothed edge locally (measured: 1.3 degrees on average,
+    # 6.1 at most, for sigma 2 px)
+    off = np.degrees(np.arcsin(np.abs(np.einsum("ij,ij->i", t, radial))))
+    assert off.mean() < 2.0 and off.max() < 7.0, (off.mean(), off.max())
+    a = np.radians(30.0)
+    d = np.array([np.cos(a), np.sin(a)])
+    half = (u - 80) * d[1] - (v - 80) * d[0] < 0  # one side of the line through (80, 80)
+    px = boundary_pixels(half)
+    inner = (px[:, 0] > 10) & (px[:, 0] < W - 10) & (px[:, 1] > 10) & (px[:, 1] < H - 10)
+    t = boundary_tangents(half, px[inner])
+    assert np.abs(np.abs(t @ d) - 1.0).max() < 1e-3
+    speck = np.zeros((9, 9), dtype=bool)
+    speck[4, 4] = True
+    np.testing.assert_array_equal(boundary_tangents(speck, np.array([[4, 4]])), 0.0)
 
 
 def test_model_outline_vertices_are_visible_and_on_the_silhouette_edge(human):

@@ -134,14 +134,16 @@ def test_recovery_options_are_checked():
 
 
 def test_run_tracking_restarts_a_lost_arm_and_says_so(human, tmp_path):
-    """A run that starts with the left arm turned 1.2 rad away: plain ICP keeps it lost, the
-    restarts bring it back in the first frame, and the run's summary records it."""
+    """A run that starts with the left arm turned 1.2 rad away about its second direction:
+    plain ICP keeps it lost, the restarts bring it back in the first frame, and the run's
+    summary records it. (About the first direction, the tangent-plane matches bring a 1.2 rad
+    turn back without restarts; the ray matches did not.)"""
     from twistcap.pipeline import RunOptions, run_tracking
 
     rig = studio_ring(4)
     truth = walk_pose(human)
     source = StudioSource(human, rig, [truth, truth])
-    start = _turned(human, truth, "LeftArm", 0, 1.2)
+    start = _turned(human, truth, "LeftArm", 1, -1.2)
     worst = {}
     for enabled in (False, True):
         opts = RunOptions(

@@ -422,3 +422,85 @@ def test_lines_through_points_pass_through_them_and_name_bad_input(human):
     w[0] = -1.0
     with pytest.raises(CorrespondenceError, match="finite and >= 0"):
         lines_through_points(RIG, pts, targets, weights=w)
+
+
+def _with_random_tangents(lines, rng, fraction=0.7):
+    """``lines`` with a random unit tangent perpendicular to ``n`` on ``fraction`` of them."""
+    t = np.cross(lines.n, rng.normal(size=lines.n.shape))
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    t[rng.random(len(lines)) > fraction] = 0.0
+    return type(lines)(lines.points, lines.point_index, lines.n, lines.m, lines.weights,
+                       lines.camera, t)  # fmt: skip
+
+
+def test_tangent_planes_normal_equations_equal_the_explicit_system_and_plane_distances(human, rng):
+    """A constraint with a tangent t asks for the point on the plane of its line and t: the
+    distances are point-to-plane distances (closed form: |b . (X - c)| with b = n x t and c on
+    the line), and the moments give the explicit system's A^T A and A^T b."""
+    sk = human.skeleton
+    pts = ModelPoints.from_mesh(human.mesh, rng.choice(human.mesh.n_vertices, 400, replace=False))
+    target, start = random_pose(sk, rng), random_pose(sk, rng)
+    lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
+    lines = _with_random_tangents(lines, rng)
+    kin = forward_kinematics(sk, start)
+    ne = normal_equations(sk, kin, lines)
+    A, b = dense_system(sk, kin, lines)
+    np.testing.assert_allclose(ne.AtA, A.T @ A, atol=1e-12 * np.abs(A.T @ A).max())
+    np.testing.assert_allclose(ne.Atb, A.T @ b, atol=1e-12 * np.abs(A.T @ b).max())
+    X = pts.positions(kin)[lines.point_index]
+    c = np.cross(lines.n, lines.m)  # the line's point nearest the origin
+    has = np.linalg.norm(lines.tangent, axis=1) > 0
+    normal = np.cross(lines.n, lines.tangent)
+    plane = np.abs(np.einsum("ij,ij->i", normal, X - c))
+    line = lie.point_line_distance(X, lines.n, lines.m)
+    np.testing.assert_allclose(ne.distances[has], plane[has], atol=1e-14)
+    np.testing.assert_allclose(ne.distances[~has], line[~has], atol=1e-14)
+    # each constrained row block has rank one, and b is the residual's part off the tangent
+    i = int(np.flatnonzero(has)[0])
+    assert np.linalg.matrix_rank(A[3 * i : 3 * i + 3], tol=1e-10) == 1
+
+
+def test_tangent_planes_recover_a_pose_that_sits_on_every_plane(human, rng):
+    """Planes through the target's points (each line through a target vertex, any tangent):
+    the solver recovers the target from a start 0.3 rad off per joint."""
+    sk = human.skeleton
+    pts = ModelPoints.from_mesh(human.mesh)
+    target = _targets(sk, rng, 1, max_angle=0.8)[0]
+    lines = _with_random_tangents(lines_through_points(RIG, pts, human.vertices(target)), rng)
+    start = perturbed(sk, target, rng, 0.3)
+    res = solve_pose(sk, start, lines, SolverOptions(step="gauss-newton", max_iterations=50))
+    rot, trans = pose_errors(sk, res.pose, target)
+    assert res.converged
+    assert rot < 1e-6 and trans < 1e-6, (rot, trans, res.iterations)
+
+
+def test_lines_from_pixels_turn_image_tangents_into_world_tangents(human, rng):
+    """The world tangent of a pixel's line projects back along the image tangent, is unit and
+    perpendicular to the ray; zero image tangents give zero rows; bad tangents are named."""
+    pts = ModelPoints.joint_centres(human.skeleton)
+    M = 6
+    cam_idx = np.arange(M) % len(RIG)
+    px = rng.uniform(200, 800, (M, 2))
+    ang = rng.uniform(0, 2 * np.pi, M)
+    tpx = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    tpx[2] = 0.0
+    lines = lines_from_pixels(RIG, pts, np.arange(M), cam_idx, px, tangents_px=tpx)
+    t = lines.tangent
+    np.testing.assert_allclose(np.linalg.norm(t[[0, 1, 3, 4, 5]], axis=1), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(t[2], 0.0)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", t, lines.n), 0.0, atol=1e-12)
+    for i in (0, 1, 3, 4, 5):
+        cam = RIG[int(cam_idx[i])]
+        P = cam.centre_world + 3.0 * lines.n[i]  # on the ray
+        moved, _ = cam.project((P + 1e-4 * t[i])[None])
+        d = moved[0] - px[i]
+        np.testing.assert_allclose(d / np.linalg.norm(d), tpx[i], atol=1e-5)
+    with pytest.raises(CorrespondenceError, match="tangents_px"):
+        lines_from_pixels(RIG, pts, np.arange(M), cam_idx, px, tangents_px=tpx[:3])
+    bad = tpx.copy()
+    bad[4, 1] = np.nan
+    with pytest.raises(CorrespondenceError, match="tangents_px: correspondence 4"):
+        lines_from_pixels(RIG, pts, np.arange(M), cam_idx, px, tangents_px=bad)
+    with pytest.raises(CorrespondenceError, match="perpendicular"):
+        type(lines)(lines.points, lines.point_index, lines.n, lines.m, lines.weights,
+                    lines.camera, lines.n.copy())  # fmt: skip

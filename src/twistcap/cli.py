@@ -177,6 +177,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         keypoints_px=args.keypoints,
         fit_subject=args.fit_subject,
         recover_limbs=args.recover_limbs,
+        tangent_planes=args.tangent_planes,
     )
     t0 = time.perf_counter()
     summary = run_demo(opts)
@@ -422,6 +423,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="after each frame's fit, refit an arm or leg that lies outside the silhouettes "
         "from restarts of its shoulder or hip, keeping a restart that explains the silhouettes "
         "better (default: off)",
+    )
+    demo.add_argument(
+        "--tangent-planes",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="let matched outline points slide along the image contour: each match constrains "
+        "the point to the plane through the camera centre and the contour's tangent line "
+        "(the default); --no-tangent-planes holds it to the ray through the matched pixel, as "
+        "in the paper",
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)

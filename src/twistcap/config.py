@@ -77,7 +77,8 @@ _KEYS = {
               "model_complexity"},
     "truth": {"joints"},
     "options": {"outline_scale", "max_rounds", "stop_when_lost", "overlay_video",
-                "overlay_every", "cues", "keypoint_share", "lost_px", "recover_limbs"},
+                "overlay_every", "cues", "keypoint_share", "lost_px", "recover_limbs",
+                "tangent_planes"},
 }  # fmt: skip
 
 
@@ -166,6 +167,7 @@ def load_config(path: str | Path) -> TrackConfig:
         "keypoint_share": _get(o, "keypoint_share", w_o, float, 0.25),
         "lost_px": _get(o, "lost_px", w_o, float, 0.0),  # 0: 1 % of the image diagonal
         "recover_limbs": _get(o, "recover_limbs", w_o, bool, False),
+        "tangent_planes": _get(o, "tangent_planes", w_o, bool, True),
     }
     if options["lost_px"] < 0:
         raise ConfigError(f"{w_o}: lost_px must be >= 0 (0: 1 % of the image diagonal)")
@@ -426,6 +428,7 @@ def run_config(
     from twistcap.calibration import load_calibration
     from twistcap.io.sources import MaskFolderSource, VideoSource
     from twistcap.pipeline import RunOptions, run_tracking
+    from twistcap.silhouette.correspondences import MatchOptions
     from twistcap.track.icp import IcpOptions, KeypointOptions
     from twistcap.track.metrics import GroundTruth
     from twistcap.track.recovery import RecoveryOptions
@@ -487,6 +490,7 @@ def run_config(
         icp = IcpOptions(
             outline_scale=o["outline_scale"], max_rounds=o["max_rounds"], cues=o["cues"],
             keypoints=KeypointOptions(share=o["keypoint_share"]),
+            match=MatchOptions(tangent_planes=o["tangent_planes"]),
         )  # fmt: skip
         ball, start, subject = _subject_and_start(cfg, ball, rig, source, icp, Path(out), resume,
                                                   progress)  # fmt: skip
@@ -524,7 +528,8 @@ def run_config(
                     "frames": [cfg.first, cfg.end], "stride": cfg.stride,
                     "calibration_findings": findings, "cues": o["cues"],
                     "initial_pose": cfg.initial_pose, "subject": subject,
-                    "lost_px": lost_px, "recover_limbs": o["recover_limbs"]}  # fmt: skip
+                    "lost_px": lost_px, "recover_limbs": o["recover_limbs"],
+                    "tangent_planes": o["tangent_planes"]}  # fmt: skip
         initial = variant.from_ball_pose(start) if variant else start
         return run_tracking(
             model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,

@@ -65,6 +65,8 @@ class DemoOptions:
     # after each frame's fit, refit a limb that lies outside the silhouettes from restarts
     # (twistcap.track.recovery); off by default
     recover_limbs: bool = False
+    # contour matches as planes through the contour's tangent lines (MatchOptions.tangent_planes)
+    tangent_planes: bool = True
 
 
 def default_clip_path() -> Path:
@@ -99,6 +101,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
     from twistcap.body import load_default_human, three_revolute_variant
     from twistcap.camera import studio_ring
     from twistcap.pipeline import RunOptions, run_tracking
+    from twistcap.silhouette.correspondences import MatchOptions
     from twistcap.synth.noise import apply_to_model, apply_to_rig
     from twistcap.synth.studio import StudioSource
     from twistcap.track.icp import IcpOptions
@@ -110,7 +113,10 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
         tracked_ball = apply_to_model(rendered, opts.noise)  # a body that may differ
         tracker_rig = apply_to_rig(rig, opts.noise)  # a calibration that may be off
         cues = "silhouettes" if opts.keypoints_px is None else "both"
-        icp = IcpOptions(outline_scale=opts.outline_scale, threads=threads, cues=cues)
+        icp = IcpOptions(
+            outline_scale=opts.outline_scale, threads=threads, cues=cues,
+            match=MatchOptions(tangent_planes=opts.tangent_planes),
+        )  # fmt: skip
         run_opts = RunOptions(
             icp=icp,
             progress=opts.progress,
@@ -265,6 +271,7 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
             "noise": str(opts.noise) or "clean",
             "outline_scale": opts.outline_scale,
             "recover_limbs": opts.recover_limbs,
+            "tangent_planes": opts.tangent_planes,
         },
         "versions": versions(),
         "runs": {m: _combine(r) for m, r in results.items()},

@@ -67,5 +67,6 @@ def section4_lines(setup: Setup, target_ball: Pose) -> tuple[LineConstraints, Li
         lines_b.m,
         lines_b.weights,
         lines_b.camera,
+        lines_b.tangent,
     )
     return lines_b, lines_r

@@ -37,32 +37,51 @@ class MatchOptions:
     # 1.8 / 2.6 mm; erosion 2 px 22.0 / 27.0 -> 5.3 / 9.1; blobs and holes 32.7 / 19.4 ->
     # 21.5 / 9.6; but dilation 2 px 7.5 / 11.8 -> 10.2 / 16.5.
     backward_outside_only: bool = True
+    # Let each matched model point slide along the image contour: the constraint is the plane
+    # through the camera centre and the contour's tangent line at the matched pixel (one
+    # equation, the contour's normal direction), not the ray through the pixel (two). The
+    # nearest contour pixel says how far the outline is from the contour, not where along it the
+    # point belongs, so the ray holds points to a guess along the contour (point-to-plane
+    # against point-to-point ICP). The default since 2026-12-15; measured then on the 90-frame
+    # demo, ball joints, MPJPE CMU / arms (rays -> planes): clean 1.8 / 2.6 -> 1.8 / 1.3 mm,
+    # 28.2 -> 18.4 solver iterations per frame; 3 blobs + 3 holes 21.5 / 9.6 -> 6.6 / 4.0 mm
+    # (21 / 7 -> 0 / 0 frames over 100 mm); the README's noise table has every level.
+    tangent_planes: bool = True
 
 
 @dataclass(frozen=True)
 class ContourIndex:
-    """An image contour with its search tree (built once per frame and camera)."""
+    """An image contour with its search tree (built once per frame and camera) and, if known,
+    its unit tangents (zero rows where unknown)."""
 
     pixels: Array  # (N, 2)
     tree: cKDTree
+    tangents: Array | None = None  # (N, 2)
 
     @classmethod
-    def build(cls, contour_pixels: NDArray) -> ContourIndex:
+    def build(cls, contour_pixels: NDArray, tangents: NDArray | None = None) -> ContourIndex:
         px = np.asarray(contour_pixels, dtype=np.float64).reshape(-1, 2)
         if px.shape[0] == 0:
             raise ValueError("an image contour has no points (empty silhouette?)")
-        return cls(px, cKDTree(px))
+        t = None
+        if tangents is not None:
+            t = np.asarray(tangents, dtype=np.float64)
+            if t.shape != px.shape:
+                raise ValueError(f"contour tangents must be {px.shape}, got {t.shape}")
+        return cls(px, cKDTree(px), t)
 
 
 @dataclass(frozen=True)
 class Matches:
     """``vertex`` ``(K,)`` model vertex ids, ``pixels`` ``(K, 2)`` image points they should project
-    to, ``weights`` ``(K,)``, ``distance_px`` ``(K,)``."""
+    to, ``weights`` ``(K,)``, ``distance_px`` ``(K,)``, and ``tangents`` ``(K, 2)``: the image
+    contour's unit tangent at each matched pixel (zero rows where the contour has none)."""
 
     vertex: NDArray[np.int64]
     pixels: Array
     weights: Array
     distance_px: Array
+    tangents: Array
 
 
 def _huber(d: Array, k: float) -> Array:
@@ -101,22 +120,28 @@ def match_outline(
         camera, vertices_world, faces, raster, raster_camera, pixels, raster_pixels
     )
     if ids.size == 0:
-        return Matches(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+        z = np.zeros((0, 2))
+        return Matches(np.zeros(0, np.int64), z, np.zeros(0), np.zeros(0), z)
+    tangents = np.zeros_like(contour.pixels) if contour.tangents is None else contour.tangents
     d_fw, j_fw = contour.tree.query(px)
     vert = [ids]
     pix = [contour.pixels[j_fw]]
     dist = [d_fw]
+    tan = [tangents[j_fw]]
     if opt.contour_to_model:
-        cpx = contour.pixels
+        back = np.ones(contour.pixels.shape[0], dtype=bool)
         if opt.backward_outside_only:
-            cpx = cpx[~_inside(raster, cpx, rcam.width / camera.width)]
+            back = ~_inside(raster, contour.pixels, rcam.width / camera.width)
+        cpx = contour.pixels[back]
         if cpx.shape[0]:
             d_bw, j_bw = cKDTree(px).query(cpx)
             vert.append(ids[j_bw])
             pix.append(cpx)
             dist.append(d_bw)
+            tan.append(tangents[back])
     v = np.concatenate(vert)
     p = np.concatenate(pix)
     d = np.concatenate(dist)
+    t = np.concatenate(tan)
     keep = d <= opt.max_px
-    return Matches(v[keep], p[keep], _huber(d[keep], opt.huber_px), d[keep])
+    return Matches(v[keep], p[keep], _huber(d[keep], opt.huber_px), d[keep], t[keep])

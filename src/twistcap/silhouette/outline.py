@@ -35,6 +35,34 @@ def boundary_pixels(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
     return np.stack([u + u0, v + v0], axis=1).astype(np.int64)
 
 
+TANGENT_SIGMA_PX = 2.0  # the mask is smoothed this much before its gradient is taken
+
+
+def boundary_tangents(
+    mask: NDArray[np.bool_], pixels: NDArray[np.int64], sigma_px: float = TANGENT_SIGMA_PX
+) -> Array:
+    """``(N, 2)`` unit tangents of the mask's boundary at its pixels ``(N, 2)`` ``(u, v)`` (in
+    the mask's own coordinates): the gradient of the mask smoothed by a Gaussian of
+    ``sigma_px``, turned a quarter (zero rows where the gradient vanishes, e.g. a one-pixel
+    speck). Their sign is arbitrary."""
+    px = np.asarray(pixels, dtype=np.int64).reshape(-1, 2)
+    out = np.zeros((px.shape[0], 2))
+    if px.shape[0] == 0:
+        return out
+    pad = math.ceil(3 * sigma_px) + 1
+    m = np.pad(np.asarray(mask, dtype=np.float32), pad)
+    k = 2 * math.ceil(3 * sigma_px) + 1
+    smooth = cv2.GaussianBlur(m, (k, k), sigma_px, borderType=cv2.BORDER_CONSTANT)
+    u, v = px[:, 0] + pad, px[:, 1] + pad
+    gu = smooth[v, u + 1].astype(np.float64) - smooth[v, u - 1]
+    gv = smooth[v + 1, u].astype(np.float64) - smooth[v - 1, u]
+    g = np.hypot(gu, gv)
+    ok = g > 1e-6
+    out[ok, 0] = -gv[ok] / g[ok]
+    out[ok, 1] = gu[ok] / g[ok]
+    return out
+
+
 def mask_contours(mask: NDArray[np.bool_]) -> list[NDArray[np.int64]]:
     """Outer contours of the mask's connected regions (OpenCV, every boundary pixel), each
     ``(N, 2)`` pixels ``(u, v)``, largest first."""

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twistcap.silhouette.correspondences import ContourIndex
-from twistcap.silhouette.outline import boundary_pixels
+from twistcap.silhouette.outline import boundary_pixels, boundary_tangents
 
 Mask = NDArray[np.bool_]
 
@@ -129,9 +129,10 @@ def observe(mask: Mask | CroppedMask | None, note: str = "") -> CameraView:
         return CameraView(m, None, "empty mask (the person is not in view)")
     if area > FULL_FRACTION * W * H:
         return CameraView(m, None, f"the mask covers {100 * area / (W * H):.0f}% of the image")
-    px = boundary_pixels(m.bits) + np.asarray(m.origin)
+    local = boundary_pixels(m.bits)
+    px = local + np.asarray(m.origin)
     inner = (px[:, 0] > 0) & (px[:, 0] < W - 1) & (px[:, 1] > 0) & (px[:, 1] < H - 1)
     px = px[inner]
     if px.shape[0] < MIN_CONTOUR_PX:
         return CameraView(m, None, f"only {px.shape[0]} contour pixels inside the image")
-    return CameraView(m, ContourIndex.build(px))
+    return CameraView(m, ContourIndex.build(px, boundary_tangents(m.bits, local[inner])))

@@ -114,6 +114,12 @@ class LineConstraints:
         n, m: ``(M, 3)`` Plücker lines (unit direction, moment), world frame.
         weights: ``(M,)`` non-negative weights.
         camera: ``(M,)`` camera index of each constraint (for diagnostics), or -1.
+        tangent: ``(M, 3)`` or ``None``: a unit direction perpendicular to ``n`` along which the
+            point may slide freely, or a zero row. A constraint with a tangent asks the point to
+            lie on the plane spanned by its line and the tangent (one equation instead of two):
+            for an image-contour point, the plane through the camera centre and the contour's
+            tangent line, so that the point is not held to where along the contour it was
+            matched.
     """
 
     points: ModelPoints
@@ -122,6 +128,7 @@ class LineConstraints:
     m: Array
     weights: Array
     camera: IntArray
+    tangent: Array | None = None
 
     def __post_init__(self) -> None:
         M = self.point_index.shape[0]
@@ -133,6 +140,33 @@ class LineConstraints:
             raise CorrespondenceError(f"LineConstraints.weights and .camera must be ({M},)")
         if M and np.max(np.abs(np.einsum("ij,ij->i", self.n, self.n) - 1.0)) > 1e-9:
             raise CorrespondenceError("LineConstraints.n must hold unit directions")
+        if self.tangent is not None:
+            t = self.tangent
+            if t.shape != (M, 3):
+                raise CorrespondenceError(
+                    f"LineConstraints.tangent must be ({M}, 3), got {t.shape}"
+                )
+            tt = np.einsum("ij,ij->i", t, t)
+            if M and (
+                np.max(np.minimum(tt, np.abs(tt - 1.0))) > 1e-9
+                or np.max(np.abs(np.einsum("ij,ij->i", t, self.n))) > 1e-9
+            ):
+                raise CorrespondenceError(
+                    "LineConstraints.tangent must hold unit directions perpendicular to n, "
+                    "or zero rows"
+                )
+
+    def tangents(self) -> Array:
+        """``(M, 3)`` the tangents, zero rows where there are none."""
+        return np.zeros_like(self.n) if self.tangent is None else self.tangent
+
+    def subset(self, rows: NDArray[np.int64]) -> LineConstraints:
+        """The constraints ``rows`` (same model points)."""
+        t = None if self.tangent is None else self.tangent[rows]
+        return LineConstraints(
+            self.points, self.point_index[rows], self.n[rows], self.m[rows], self.weights[rows],
+            self.camera[rows], t,
+        )  # fmt: skip
 
     def __len__(self) -> int:
         return self.point_index.shape[0]
@@ -149,6 +183,7 @@ def lines_from_pixels(
     camera_index: ArrayLike,
     pixels: ArrayLike,
     weights: ArrayLike | None = None,
+    tangents_px: ArrayLike | None = None,
 ) -> LineConstraints:
     """Turn ``(model point, camera, pixel)`` correspondences into line constraints.
 
@@ -159,6 +194,10 @@ def lines_from_pixels(
         camera_index: ``(M,)`` index into ``rig``.
         pixels: ``(M, 2)`` image points (distorted pixel coordinates, as observed).
         weights: ``(M,)`` non-negative weights (default 1).
+        tangents_px: ``(M, 2)`` image directions (unit, or zero for none) along which each
+            correspondence may slide, e.g. the image contour's tangent at the pixel; each becomes
+            the constraint's world ``tangent`` (the ray through ``pixel + tangent`` made
+            perpendicular to the pixel's ray).
 
     Raises :class:`CorrespondenceError` with the array and entry for: mismatched lengths, zero
     correspondences, NaN or infinite pixels or weights, negative weights, camera or point indices
@@ -205,12 +244,42 @@ def lines_from_pixels(
             f"point_index: correspondence {bad} names model point {int(pi[bad])}, but there are "
             f"{len(points)} (0..{len(points) - 1})"
         )
+    tpx = None
+    if tangents_px is not None:
+        tpx = np.asarray(tangents_px, dtype=np.float64)
+        if tpx.shape != (M, 2):
+            raise CorrespondenceError(
+                f"tangents_px has shape {tpx.shape} but point_index has {M} entries (need ({M}, 2))"
+            )
+        if not np.all(np.isfinite(tpx)):
+            bad = _first_bad_row(tpx)
+            raise CorrespondenceError(f"tangents_px: correspondence {bad} is NaN or infinite")
     n = np.empty((M, 3))
     m = np.empty((M, 3))
+    t = None if tpx is None else np.zeros((M, 3))
     for c in np.unique(ci):
         sel = ci == c
-        n[sel], m[sel] = rig[int(c)].backproject(px[sel])
-    return LineConstraints(points, pi.astype(np.int64), n, m, w, ci.astype(np.int64))
+        cam = rig[int(c)]
+        n[sel], m[sel] = cam.backproject(px[sel])
+        if t is not None:
+            t[sel] = _world_tangents(cam, px[sel], n[sel], tpx[sel])
+    return LineConstraints(points, pi.astype(np.int64), n, m, w, ci.astype(np.int64), t)
+
+
+def _world_tangents(camera, pixels: Array, n: Array, tangents_px: Array) -> Array:
+    """``(K, 3)`` unit world directions perpendicular to the rays ``n`` of ``pixels`` that point
+    where the image directions ``tangents_px`` lead (zero rows for zero directions)."""
+    length = np.linalg.norm(tangents_px, axis=1)
+    has = length > 0
+    out = np.zeros((pixels.shape[0], 3))
+    if not has.any():
+        return out
+    step = tangents_px[has] / length[has, None]  # one pixel along the tangent
+    n2, _ = camera.backproject(pixels[has] + step)
+    nh = n[has]
+    t = n2 - np.einsum("ij,ij->i", n2, nh)[:, None] * nh
+    out[has] = t / np.linalg.norm(t, axis=1, keepdims=True)
+    return out
 
 
 def lines_through_points(

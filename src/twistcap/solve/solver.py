@@ -323,17 +323,6 @@ def _chain_stages(
     return stages
 
 
-def _subset(lines: LineConstraints, rows: NDArray[np.int64]) -> LineConstraints:
-    return LineConstraints(
-        lines.points,
-        lines.point_index[rows],
-        lines.n[rows],
-        lines.m[rows],
-        lines.weights[rows],
-        lines.camera[rows],
-    )
-
-
 def solve_pose(
     skeleton: Skeleton,
     start: Pose,
@@ -369,7 +358,7 @@ def solve_pose(
         _mean(point_line_distances(forward_kinematics(skeleton, start), lines), lines.weights)
     ]
     for free, rows in _chain_stages(skeleton, lines):
-        sub = _subset(lines, rows)
+        sub = lines.subset(rows)
         if float(sub.weights.sum()) <= 0:
             continue
         r = _iterate(skeleton, pose, sub, opt, free, opt.max_iterations)

@@ -91,22 +91,28 @@ def _forms_kernel(kinds, offsets, parents, q, axes, C, D):
 
 
 @numba.njit(cache=True)
-def _group_kernel(idx, n, m, w, slot, Pbar, cbar):
-    """Per model point ``u``: ``Pbar[u] = sum_i w_i (I - n_i n_i^T)`` and
-    ``cbar[u] = sum_i w_i n_i x m_i`` over its constraints ``i`` (``slot[i] = u``)."""
+def _group_kernel(idx, n, m, t, w, slot, Pbar, cbar):
+    """Per model point ``u``: ``Pbar[u] = sum_i w_i P_i`` and ``cbar[u] = sum_i w_i P_i n_i x m_i``
+    over its constraints ``i`` (``slot[i] = u``), with the projector ``P_i = I - n_i n_i^T -
+    t_i t_i^T`` (``t_i`` the tangent, zero for a plain line: then ``P_i n_i x m_i = n_i x m_i``)."""
     for i in range(idx.shape[0]):
         u = slot[i]
         wi = w[i]
         n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
-        Pbar[u, 0, 0] += wi * (1.0 - n0 * n0)
-        Pbar[u, 0, 1] -= wi * n0 * n1
-        Pbar[u, 0, 2] -= wi * n0 * n2
-        Pbar[u, 1, 1] += wi * (1.0 - n1 * n1)
-        Pbar[u, 1, 2] -= wi * n1 * n2
-        Pbar[u, 2, 2] += wi * (1.0 - n2 * n2)
-        cbar[u, 0] += wi * (n1 * m[i, 2] - n2 * m[i, 1])
-        cbar[u, 1] += wi * (n2 * m[i, 0] - n0 * m[i, 2])
-        cbar[u, 2] += wi * (n0 * m[i, 1] - n1 * m[i, 0])
+        t0, t1, t2 = t[i, 0], t[i, 1], t[i, 2]
+        Pbar[u, 0, 0] += wi * (1.0 - n0 * n0 - t0 * t0)
+        Pbar[u, 0, 1] -= wi * (n0 * n1 + t0 * t1)
+        Pbar[u, 0, 2] -= wi * (n0 * n2 + t0 * t2)
+        Pbar[u, 1, 1] += wi * (1.0 - n1 * n1 - t1 * t1)
+        Pbar[u, 1, 2] -= wi * (n1 * n2 + t1 * t2)
+        Pbar[u, 2, 2] += wi * (1.0 - n2 * n2 - t2 * t2)
+        c0 = n1 * m[i, 2] - n2 * m[i, 1]
+        c1 = n2 * m[i, 0] - n0 * m[i, 2]
+        c2 = n0 * m[i, 1] - n1 * m[i, 0]
+        tc = t0 * c0 + t1 * c1 + t2 * c2
+        cbar[u, 0] += wi * (c0 - tc * t0)
+        cbar[u, 1] += wi * (c1 - tc * t1)
+        cbar[u, 2] += wi * (c2 - tc * t2)
     for u in range(Pbar.shape[0]):
         Pbar[u, 1, 0] = Pbar[u, 0, 1]
         Pbar[u, 2, 0] = Pbar[u, 0, 2]
@@ -118,8 +124,9 @@ def _moments_kernel(G, pts, segs, wts, uid, Pbar, cbar, M0, M1, M2, me, mxe, Xou
     """Accumulate the moments of every constrained model point.
 
     A point ``p`` with influences ``(s_k, w_k, X_k = G_{s_k} X_rest)`` and skinned position
-    ``X = sum w_k X_k`` has, summed over its constraints, ``P = sum w_i (I - n_i n_i^T)`` and
-    ``sum w_i e_i = P X - sum w_i n_i x m_i`` (``e_i`` the perpendicular error). For each influence
+    ``X = sum w_k X_k`` has, summed over its constraints, ``P = sum w_i P_i`` and
+    ``sum w_i e_i = P X - sum w_i P_i n_i x m_i`` (``e_i`` the perpendicular error, see
+    :func:`_group_kernel`). For each influence
     pair (k, l) with ``c = w_k w_l``: ``M0[s_k, s_l] += c P``, ``M1[s_k, s_l] += c P hat(X_l)``,
     ``M2[s_k, s_l] += c hat(X_k)^T P hat(X_l)``; for each k: ``me[s_k] += w_k sum e``,
     ``mxe[s_k] += w_k X_k x sum e``. ``Xout[u]`` receives the point's position.
@@ -203,7 +210,8 @@ def _hat(x, out):
 @dataclass(frozen=True)
 class GroupedLines:
     """Constraints summed per model point (they do not depend on the pose): ``point_ids`` ``(U,)``,
-    ``Pbar`` ``(U, 3, 3)`` = sum of ``w (I - n n^T)``, ``cbar`` ``(U, 3)`` = sum of ``w n x m``."""
+    ``Pbar`` ``(U, 3, 3)`` = sum of ``w (I - n n^T - t t^T)``, ``cbar`` ``(U, 3)`` = sum of
+    ``w (I - t t^T) n x m`` (``t`` the tangent, or zero)."""
 
     point_ids: NDArray[np.int64]
     Pbar: Array
@@ -220,7 +228,9 @@ def group_lines(lines: LineConstraints) -> GroupedLines:
     Pbar = np.zeros((uid.size, 3, 3))
     cbar = np.zeros((uid.size, 3))
     slot = slot.astype(np.int64)
-    _group_kernel(lines.point_index, lines.n, lines.m, lines.weights, slot, Pbar, cbar)
+    _group_kernel(
+        lines.point_index, lines.n, lines.m, lines.tangents(), lines.weights, slot, Pbar, cbar
+    )
     grouped = GroupedLines(uid.astype(np.int64), Pbar, cbar, slot)
     lines.__dict__["_grouped"] = grouped  # frozen dataclass: cache beside the fields
     return grouped
@@ -257,7 +267,7 @@ def normal_equations(
         grouped.point_ids, grouped.Pbar, grouped.cbar, M0, M1, M2, me, mxe, X,
     )  # fmt: skip
     dist = np.empty(len(lines))
-    _line_distances_kernel(X, grouped.slot, lines.n, lines.m, dist)
+    _line_distances_kernel(X, grouped.slot, lines.n, lines.m, lines.tangents(), dist)
     C, D = segment_forms(skeleton, kin)
     Cf = C.reshape(3 * J, P)
     Df = D.reshape(3 * J, P)
@@ -289,13 +299,16 @@ def constraint_jacobians(skeleton: Skeleton, kin: Kinematics, lines: LineConstra
 def dense_system(
     skeleton: Skeleton, kin: Kinematics, lines: LineConstraints
 ) -> tuple[Array, Array]:
-    """``A`` ``(3M, P)`` and ``b`` ``(3M,)``, rows scaled by the square roots of the weights."""
+    """``A`` ``(3M, P)`` and ``b`` ``(3M,)``, rows scaled by the square roots of the weights; a
+    constraint with a tangent ``t`` has its rows projected off ``s = t x n`` (rank one)."""
     Jx = constraint_jacobians(skeleton, kin, lines)
     X = lines.points.positions(kin)[lines.point_index]
     nhat = hat_so3(lines.n)
+    s = np.cross(lines.tangents(), lines.n)
+    R = np.eye(3) - s[:, :, None] * s[:, None, :]
     sw = np.sqrt(lines.weights)[:, None]
-    A = (nhat @ Jx) * sw[:, :, None]
-    b = (np.cross(X, lines.n) - lines.m) * sw
+    A = (R @ nhat @ Jx) * sw[:, :, None]
+    b = np.einsum("mab,mb->ma", R, np.cross(X, lines.n) - lines.m) * sw
     return A.reshape(-1, skeleton.n_dof), b.ravel()
 
 
@@ -322,14 +335,26 @@ def _positions_kernel(G, pts, segs, wts, uid, out):
 
 
 @numba.njit(cache=True)
-def _line_distances_kernel(X, slot, n, m, out):
-    """``out[i] = |X[slot[i]] x n[i] - m[i]|``."""
+def _line_distances_kernel(X, slot, n, m, t, out):
+    """``out[i] = |(I - s s^T)(X[slot[i]] x n[i] - m[i])|`` with ``s = t[i] x n[i]``: the
+    distance to the line, or to the plane of the line and its tangent ``t[i]`` (``X x n - m`` is
+    the perpendicular error turned a quarter about ``n``, so the tangent's part lies along
+    ``t x n``)."""
     for i in range(slot.shape[0]):
         u = slot[i]
         x0, x1, x2 = X[u, 0], X[u, 1], X[u, 2]
-        d0 = x1 * n[i, 2] - x2 * n[i, 1] - m[i, 0]
-        d1 = x2 * n[i, 0] - x0 * n[i, 2] - m[i, 1]
-        d2 = x0 * n[i, 1] - x1 * n[i, 0] - m[i, 2]
+        n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
+        d0 = x1 * n2 - x2 * n1 - m[i, 0]
+        d1 = x2 * n0 - x0 * n2 - m[i, 1]
+        d2 = x0 * n1 - x1 * n0 - m[i, 2]
+        t0, t1, t2 = t[i, 0], t[i, 1], t[i, 2]
+        s0 = t1 * n2 - t2 * n1
+        s1 = t2 * n0 - t0 * n2
+        s2 = t0 * n1 - t1 * n0
+        sd = s0 * d0 + s1 * d1 + s2 * d2
+        d0 -= sd * s0
+        d1 -= sd * s1
+        d2 -= sd * s2
         out[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
@@ -343,5 +368,5 @@ def point_line_distances(kin: Kinematics, lines: LineConstraints) -> Array:
         grouped.point_ids, X,
     )  # fmt: skip
     out = np.empty(len(lines))
-    _line_distances_kernel(X, grouped.slot, lines.n, lines.m, out)
+    _line_distances_kernel(X, grouped.slot, lines.n, lines.m, lines.tangents(), out)
     return out

@@ -265,7 +265,7 @@ class SilhouetteFitter:
         for rounds in range(1, opt.max_rounds + 1):
             kin = self.model.kinematics(pose)  # once per round, for the mesh and the keypoints
             verts = skin_vertices(kin, self.model.mesh)
-            vid, cam, pix, wts, dist = [], [], [], [], []
+            vid, cam, pix, wts, dist, tan = [], [], [], [], [], []
             active = [c for c in range(len(self.rig)) if use_sil and contours[c] is not None]
             counts[:] = 0
             jobs = [(c, verts, contours[c]) for c in active]
@@ -281,6 +281,7 @@ class SilhouetteFitter:
                 pix.append(m.pixels)
                 wts.append(m.weights)
                 dist.append(m.distance_px)
+                tan.append(m.tangents)
                 counts[c] = m.vertex.size
             n_sil = int(counts.sum())
             if use_kp:
@@ -294,6 +295,7 @@ class SilhouetteFitter:
                 cam.append(kc)
                 pix.append(kpix)
                 wts.append(kw)
+                tan.append(np.zeros((kid.size, 2)))  # a keypoint is held to its ray
                 counts = counts + kcounts
                 if not n_sil:
                     dist.append(kdist)
@@ -307,6 +309,7 @@ class SilhouetteFitter:
             lines = lines_from_pixels(
                 self.rig, self.points, np.concatenate(vid), np.concatenate(cam),
                 np.concatenate(pix), np.concatenate(wts),
+                np.concatenate(tan) if opt.match.tangent_planes else None,
             )  # fmt: skip
             t1 = time.perf_counter()
             res = solve_pose(self.model.skeleton, pose, lines, opt.solver)
