@@ -20,10 +20,11 @@ RIG = studio_ring()
 
 
 def contours_of(model, pose):
+    """The contours (with their tangents) the tracker would see in every camera."""
+    from twistcap.silhouette.views import observe
+
     verts = model.vertices(pose)
-    return [
-        ContourIndex.build(boundary_pixels(rasterize(c, verts, model.mesh.faces).mask)) for c in RIG
-    ]
+    return [observe(rasterize(c, verts, model.mesh.faces).mask).contour for c in RIG]
 
 
 def test_fast_arm_rotations_cross_the_revolute_singularity(human):

@@ -61,6 +61,32 @@ def test_boundary_tangents_of_a_disc_and_a_slanted_edge_follow_the_closed_form()
     speck = np.zeros((9, 9), dtype=bool)
     speck[4, 4] = True
     np.testing.assert_array_equal(boundary_tangents(speck, np.array([[4, 4]])), 0.0)
+    # a one-pixel-wide spur off a block (columns 25-49 of row 20): its smoothed gradient is weak
+    # and points along it, so away from the block's edge and from its tip it has no tangent
+    # (the tip's tangent, across the spur, is the outline's there)
+    spur = np.zeros((40, 60), dtype=bool)
+    spur[10:30, 5:25] = True
+    spur[20, 25:50] = True
+    px = boundary_pixels(spur)
+    t = boundary_tangents(spur, px)
+    middle = (px[:, 1] == 20) & (px[:, 0] >= 29) & (px[:, 0] <= 47)
+    assert middle.sum() == 19
+    np.testing.assert_array_equal(t[middle], 0.0)
+    tip = (px[:, 1] == 20) & (px[:, 0] == 49)
+    np.testing.assert_allclose(np.abs(t[tip]), [[0.0, 1.0]], atol=1e-9)
+
+
+def test_contour_tangents_are_dropped_near_an_image_border_that_cuts_the_silhouette():
+    from twistcap.silhouette.views import TANGENT_BORDER_PX, observe
+
+    mask = np.zeros((100, 120), dtype=bool)
+    v, u = np.mgrid[:100, :120]
+    mask[(u - 20) ** 2 + (v - 50) ** 2 < 35**2] = True  # a disc cut by the left border
+    view = observe(mask)
+    px, t = view.contour.pixels, view.contour.tangents
+    near = px[:, 0] < TANGENT_BORDER_PX
+    assert near.any() and np.all(t[near] == 0.0)
+    assert np.all(np.abs(np.linalg.norm(t[~near], axis=1) - 1.0) < 1e-12)
 
 
 def test_model_outline_vertices_are_visible_and_on_the_silhouette_edge(human):

@@ -461,17 +461,27 @@ def test_tangent_planes_normal_equations_equal_the_explicit_system_and_plane_dis
 
 
 def test_tangent_planes_recover_a_pose_that_sits_on_every_plane(human, rng):
-    """Planes through the target's points (each line through a target vertex, any tangent):
-    the solver recovers the target from a start 0.3 rad off per joint."""
+    """Every ray through a target vertex, moved 5 cm along its random tangent: the target lies
+    on every plane but on no line. With the tangents the solver recovers it from a start 0.3 rad
+    off per joint; the same lines without their tangents do not."""
     sk = human.skeleton
     pts = ModelPoints.from_mesh(human.mesh)
     target = _targets(sk, rng, 1, max_angle=0.8)[0]
-    lines = _with_random_tangents(lines_through_points(RIG, pts, human.vertices(target)), rng)
+    lines = _with_random_tangents(
+        lines_through_points(RIG, pts, human.vertices(target)), rng, fraction=1.0
+    )
+    anchor = human.vertices(target)[lines.point_index] + 0.05 * lines.tangent
+    slid = type(lines)(lines.points, lines.point_index, lines.n, np.cross(anchor, lines.n),
+                       lines.weights, lines.camera, lines.tangent)  # fmt: skip
     start = perturbed(sk, target, rng, 0.3)
-    res = solve_pose(sk, start, lines, SolverOptions(step="gauss-newton", max_iterations=50))
+    opts = SolverOptions(step="gauss-newton", max_iterations=50)
+    res = solve_pose(sk, start, slid, opts)
     rot, trans = pose_errors(sk, res.pose, target)
     assert res.converged
     assert rot < 1e-6 and trans < 1e-6, (rot, trans, res.iterations)
+    as_rays = type(lines)(slid.points, slid.point_index, slid.n, slid.m, slid.weights, slid.camera)
+    rot, trans = pose_errors(sk, solve_pose(sk, start, as_rays, opts).pose, target)
+    assert rot > 1e-3 or trans > 1e-3
 
 
 def test_lines_from_pixels_turn_image_tangents_into_world_tangents(human, rng):
@@ -504,3 +514,20 @@ def test_lines_from_pixels_turn_image_tangents_into_world_tangents(human, rng):
     with pytest.raises(CorrespondenceError, match="perpendicular"):
         type(lines)(lines.points, lines.point_index, lines.n, lines.m, lines.weights,
                     lines.camera, lines.n.copy())  # fmt: skip
+    nan = t.copy()
+    nan[3, 0] = np.nan
+    with pytest.raises(CorrespondenceError, match="tangent: constraint 3 is not finite"):
+        type(lines)(lines.points, lines.point_index, lines.n, lines.m, lines.weights,
+                    lines.camera, nan)  # fmt: skip
+    # through a lens with strong distortion the world tangent still leads along the image one
+    c0 = RIG[0]
+    bent = type(c0)(c0.name, c0.K, np.array([-0.35, 0.12, 0.001, -0.001, 0.0]), c0.R_cam_world,
+                    c0.t_cam_world, c0.width, c0.height)  # fmt: skip
+    lines = lines_from_pixels(
+        type(RIG)((bent,)), pts, np.arange(M), np.zeros(M, np.int64), px, tangents_px=tpx
+    )
+    for i in (0, 1, 3, 4, 5):
+        P = bent.centre_world + 3.0 * lines.n[i]
+        moved, _ = bent.project((P + 1e-5 * lines.tangent[i])[None])
+        d = moved[0] - px[i]
+        np.testing.assert_allclose(d / np.linalg.norm(d), tpx[i], atol=1e-4)

@@ -36,6 +36,10 @@ def boundary_pixels(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
 
 
 TANGENT_SIGMA_PX = 2.0  # the mask is smoothed this much before its gradient is taken
+# A boundary pixel gets no tangent when its smoothed gradient is below this share of a straight
+# edge's: at the ends of one-pixel-wide lines and spurs the gradient is weak and points along
+# the line, so its "tangent" would cross the line.
+MIN_EDGE_SHARE = 0.15
 
 
 def boundary_tangents(
@@ -43,8 +47,11 @@ def boundary_tangents(
 ) -> Array:
     """``(N, 2)`` unit tangents of the mask's boundary at its pixels ``(N, 2)`` ``(u, v)`` (in
     the mask's own coordinates): the gradient of the mask smoothed by a Gaussian of
-    ``sigma_px``, turned a quarter (zero rows where the gradient vanishes, e.g. a one-pixel
-    speck). Their sign is arbitrary."""
+    ``sigma_px``, turned a quarter. Zero rows where the gradient is below ``MIN_EDGE_SHARE`` of
+    a straight edge's (a one-pixel speck, the ends of one-pixel-wide lines). Their sign is
+    arbitrary. Outside the mask counts as background: pixels near an image border that cuts
+    the silhouette get wrong tangents, and :func:`twistcap.silhouette.views.observe` drops
+    those."""
     px = np.asarray(pixels, dtype=np.int64).reshape(-1, 2)
     out = np.zeros((px.shape[0], 2))
     if px.shape[0] == 0:
@@ -57,7 +64,12 @@ def boundary_tangents(
     gu = smooth[v, u + 1].astype(np.float64) - smooth[v, u - 1]
     gv = smooth[v + 1, u].astype(np.float64) - smooth[v - 1, u]
     g = np.hypot(gu, gv)
-    ok = g > 1e-6
+    # a straight edge's central difference at its boundary pixel (the pixel's centre 0.5 px
+    # inside the edge): Phi(1.5 / sigma) - Phi(-0.5 / sigma)
+    edge = 0.5 * (
+        math.erf(1.5 / sigma_px / math.sqrt(2)) - math.erf(-0.5 / sigma_px / math.sqrt(2))
+    )
+    ok = g > MIN_EDGE_SHARE * edge
     out[ok, 0] = -gv[ok] / g[ok]
     out[ok, 1] = gu[ok] / g[ok]
     return out

@@ -10,18 +10,20 @@ there the silhouette is cut by the image, not by the person's outline.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from twistcap.silhouette.correspondences import ContourIndex
-from twistcap.silhouette.outline import boundary_pixels, boundary_tangents
+from twistcap.silhouette.outline import TANGENT_SIGMA_PX, boundary_pixels, boundary_tangents
 
 Mask = NDArray[np.bool_]
 
 FULL_FRACTION = 0.9  # a mask covering more of the image than this is not a person
 MIN_CONTOUR_PX = 20  # fewer contour pixels than this: too little to match against
+TANGENT_BORDER_PX = math.ceil(3 * TANGENT_SIGMA_PX) + 1  # no contour tangents this near a border
 
 
 @dataclass(frozen=True)
@@ -135,4 +137,10 @@ def observe(mask: Mask | CroppedMask | None, note: str = "") -> CameraView:
     px = px[inner]
     if px.shape[0] < MIN_CONTOUR_PX:
         return CameraView(m, None, f"only {px.shape[0]} contour pixels inside the image")
-    return CameraView(m, ContourIndex.build(px, boundary_tangents(m.bits, local[inner])))
+    tangents = boundary_tangents(m.bits, local[inner])
+    # near a border that cuts the silhouette the smoothing sees background beyond the image:
+    # those pixels are matched as rays
+    b = TANGENT_BORDER_PX
+    near = (px[:, 0] < b) | (px[:, 0] >= W - b) | (px[:, 1] < b) | (px[:, 1] >= H - b)
+    tangents[near] = 0.0
+    return CameraView(m, ContourIndex.build(px, tangents))

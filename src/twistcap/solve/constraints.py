@@ -138,6 +138,8 @@ class LineConstraints:
                 raise CorrespondenceError(f"LineConstraints.{name} must be ({M}, 3), got {a.shape}")
         if self.weights.shape != (M,) or self.camera.shape != (M,):
             raise CorrespondenceError(f"LineConstraints.weights and .camera must be ({M},)")
+        if not (np.all(np.isfinite(self.n)) and np.all(np.isfinite(self.m))):
+            raise CorrespondenceError("LineConstraints.n and .m must be finite")
         if M and np.max(np.abs(np.einsum("ij,ij->i", self.n, self.n) - 1.0)) > 1e-9:
             raise CorrespondenceError("LineConstraints.n must hold unit directions")
         if self.tangent is not None:
@@ -145,6 +147,10 @@ class LineConstraints:
             if t.shape != (M, 3):
                 raise CorrespondenceError(
                     f"LineConstraints.tangent must be ({M}, 3), got {t.shape}"
+                )
+            if not np.all(np.isfinite(t)):
+                raise CorrespondenceError(
+                    f"LineConstraints.tangent: constraint {_first_bad_row(t)} is not finite"
                 )
             tt = np.einsum("ij,ij->i", t, t)
             if M and (

@@ -33,7 +33,13 @@ from twistcap.keypoints.sets import (
     resolve_sides,
 )
 from twistcap.silhouette.correspondences import ContourIndex, Matches, MatchOptions, match_outline
-from twistcap.solve import ModelPoints, SolverOptions, lines_from_pixels, solve_pose
+from twistcap.solve import (
+    LineConstraints,
+    ModelPoints,
+    SolverOptions,
+    lines_from_pixels,
+    solve_pose,
+)
 from twistcap.synth.raster import rasterize_projected
 
 Array = NDArray[np.float64]
@@ -234,6 +240,82 @@ class SilhouetteFitter:
             self._pool.shutdown()
             self._pool = None
 
+    def constraints_at(
+        self,
+        contours: Sequence[ContourIndex | None],
+        pose: Pose,
+        keypoints: NDArray[np.float64] | None = None,
+    ) -> LineConstraints:
+        """The constraints one matching round makes at ``pose`` (what :meth:`fit` solves;
+        arguments as there). Raises ``ValueError`` when no camera gives a correspondence."""
+        if keypoints is not None and self.keypoint_set is not None:
+            keypoints = check_detections(keypoints, len(self.rig), self.keypoint_set, "keypoints")
+        if len(contours) != len(self.rig):
+            raise ValueError(
+                f"got contours for {len(contours)} cameras, the rig has {len(self.rig)}"
+            )
+        return self._round_constraints(contours, pose, keypoints)[0]
+
+    def _round_constraints(
+        self,
+        contours: Sequence[ContourIndex | None],
+        pose: Pose,
+        keypoints: NDArray[np.float64] | None,
+    ) -> tuple[LineConstraints, float, NDArray[np.int64]]:
+        """One round's matching at ``pose``: the constraints, the mean match distance (px) and
+        the correspondences per camera."""
+        opt = self.options
+        use_sil = opt.cues != "keypoints"
+        use_kp = opt.cues != "silhouettes" and keypoints is not None
+        kin = self.model.kinematics(pose)  # once per round, for the mesh and the keypoints
+        verts = skin_vertices(kin, self.model.mesh)
+        vid, cam, pix, wts, dist, tan = [], [], [], [], [], []
+        active = [c for c in range(len(self.rig)) if use_sil and contours[c] is not None]
+        counts = np.zeros(len(self.rig), dtype=np.int64)
+        jobs = [(c, verts, contours[c]) for c in active]
+        pool = self._thread_pool(len(jobs))
+        results = list(pool.map(self._match_camera, jobs)) if pool else [
+            self._match_camera(j) for j in jobs
+        ]  # fmt: skip
+        for c, (m, t_render, t_match) in zip(active, results, strict=True):
+            self.timings["render"] += t_render
+            self.timings["outline_and_match"] += t_match
+            vid.append(m.vertex)
+            cam.append(np.full(m.vertex.size, c))
+            pix.append(m.pixels)
+            wts.append(m.weights)
+            dist.append(m.distance_px)
+            tan.append(m.tangents)
+            counts[c] = m.vertex.size
+        n_sil = int(counts.sum())
+        if use_kp:
+            (kid, kc, kpix, kw, kdist, kconf), kcounts = self._keypoint_matches(kin, keypoints)
+            if n_sil and kconf.sum() > 0:
+                # keypoints that all fit (Huber weight 1) carry `share` of the total weight;
+                # the Huber weights of those that do not lower it
+                share = opt.keypoints.share
+                kw = kw * (share / (1 - share)) * np.concatenate(wts).sum() / kconf.sum()
+            vid.append(kid)
+            cam.append(kc)
+            pix.append(kpix)
+            wts.append(kw)
+            tan.append(np.zeros((kid.size, 2)))  # a keypoint is held to its ray
+            counts = counts + kcounts
+            if not n_sil:
+                dist.append(kdist)
+        if counts.sum() == 0:
+            what = {"silhouettes": "silhouette", "keypoints": "keypoint"}.get(opt.cues, "")
+            raise NoCorrespondences(f"no {what} correspondences in any camera".replace("  ", " "))
+        residual = float(np.concatenate(dist).mean())
+        t0 = time.perf_counter()
+        lines = lines_from_pixels(
+            self.rig, self.points, np.concatenate(vid), np.concatenate(cam),
+            np.concatenate(pix), np.concatenate(wts),
+            np.concatenate(tan) if opt.match.tangent_planes else None,
+        )  # fmt: skip
+        self.timings["lines"] += time.perf_counter() - t0
+        return lines, residual, counts
+
     def fit(
         self,
         contours: Sequence[ContourIndex | None],
@@ -260,60 +342,10 @@ class SilhouetteFitter:
         cond = np.nan
         rounds = 0
         previous_residual = np.inf
-        use_sil = opt.cues != "keypoints"
-        use_kp = opt.cues != "silhouettes" and keypoints is not None
         for rounds in range(1, opt.max_rounds + 1):
-            kin = self.model.kinematics(pose)  # once per round, for the mesh and the keypoints
-            verts = skin_vertices(kin, self.model.mesh)
-            vid, cam, pix, wts, dist, tan = [], [], [], [], [], []
-            active = [c for c in range(len(self.rig)) if use_sil and contours[c] is not None]
-            counts[:] = 0
-            jobs = [(c, verts, contours[c]) for c in active]
-            pool = self._thread_pool(len(jobs))
-            results = list(pool.map(self._match_camera, jobs)) if pool else [
-                self._match_camera(j) for j in jobs
-            ]  # fmt: skip
-            for c, (m, t_render, t_match) in zip(active, results, strict=True):
-                self.timings["render"] += t_render
-                self.timings["outline_and_match"] += t_match
-                vid.append(m.vertex)
-                cam.append(np.full(m.vertex.size, c))
-                pix.append(m.pixels)
-                wts.append(m.weights)
-                dist.append(m.distance_px)
-                tan.append(m.tangents)
-                counts[c] = m.vertex.size
-            n_sil = int(counts.sum())
-            if use_kp:
-                (kid, kc, kpix, kw, kdist, kconf), kcounts = self._keypoint_matches(kin, keypoints)
-                if n_sil and kconf.sum() > 0:
-                    # keypoints that all fit (Huber weight 1) carry `share` of the total weight;
-                    # the Huber weights of those that do not lower it
-                    share = opt.keypoints.share
-                    kw = kw * (share / (1 - share)) * np.concatenate(wts).sum() / kconf.sum()
-                vid.append(kid)
-                cam.append(kc)
-                pix.append(kpix)
-                wts.append(kw)
-                tan.append(np.zeros((kid.size, 2)))  # a keypoint is held to its ray
-                counts = counts + kcounts
-                if not n_sil:
-                    dist.append(kdist)
-            if counts.sum() == 0:
-                what = {"silhouettes": "silhouette", "keypoints": "keypoint"}.get(opt.cues, "")
-                raise NoCorrespondences(
-                    f"no {what} correspondences in any camera".replace("  ", " ")
-                )
-            residual = float(np.concatenate(dist).mean())
-            t0 = time.perf_counter()
-            lines = lines_from_pixels(
-                self.rig, self.points, np.concatenate(vid), np.concatenate(cam),
-                np.concatenate(pix), np.concatenate(wts),
-                np.concatenate(tan) if opt.match.tangent_planes else None,
-            )  # fmt: skip
+            lines, residual, counts = self._round_constraints(contours, pose, keypoints)
             t1 = time.perf_counter()
             res = solve_pose(self.model.skeleton, pose, lines, opt.solver)
-            self.timings["lines"] += t1 - t0
             self.timings["solve"] += time.perf_counter() - t1
             total += res.iterations
             if res.conditions.size:

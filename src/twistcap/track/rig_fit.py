@@ -1,0 +1,201 @@
+"""Camera orientations refined from the silhouettes.
+
+A calibration whose cameras are turned by a fraction of a degree moves each view's silhouette by
+several pixels, in every camera differently, and no pose explains all the views (the noise
+table: 0.5° costs the tracker about 38 mm). Over the first frames this module alternates:
+
+1. track the frames with the current cameras (:func:`twistcap.track.subject.tracked_frames`);
+2. hold those poses and turn every camera about its own centre by the small rotation that best
+   fits that camera's constraints at them: the same point-to-line and point-to-plane distances
+   the tracker minimises, three unknowns per camera, one linear least-squares solve each;
+
+and repeats ``rounds`` times. Only orientations are refined: a centre 10 mm off moves the
+subject's image by about as much as a turn of 0.2° and is absorbed by it; focal lengths and
+distortion are kept.
+
+The linearisation (world frame): turning camera ``c`` by ``delta`` about its centre ``C`` turns
+its rays by ``exp(hat(delta))`` about ``C``. A model point ``X`` lies on a turned ray when
+``exp(-hat(delta)) (X - C) + C`` lies on the original one, to first order
+``X + hat(X - C) delta``; with the constraint's projector ``P`` (``I - n n^T``, less ``t t^T``
+for a tangent plane, see :mod:`twistcap.solve.system`) and its error ``e = P X - P (n x m)``,
+the camera's normal equations are ``sum w J^T P J delta = -sum w J^T e`` with
+``J = hat(X - C)``.
+
+What the silhouettes cannot tell apart is left as it was found: moving the whole subject by a
+few millimetres while every camera turns to follow it changes no image, so the first round's
+compromise between the views stays in the poses (the subject is where the cameras, on average,
+saw it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap import lie
+from twistcap.body.model import BodyModel
+from twistcap.body.pose import Pose
+from twistcap.camera import Camera, CameraRig
+from twistcap.solve.constraints import LineConstraints
+
+if TYPE_CHECKING:
+    from twistcap.track.icp import IcpOptions
+
+Array = NDArray[np.float64]
+
+RIG_FIT_ROUNDS = 4  # track, turn the cameras; this many times
+
+
+@dataclass(frozen=True)
+class RigFit:
+    """The refined rig, each camera's total turn (``(C, 3)`` world-frame rotation vectors,
+    radians; zero rows for cameras without constraints), the largest turn of each round
+    (degrees), and the frames used."""
+
+    rig: CameraRig
+    turns: Array
+    round_max_deg: tuple[float, ...]
+    frames: int
+
+    @property
+    def turns_deg(self) -> Array:
+        """``(C,)`` each camera's total turn, degrees."""
+        return np.degrees(np.linalg.norm(self.turns, axis=1))
+
+
+def camera_turn_system(
+    rig: CameraRig, lines: LineConstraints, points_world: Array
+) -> tuple[Array, Array]:
+    """Per camera, the normal equations of its turn: ``H`` ``(C, 3, 3)`` and ``g`` ``(C, 3)``
+    with the least-squares turn ``delta_c = -H_c^{-1} g_c`` (see the module docstring).
+
+    ``points_world`` ``(M, 3)`` are the constraints' model points at the pose (one per
+    constraint); constraints with camera ``-1`` (none) are left out."""
+    X = np.asarray(points_world, dtype=np.float64)
+    M = len(lines)
+    if X.shape != (M, 3):
+        raise ValueError(f"points_world must be ({M}, 3), got {X.shape}")
+    C = len(rig)
+    H = np.zeros((C, 3, 3))
+    g = np.zeros((C, 3))
+    n, t = lines.n, lines.tangents()
+    P = np.eye(3) - n[:, :, None] * n[:, None, :] - t[:, :, None] * t[:, None, :]
+    foot = np.einsum("mab,mb->ma", P, np.cross(n, lines.m))
+    e = np.einsum("mab,mb->ma", P, X) - foot
+    centres = np.stack([cam.centre_world for cam in rig]) if C else np.zeros((0, 3))
+    for c in range(C):
+        sel = np.flatnonzero(lines.camera == c)
+        if sel.size == 0:
+            continue
+        J = lie.hat_so3(X[sel] - centres[c])  # (K, 3, 3)
+        w = lines.weights[sel]
+        PJ = P[sel] @ J
+        H[c] = np.einsum("k,kba,kbc->ac", w, J, PJ)
+        g[c] = np.einsum("k,kba,kb->a", w, J, e[sel])
+    return H, g
+
+
+def solve_turns(H: Array, g: Array) -> Array:
+    """``(C, 3)`` the turns ``-H_c^{-1} g_c``; zero for a camera whose system is empty or
+    singular (fewer than three independent directions seen)."""
+    out = np.zeros_like(g)
+    for c in range(H.shape[0]):
+        scale = np.trace(H[c])
+        if not scale > 0:
+            continue
+        if np.linalg.cond(H[c]) > 1e8:
+            continue
+        out[c] = -np.linalg.solve(H[c], g[c])
+    return out
+
+
+def turned_camera(camera: Camera, turn: Array) -> Camera:
+    """``camera`` turned about its centre by the world-frame rotation vector ``turn``: its world
+    rays turn by ``exp(hat(turn))``, so ``R' = R exp(hat(turn))^T`` and ``t' = -R' C``."""
+    R = camera.R_cam_world @ lie.so3_exp(np.asarray(turn, dtype=np.float64)).T
+    R = _orthonormal(R)
+    t = -R @ camera.centre_world
+    return Camera(camera.name, camera.K, camera.dist, R, t, camera.width, camera.height)
+
+
+def turned_rig(rig: CameraRig, turns: Array) -> CameraRig:
+    """Every camera of ``rig`` turned by its row of ``turns`` ``(C, 3)``."""
+    T = np.asarray(turns, dtype=np.float64)
+    if T.shape != (len(rig), 3):
+        raise ValueError(f"turns must be ({len(rig)}, 3), got {T.shape}")
+    return CameraRig(tuple(turned_camera(cam, T[c]) for c, cam in enumerate(rig)))
+
+
+def _orthonormal(R: Array) -> Array:
+    u, _, vt = np.linalg.svd(R)
+    return u @ vt
+
+
+def refine_camera_rotations(
+    model: BodyModel,
+    rig: CameraRig,
+    source: Any,
+    start: Pose,
+    icp: IcpOptions,
+    n_frames: int,
+    rounds: int = RIG_FIT_ROUNDS,
+) -> RigFit:
+    """Turn the cameras of ``rig`` to fit the silhouettes (and keypoints, when the source has
+    them and ``icp.cues`` asks for them) of the first ``n_frames`` frames of ``source``, tracked
+    from ``start`` with ``model``; see the module docstring. Raises ``ValueError`` when no frame
+    can be fitted."""
+    from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
+    from twistcap.track.subject import tracked_frames
+
+    if rounds < 1 or n_frames < 1:
+        raise ValueError(f"rounds and n_frames must be at least 1, got {rounds} and {n_frames}")
+    kset = getattr(source, "keypoint_set", None)
+    current = rig
+    total = np.zeros((len(rig), 3))
+    per_round: list[float] = []
+    used = 0
+    for _ in range(rounds):
+        frames = tracked_frames(model, current, source, start, icp, n_frames)
+        if not frames:
+            raise ValueError("no frame could be fitted to refine the cameras")
+        used = len(frames)
+        H = np.zeros((len(rig), 3, 3))
+        g = np.zeros((len(rig), 3))
+        fitter = SilhouetteFitter(model, current, _cues_for(icp, kset), kset)
+        try:
+            for k, (pose, views) in enumerate(frames):
+                kp = source.keypoints(k) if kset is not None else None
+                try:
+                    lines = fitter.constraints_at([v.contour for v in views], pose, kp)
+                except NoCorrespondences:
+                    continue
+                X = lines.points.positions(model.kinematics(pose))[lines.point_index]
+                Hk, gk = camera_turn_system(current, lines, X)
+                H += Hk
+                g += gk
+        finally:
+            fitter.close()
+        turns = solve_turns(H, g)
+        per_round.append(float(np.degrees(np.linalg.norm(turns, axis=1).max())))
+        current = turned_rig(current, turns)
+        total = _compose(total, turns)
+    return RigFit(current, total, tuple(per_round), used)
+
+
+def _cues_for(icp: IcpOptions, kset: Any) -> IcpOptions:
+    from dataclasses import replace
+
+    return (
+        icp if kset is not None or icp.cues == "silhouettes" else replace(icp, cues="silhouettes")
+    )
+
+
+def _compose(total: Array, turns: Array) -> Array:
+    """``(C, 3)`` the rotation vectors of ``exp(turns) exp(total)`` per camera."""
+    out = np.empty_like(total)
+    for c in range(total.shape[0]):
+        out[c] = lie.so3_log(lie.so3_exp(turns[c]) @ lie.so3_exp(total[c]))
+    return out

@@ -1,0 +1,83 @@
+"""Camera orientations refined from constraints: exact recovery of turned cameras from exact
+correspondences, the sign conventions, and the studio's silhouettes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.test_kinematics import random_pose
+from twistcap import lie
+from twistcap.camera import studio_ring
+from twistcap.solve import ModelPoints, lines_from_pixels
+from twistcap.synth.noise import perturb_rig
+from twistcap.track.rig_fit import (
+    camera_turn_system,
+    solve_turns,
+    turned_camera,
+    turned_rig,
+)
+
+RIG = studio_ring()
+
+
+def _angle_deg(Ra, Rb):
+    return np.degrees(np.linalg.norm(lie.so3_log(Ra @ Rb.T)))
+
+
+def test_a_turned_camera_turns_its_rays_about_its_centre(rng):
+    cam = RIG[3]
+    axis = rng.normal(size=3)
+    turn = np.radians(0.7) * axis / np.linalg.norm(axis)
+    moved = turned_camera(cam, turn)
+    np.testing.assert_allclose(moved.centre_world, cam.centre_world, atol=1e-12)
+    px = rng.uniform(100, 900, (5, 2))
+    n0, _ = cam.backproject(px)
+    n1, _ = moved.backproject(px)
+    np.testing.assert_allclose(n1, n0 @ lie.so3_exp(turn).T, atol=1e-12)
+    assert _angle_deg(moved.R_cam_world, cam.R_cam_world) == pytest.approx(0.7, abs=1e-9)
+
+
+@pytest.mark.parametrize("planes", [False, True])
+def test_turns_from_exact_correspondences_recover_the_true_cameras(human, rng, planes):
+    """Pixels of the true cameras, read as rays (or tangent planes) of cameras turned by 0.5
+    degrees: a few solves with the pose held give back every true orientation."""
+    wrong = perturb_rig(RIG, rng, rotation_deg=0.5)
+    pose = random_pose(human.skeleton, rng, max_angle=0.6)
+    pts = ModelPoints.from_mesh(human.mesh)
+    X = human.vertices(pose)
+    ids, cams, pix = [], [], []
+    for c, cam in enumerate(RIG):
+        px, _ = cam.project(X)
+        ids.append(np.arange(X.shape[0]))
+        cams.append(np.full(X.shape[0], c))
+        pix.append(px)
+    ids, cams, pix = (np.concatenate(a) for a in (ids, cams, pix))
+    ang = rng.uniform(0, 2 * np.pi, ids.size)
+    tan = np.stack([np.cos(ang), np.sin(ang)], axis=1) if planes else None
+    before = max(_angle_deg(a.R_cam_world, b.R_cam_world) for a, b in zip(wrong, RIG, strict=True))
+    assert before == pytest.approx(0.5, abs=1e-9)
+    current = wrong
+    for _ in range(3):
+        lines = lines_from_pixels(current, pts, ids, cams, pix, None, tan)
+        H, g = camera_turn_system(current, lines, X[lines.point_index])
+        current = turned_rig(current, solve_turns(H, g))
+    after = max(_angle_deg(a.R_cam_world, b.R_cam_world) for a, b in zip(current, RIG, strict=True))
+    assert after < 1e-7, after
+    for a, b in zip(current, RIG, strict=True):
+        np.testing.assert_allclose(a.centre_world, b.centre_world, atol=1e-12)
+
+
+def test_a_camera_without_constraints_is_left_as_it_is(human, rng):
+    pts = ModelPoints.joint_centres(human.skeleton)
+    X = human.joint_centres(human.rest_pose())
+    px, _ = RIG[0].project(X)
+    lines = lines_from_pixels(RIG, pts, np.arange(len(X)), np.zeros(len(X), np.int64), px)
+    H, g = camera_turn_system(RIG, lines, X)
+    turns = solve_turns(H, g)
+    np.testing.assert_array_equal(turns[1:], 0.0)
+    np.testing.assert_allclose(turns[0], 0.0, atol=1e-12)  # the true camera: no turn
+    with pytest.raises(ValueError, match="points_world"):
+        camera_turn_system(RIG, lines, X[:3])
+    with pytest.raises(ValueError, match="turns must be"):
+        turned_rig(RIG, turns[:2])
