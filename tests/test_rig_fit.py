@@ -10,6 +10,7 @@ from tests.test_kinematics import random_pose
 from twistcap import lie
 from twistcap.camera import studio_ring
 from twistcap.solve import ModelPoints, lines_from_pixels
+from twistcap.synth.motions import fast_arm_rotations
 from twistcap.synth.noise import perturb_rig
 from twistcap.track.rig_fit import (
     camera_turn_system,
@@ -81,3 +82,32 @@ def test_a_camera_without_constraints_is_left_as_it_is(human, rng):
         camera_turn_system(RIG, lines, X[:3])
     with pytest.raises(ValueError, match="turns must be"):
         turned_rig(RIG, turns[:2])
+
+
+def test_refined_cameras_fit_the_studio_silhouettes_again(human):
+    """The studio's silhouettes seen through cameras turned by 0.5 degrees: after refining, the
+    tracked first frames overlap the silhouettes as with the true cameras, and the body's shape
+    comes back (joints relative to their mean). Where the whole subject is cannot be told from
+    the images alone (every camera may turn to follow it), so neither the camera orientations
+    nor the joints' common offset are checked against the truth."""
+    from twistcap.synth.studio import StudioSource
+    from twistcap.track.icp import IcpOptions
+    from twistcap.track.rig_fit import refine_camera_rotations
+    from twistcap.track.subject import mean_iou, tracked_frames
+
+    poses = fast_arm_rotations(human, 3)
+    source = StudioSource(human, RIG, poses)
+    wrong = perturb_rig(RIG, np.random.default_rng(5), rotation_deg=0.5)
+    icp = IcpOptions(threads=1)
+    fit = refine_camera_rotations(human, wrong, source, poses[0], icp, 3)
+    scores, shape_mm = {}, {}
+    for label, rig in (("wrong", wrong), ("refined", fit.rig), ("true", RIG)):
+        frames = tracked_frames(human, rig, source, poses[0], icp, 3)
+        scores[label] = mean_iou(human, rig, frames)
+        d = np.array([human.joint_centres(p) - human.joint_centres(t)
+                      for (p, _), t in zip(frames, poses, strict=True)])  # fmt: skip
+        shape_mm[label] = 1000 * np.linalg.norm(d - d.mean(axis=1, keepdims=True), axis=2).mean()
+    assert scores["wrong"] < scores["true"] - 0.1, scores
+    assert scores["refined"] > scores["true"] - 0.02, scores  # measured: 0.986 against 0.995
+    assert shape_mm["refined"] < 0.5 * shape_mm["wrong"], shape_mm  # measured: 2.9 against 14.1
+    assert fit.frames == 3 and len(fit.round_max_deg) == 4

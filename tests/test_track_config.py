@@ -343,3 +343,40 @@ def test_lengths_fitted_from_the_silhouettes_are_the_rendered_ones(example, tmp_
     cfg.write_text(text.replace("fit_lengths = true", "fit_lengths = true\nfit_subject = true"))
     with pytest.raises(ConfigError, match="fit_subject and fit_lengths"):
         run_config(cfg, tmp_path / "both", progress=False)
+
+
+def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(example, tmp_path):
+    """The example's cameras turned by 0.5 degrees: with ``refine_cameras`` the run writes the
+    refined cameras to its folder and tracks better than without; rerun with --resume, it reads
+    them back instead of refining again."""
+    from twistcap.calibration import load_calibration, save_calibration
+    from twistcap.calibration.opencv_json import load_rig_json
+    from twistcap.synth.noise import perturb_rig
+
+    true_rig = load_calibration(example / "cameras.json")
+    save_calibration(
+        example / "cameras.json", perturb_rig(true_rig, 3, rotation_deg=0.5), "opencv-json"
+    )
+    cfg = example / "track.toml"
+    text = cfg.read_text().replace("frames = [0, 5]", "frames = [0, 3]")
+    assert "recover_limbs = false" in text
+    plain = text
+    refined = text.replace("recover_limbs = false", "recover_limbs = false\nrefine_cameras = true")
+    runs = {}
+    for label, body in (("plain", plain), ("refined", refined)):
+        cfg.write_text(body)
+        out = tmp_path / label
+        assert main(["track", str(cfg), "--out", str(out), "--quiet"]) == 0
+        runs[label] = json.loads((out / "summary.json").read_text())
+    info = runs["refined"]["settings"]["cameras_refined"]
+    assert info["reused"] is False and set(info["turns_deg"]) == set(true_rig.names)
+    assert runs["refined"]["mpjpe_mm"] < runs["plain"]["mpjpe_mm"]
+    written = load_rig_json(tmp_path / "refined" / "calibration_refined.json")
+    assert written.names == true_rig.names
+    assert "cameras_refined" in runs["plain"]["settings"]
+    assert runs["plain"]["settings"]["cameras_refined"] is None
+    # a resumed run goes on with the cameras the first session refined
+    assert main(["track", str(cfg), "--out", str(tmp_path / "refined"), "--quiet", "--resume"]) == 0
+    again = json.loads((tmp_path / "refined" / "summary.json").read_text())
+    assert again["settings"]["cameras_refined"]["reused"] is True
+    assert again["settings"]["cameras_refined"]["turns_deg"] == info["turns_deg"]

@@ -178,6 +178,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         fit_subject=args.fit_subject,
         recover_limbs=args.recover_limbs,
         tangent_planes=args.tangent_planes,
+        refine_cameras=args.refine_cameras,
     )
     t0 = time.perf_counter()
     summary = run_demo(opts)
@@ -432,6 +433,13 @@ def build_parser() -> argparse.ArgumentParser:
         "the point to the plane through the camera centre and the contour's tangent line "
         "(the default); --no-tangent-planes holds it to the ray through the matched pixel, as "
         "in the paper",
+    )
+    demo.add_argument(
+        "--refine-cameras",
+        action="store_true",
+        help="before tracking each motion, turn every tracking camera about its centre to fit "
+        "the first 5 frames' silhouettes (4 rounds of tracking and turning; for a calibration "
+        "that is slightly off; default: off)",
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)

@@ -78,7 +78,7 @@ _KEYS = {
     "truth": {"joints"},
     "options": {"outline_scale", "max_rounds", "stop_when_lost", "overlay_video",
                 "overlay_every", "cues", "keypoint_share", "lost_px", "recover_limbs",
-                "tangent_planes"},
+                "tangent_planes", "refine_cameras"},
 }  # fmt: skip
 
 
@@ -168,6 +168,7 @@ def load_config(path: str | Path) -> TrackConfig:
         "lost_px": _get(o, "lost_px", w_o, float, 0.0),  # 0: 1 % of the image diagonal
         "recover_limbs": _get(o, "recover_limbs", w_o, bool, False),
         "tangent_planes": _get(o, "tangent_planes", w_o, bool, True),
+        "refine_cameras": _get(o, "refine_cameras", w_o, bool, False),
     }
     if options["lost_px"] < 0:
         raise ConfigError(f"{w_o}: lost_px must be >= 0 (0: 1 % of the image diagonal)")
@@ -304,6 +305,50 @@ def _save_subject(path: Path, model: BodyModel) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     save_model(path, model.name, model.skeleton, {"decimated": model.mesh}, "decimated",
                {**model.meta, "scaled": dict(model.meta.get("scaled", {}))})  # fmt: skip
+
+
+REFINED_CALIBRATION = "calibration_refined.json"
+
+
+def _refined_rig(
+    cfg: TrackConfig,
+    ball: BodyModel,
+    rig: CameraRig,
+    source: Any,
+    start: Pose,
+    icp: Any,
+    out: Path,
+    resume: bool,
+) -> tuple[CameraRig, dict[str, Any]]:
+    """The cameras turned to fit the first ``girth_frames`` frames (:mod:`twistcap.track.rig_fit`),
+    written to ``out/calibration_refined.json`` (OpenCV-style JSON); a resumed run reads them
+    back from there, so that it goes on with the same cameras."""
+    from twistcap.calibration.opencv_json import load_rig_json, save_rig_json
+    from twistcap.track.rig_fit import refine_camera_rotations, turn_between
+
+    path = out / REFINED_CALIBRATION
+    if resume and path.exists():
+        refined = load_rig_json(path)
+        if refined.names != rig.names:
+            raise ConfigError(
+                f"{path}: its cameras {refined.names} are not the config's {rig.names}"
+            )
+        info: dict[str, Any] = {"file": str(path), "reused": True}
+    else:
+        try:
+            rf = refine_camera_rotations(ball, rig, source, start, icp, cfg.girth_frames)
+        except ValueError as exc:
+            raise ConfigError(f"{cfg.path} [options] refine_cameras: {exc}") from None
+        refined = rf.rig
+        out.mkdir(parents=True, exist_ok=True)
+        save_rig_json(path, refined)
+        info = {"file": str(path), "reused": False, "frames": rf.frames,
+                "round_max_deg": [round(x, 4) for x in rf.round_max_deg]}  # fmt: skip
+    info["turns_deg"] = {
+        cam.name: round(float(np.degrees(np.linalg.norm(turn_between(cam, new)))), 4)
+        for cam, new in zip(rig, refined, strict=True)
+    }
+    return refined, info
 
 
 def _subject_and_start(
@@ -494,6 +539,9 @@ def run_config(
         )  # fmt: skip
         ball, start, subject = _subject_and_start(cfg, ball, rig, source, icp, Path(out), resume,
                                                   progress)  # fmt: skip
+        cameras = None
+        if o["refine_cameras"]:
+            rig, cameras = _refined_rig(cfg, ball, rig, source, start, icp, Path(out), resume)
         variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
         model = variant.model if variant else ball
         truth = None
@@ -529,7 +577,7 @@ def run_config(
                     "calibration_findings": findings, "cues": o["cues"],
                     "initial_pose": cfg.initial_pose, "subject": subject,
                     "lost_px": lost_px, "recover_limbs": o["recover_limbs"],
-                    "tangent_planes": o["tangent_planes"]}  # fmt: skip
+                    "tangent_planes": o["tangent_planes"], "cameras_refined": cameras}  # fmt: skip
         initial = variant.from_ball_pose(start) if variant else start
         return run_tracking(
             model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,

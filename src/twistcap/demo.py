@@ -67,6 +67,9 @@ class DemoOptions:
     recover_limbs: bool = False
     # contour matches as planes through the contour's tangent lines (MatchOptions.tangent_planes)
     tangent_planes: bool = True
+    # turn the tracking cameras to fit the silhouettes of each motion's first girth_frames
+    # frames before anything else (twistcap.track.rig_fit); off by default
+    refine_cameras: bool = False
 
 
 def default_clip_path() -> Path:
@@ -139,11 +142,15 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 source = WithKeypoints(studio, detector)
             if opts.fit_subject:
                 body, subject = _subject_fitted(body, tracker_rig, source, opts)
+            cameras = None
+            rig_used = tracker_rig
+            if opts.refine_cameras:
+                rig_used, cameras = _cameras_refined(body, tracker_rig, studio, poses[0], icp, opts)
             lengths = None
             if opts.fit_lengths:
-                body, lengths = _lengths_fitted(body, tracker_rig, studio, poses[0], icp, opts)
+                body, lengths = _lengths_fitted(body, rig_used, studio, poses[0], icp, opts)
             if opts.fit_girth:
-                body, girth = _girth_fitted(body, tracker_rig, studio, poses[0], icp, opts)
+                body, girth = _girth_fitted(body, rig_used, studio, poses[0], icp, opts)
             variant = three_revolute_variant(body) if kind == "revolute3" else None
             model = variant.model if variant else body
             to_export = variant.to_ball_pose if variant else None
@@ -160,9 +167,10 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "keypoints_px": opts.keypoints_px,
                 "subject": subject,
                 "recover_limbs": opts.recover_limbs,
+                "cameras_refined": cameras,
             }
             out[name] = run_tracking(
-                model, tracker_rig, source, initial, opts.out / kind / name, fps,
+                model, rig_used, source, initial, opts.out / kind / name, fps,
                 run_opts, export_model=body, to_export=to_export,
                 truth=studio.truth(), resume=opts.resume, settings=settings,
                 label=f"{kind} {name}",
@@ -179,6 +187,19 @@ def _girth_fitted(
 
     gf = fit_girth_to_source(model, rig, source, start, icp, opts.girth_frames)
     return gf.model, gf.girth
+
+
+def _cameras_refined(
+    model: BodyModel, rig: CameraRig, source: Any, start: Pose, icp: Any, opts: DemoOptions
+) -> tuple[CameraRig, dict[str, Any]]:
+    """``rig`` with its cameras turned to fit the first ``opts.girth_frames`` frames of
+    ``source`` (:func:`twistcap.track.rig_fit.refine_camera_rotations`), and what was done."""
+    from twistcap.track.rig_fit import refine_camera_rotations
+
+    rf = refine_camera_rotations(model, rig, source, start, icp, opts.girth_frames)
+    return rf.rig, {"turns_deg": [round(float(x), 4) for x in rf.turns_deg],
+                    "round_max_deg": [round(x, 4) for x in rf.round_max_deg],
+                    "frames": rf.frames}  # fmt: skip
 
 
 def _lengths_fitted(
@@ -272,6 +293,7 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
             "outline_scale": opts.outline_scale,
             "recover_limbs": opts.recover_limbs,
             "tangent_planes": opts.tangent_planes,
+            "refine_cameras": opts.refine_cameras,
         },
         "versions": versions(),
         "runs": {m: _combine(r) for m, r in results.items()},

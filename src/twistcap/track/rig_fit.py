@@ -121,6 +121,12 @@ def turned_camera(camera: Camera, turn: Array) -> Camera:
     return Camera(camera.name, camera.K, camera.dist, R, t, camera.width, camera.height)
 
 
+def turn_between(camera: Camera, turned: Camera) -> Array:
+    """``(3,)`` the world-frame rotation vector that turns ``camera`` into ``turned`` (the
+    inverse of :func:`turned_camera`)."""
+    return lie.so3_log(turned.R_cam_world.T @ camera.R_cam_world)
+
+
 def turned_rig(rig: CameraRig, turns: Array) -> CameraRig:
     """Every camera of ``rig`` turned by its row of ``turns`` ``(C, 3)``."""
     T = np.asarray(turns, dtype=np.float64)
