@@ -359,9 +359,9 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(ex
     )
     cfg = example / "track.toml"
     text = cfg.read_text().replace("frames = [0, 5]", "frames = [0, 3]")
-    assert "recover_limbs = false" in text
+    assert "refine_cameras = false" in text
     plain = text
-    refined = text.replace("recover_limbs = false", "recover_limbs = false\nrefine_cameras = true")
+    refined = text.replace("refine_cameras = false", "refine_cameras = true")
     runs = {}
     for label, body in (("plain", plain), ("refined", refined)):
         cfg.write_text(body)
