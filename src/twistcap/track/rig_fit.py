@@ -154,7 +154,7 @@ def refine_camera_rotations(
     from ``start`` with ``model``; see the module docstring. Raises ``ValueError`` when no frame
     can be fitted."""
     from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
-    from twistcap.track.subject import tracked_frames
+    from twistcap.track.subject import track_first_frames
 
     if rounds < 1 or n_frames < 1:
         raise ValueError(f"rounds and n_frames must be at least 1, got {rounds} and {n_frames}")
@@ -164,7 +164,7 @@ def refine_camera_rotations(
     per_round: list[float] = []
     used = 0
     for _ in range(rounds):
-        frames = tracked_frames(model, current, source, start, icp, n_frames)
+        frames = track_first_frames(model, current, source, start, icp, n_frames)
         if not frames:
             raise ValueError("no frame could be fitted to refine the cameras")
         used = len(frames)
@@ -172,7 +172,7 @@ def refine_camera_rotations(
         g = np.zeros((len(rig), 3))
         fitter = SilhouetteFitter(model, current, _cues_for(icp, kset), kset)
         try:
-            for k, (pose, views) in enumerate(frames):
+            for k, pose, views in frames:
                 kp = source.keypoints(k) if kset is not None else None
                 try:
                     lines = fitter.constraints_at([v.contour for v in views], pose, kp)

@@ -106,6 +106,13 @@ def tracked_frames(
     """The first ``n_frames`` frames of a frame source with their poses tracked from ``start``
     with ``model`` (with the source's keypoints when it has them and ``icp.cues`` asks for
     them); frames without any match are left out."""
+    return [(p, v) for _, p, v in track_first_frames(model, rig, source, start, icp, n_frames)]
+
+
+def track_first_frames(
+    model: BodyModel, rig: CameraRig, source: Any, start: Pose, icp: IcpOptions, n_frames: int
+) -> list[tuple[int, Pose, Sequence[CameraView]]]:
+    """As :func:`tracked_frames`, each fitted frame with its index in the source."""
     from dataclasses import replace
 
     from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
@@ -123,7 +130,7 @@ def tracked_frames(
                 pose = fitter.fit([v.contour for v in views], pose, kp).pose
             except NoCorrespondences:
                 continue  # nothing to fit in this frame
-            frames.append((pose, views))
+            frames.append((k, pose, views))
     finally:
         fitter.close()
     return frames
