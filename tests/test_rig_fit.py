@@ -13,6 +13,8 @@ from twistcap.solve import ModelPoints, lines_from_pixels
 from twistcap.synth.motions import fast_arm_rotations
 from twistcap.synth.noise import perturb_rig
 from twistcap.track.rig_fit import (
+    MAX_TURN_DEG,
+    MIN_CONSTRAINTS,
     camera_turn_system,
     solve_turns,
     turned_camera,
@@ -78,6 +80,15 @@ def test_a_camera_without_constraints_is_left_as_it_is(human, rng):
     turns = solve_turns(H, g)
     np.testing.assert_array_equal(turns[1:], 0.0)
     np.testing.assert_allclose(turns[0], 0.0, atol=1e-12)  # the true camera: no turn
+    # a turn beyond the guard is shortened to it, a camera with too few constraints left alone
+    H = np.tile(np.eye(3), (2, 1, 1))
+    g = np.array([[-0.1, 0.0, 0.0], [0.0, -1e-3, 0.0]])
+    capped = solve_turns(H, g)
+    np.testing.assert_allclose(capped[0], [np.radians(MAX_TURN_DEG), 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(capped[1], [0.0, 1e-3, 0.0], atol=1e-15)
+    few = solve_turns(H, g, np.array([MIN_CONSTRAINTS - 1, MIN_CONSTRAINTS]))
+    np.testing.assert_array_equal(few[0], 0.0)
+    np.testing.assert_allclose(few[1], [0.0, 1e-3, 0.0], atol=1e-15)
     with pytest.raises(ValueError, match="points_world"):
         camera_turn_system(RIG, lines, X[:3])
     with pytest.raises(ValueError, match="turns must be"):

@@ -345,7 +345,9 @@ def test_lengths_fitted_from_the_silhouettes_are_the_rendered_ones(example, tmp_
         run_config(cfg, tmp_path / "both", progress=False)
 
 
-def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(example, tmp_path):
+def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
+    example, tmp_path, capsys
+):
     """The example's cameras turned by 0.5 degrees: with ``refine_cameras`` the run writes the
     refined cameras to its folder and tracks better than without; rerun with --resume, it reads
     them back instead of refining again."""
@@ -369,7 +371,7 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(ex
         assert main(["track", str(cfg), "--out", str(out), "--quiet"]) == 0
         runs[label] = json.loads((out / "summary.json").read_text())
     info = runs["refined"]["settings"]["cameras_refined"]
-    assert info["reused"] is False and set(info["turns_deg"]) == set(true_rig.names)
+    assert info["reused_on_resume"] is False and set(info["turns_deg"]) == set(true_rig.names)
     assert runs["refined"]["mpjpe_mm"] < runs["plain"]["mpjpe_mm"]
     written = load_rig_json(tmp_path / "refined" / "calibration_refined.json")
     assert written.names == true_rig.names
@@ -378,5 +380,12 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(ex
     # a resumed run goes on with the cameras the first session refined
     assert main(["track", str(cfg), "--out", str(tmp_path / "refined"), "--quiet", "--resume"]) == 0
     again = json.loads((tmp_path / "refined" / "summary.json").read_text())
-    assert again["settings"]["cameras_refined"]["reused"] is True
+    assert again["settings"]["cameras_refined"]["reused_on_resume"] is True
     assert again["settings"]["cameras_refined"]["turns_deg"] == info["turns_deg"]
+    # resuming with the option switched is refused, naming it
+    cfg.write_text(plain)
+    assert main(["track", str(cfg), "--out", str(tmp_path / "refined"), "--quiet", "--resume"]) == 2
+    assert "was started with refined cameras" in capsys.readouterr().err
+    # a new run without refinement into that folder removes the stale file
+    assert main(["track", str(cfg), "--out", str(tmp_path / "refined"), "--quiet"]) == 0
+    assert not (tmp_path / "refined" / "calibration_refined.json").exists()

@@ -310,8 +310,9 @@ def _save_subject(path: Path, model: BodyModel) -> None:
 REFINED_CALIBRATION = "calibration_refined.json"
 
 
-def _refined_rig(
+def _run_cameras(
     cfg: TrackConfig,
+    refine: bool,
     ball: BodyModel,
     rig: CameraRig,
     source: Any,
@@ -319,21 +320,30 @@ def _refined_rig(
     icp: Any,
     out: Path,
     resume: bool,
-) -> tuple[CameraRig, dict[str, Any]]:
-    """The cameras turned to fit the first ``girth_frames`` frames (:mod:`twistcap.track.rig_fit`),
-    written to ``out/calibration_refined.json`` (OpenCV-style JSON); a resumed run reads them
-    back from there, so that it goes on with the same cameras."""
+) -> tuple[CameraRig, dict[str, Any] | None]:
+    """The cameras the run tracks with: ``rig``, or, with ``refine``, its cameras turned to fit
+    the first ``girth_frames`` frames (:mod:`twistcap.track.rig_fit`), written to
+    ``out/calibration_refined.json`` (OpenCV-style JSON). A resumed run goes on with the cameras
+    its first session used (read back from there); a new run without refinement removes a stale
+    file."""
     from twistcap.calibration.opencv_json import load_rig_json, save_rig_json
     from twistcap.track.rig_fit import refine_camera_rotations, turn_between
 
     path = out / REFINED_CALIBRATION
-    if resume and path.exists():
+    started = resume and (out / "poses.npz").exists()
+    if started and path.exists() != refine:
+        was = "with" if path.exists() else "without"
+        raise ConfigError(
+            f"{cfg.path}: {out} was started {was} refined cameras; resume it with the same "
+            "[options] refine_cameras, or start a new run"
+        )
+    if not refine:
+        path.unlink(missing_ok=True)
+        return rig, None
+    if started:
         refined = load_rig_json(path)
-        if refined.names != rig.names:
-            raise ConfigError(
-                f"{path}: its cameras {refined.names} are not the config's {rig.names}"
-            )
-        info: dict[str, Any] = {"file": str(path), "reused": True}
+        _check_same_intrinsics(path, refined, rig)
+        info: dict[str, Any] = {"file": str(path), "reused_on_resume": True}
     else:
         try:
             rf = refine_camera_rotations(ball, rig, source, start, icp, cfg.girth_frames)
@@ -342,13 +352,33 @@ def _refined_rig(
         refined = rf.rig
         out.mkdir(parents=True, exist_ok=True)
         save_rig_json(path, refined)
-        info = {"file": str(path), "reused": False, "frames": rf.frames,
+        info = {"file": str(path), "reused_on_resume": False, "frames": rf.frames,
+                "rounds": len(rf.round_max_deg),
                 "round_max_deg": [round(x, 4) for x in rf.round_max_deg]}  # fmt: skip
     info["turns_deg"] = {
         cam.name: round(float(np.degrees(np.linalg.norm(turn_between(cam, new)))), 4)
         for cam, new in zip(rig, refined, strict=True)
     }
     return refined, info
+
+
+def _check_same_intrinsics(path: Path, refined: CameraRig, rig: CameraRig) -> None:
+    """Refined cameras read back must be the config's cameras, turned (same names, images,
+    intrinsics and distortion)."""
+    if refined.names != rig.names:
+        raise ConfigError(f"{path}: its cameras {refined.names} are not the config's {rig.names}")
+    for a, b in zip(refined, rig, strict=True):
+        same = (
+            (a.width, a.height) == (b.width, b.height)
+            and np.allclose(a.K, b.K, rtol=1e-9, atol=1e-9)
+            and np.allclose(a.dist, b.dist, rtol=1e-9, atol=1e-12)
+            and np.allclose(a.centre_world, b.centre_world, atol=1e-9)
+        )
+        if not same:
+            raise ConfigError(
+                f"{path}: camera {a.name!r} differs from the config's calibration in more than "
+                "its orientation (edited since the run began?); start a new run"
+            )
 
 
 def _subject_and_start(
@@ -539,9 +569,8 @@ def run_config(
         )  # fmt: skip
         ball, start, subject = _subject_and_start(cfg, ball, rig, source, icp, Path(out), resume,
                                                   progress)  # fmt: skip
-        cameras = None
-        if o["refine_cameras"]:
-            rig, cameras = _refined_rig(cfg, ball, rig, source, start, icp, Path(out), resume)
+        rig, cameras = _run_cameras(cfg, o["refine_cameras"], ball, rig, source, start, icp,
+                                    Path(out), resume)  # fmt: skip
         variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
         model = variant.model if variant else ball
         truth = None

@@ -197,9 +197,9 @@ def _cameras_refined(
     from twistcap.track.rig_fit import refine_camera_rotations
 
     rf = refine_camera_rotations(model, rig, source, start, icp, opts.girth_frames)
-    return rf.rig, {"turns_deg": [round(float(x), 4) for x in rf.turns_deg],
-                    "round_max_deg": [round(x, 4) for x in rf.round_max_deg],
-                    "frames": rf.frames}  # fmt: skip
+    turns = {cam.name: round(float(x), 4) for cam, x in zip(rig, rf.turns_deg, strict=True)}
+    return rf.rig, {"turns_deg": turns, "frames": rf.frames, "rounds": len(rf.round_max_deg),
+                    "round_max_deg": [round(x, 4) for x in rf.round_max_deg]}  # fmt: skip
 
 
 def _lengths_fitted(

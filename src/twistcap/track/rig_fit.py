@@ -47,6 +47,11 @@ if TYPE_CHECKING:
 Array = NDArray[np.float64]
 
 RIG_FIT_ROUNDS = 4  # track, turn the cameras; this many times
+# Guards against a camera whose constraints cannot fix its orientation (e.g. a few keypoints
+# close together, about whose ray a roll is barely seen): fewer constraints than this leave the
+# camera as it is, and no round turns a camera by more than this.
+MIN_CONSTRAINTS = 100
+MAX_TURN_DEG = 1.0
 
 
 @dataclass(frozen=True)
@@ -98,17 +103,22 @@ def camera_turn_system(
     return H, g
 
 
-def solve_turns(H: Array, g: Array) -> Array:
-    """``(C, 3)`` the turns ``-H_c^{-1} g_c``; zero for a camera whose system is empty or
-    singular (fewer than three independent directions seen)."""
+def solve_turns(
+    H: Array, g: Array, counts: NDArray[np.int64] | None = None, max_turn_deg: float = MAX_TURN_DEG
+) -> Array:
+    """``(C, 3)`` the turns ``-H_c^{-1} g_c``, each shortened to ``max_turn_deg`` at most; zero
+    for a camera whose system is empty or singular (fewer than three independent directions
+    seen) or, when ``counts`` ``(C,)`` are given, with fewer than ``MIN_CONSTRAINTS``."""
     out = np.zeros_like(g)
+    limit = np.radians(max_turn_deg)
     for c in range(H.shape[0]):
-        scale = np.trace(H[c])
-        if not scale > 0:
+        if counts is not None and counts[c] < MIN_CONSTRAINTS:
             continue
-        if np.linalg.cond(H[c]) > 1e8:
+        if not np.trace(H[c]) > 0 or np.linalg.cond(H[c]) > 1e8:
             continue
-        out[c] = -np.linalg.solve(H[c], g[c])
+        turn = -np.linalg.solve(H[c], g[c])
+        size = float(np.linalg.norm(turn))
+        out[c] = turn if size <= limit else turn * (limit / size)
     return out
 
 
@@ -170,6 +180,7 @@ def refine_camera_rotations(
         used = len(frames)
         H = np.zeros((len(rig), 3, 3))
         g = np.zeros((len(rig), 3))
+        counts = np.zeros(len(rig), dtype=np.int64)
         fitter = SilhouetteFitter(model, current, _cues_for(icp, kset), kset)
         try:
             for k, pose, views in frames:
@@ -182,9 +193,10 @@ def refine_camera_rotations(
                 Hk, gk = camera_turn_system(current, lines, X)
                 H += Hk
                 g += gk
+                counts += np.bincount(lines.camera[lines.camera >= 0], minlength=len(rig))
         finally:
             fitter.close()
-        turns = solve_turns(H, g)
+        turns = solve_turns(H, g, counts)
         per_round.append(float(np.degrees(np.linalg.norm(turns, axis=1).max())))
         current = turned_rig(current, turns)
         total = _compose(total, turns)
