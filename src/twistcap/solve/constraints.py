@@ -163,8 +163,15 @@ class LineConstraints:
                 )
 
     def tangents(self) -> Array:
-        """``(M, 3)`` the tangents, zero rows where there are none."""
-        return np.zeros_like(self.n) if self.tangent is None else self.tangent
+        """``(M, 3)`` the tangents, zero rows where there are none (made once)."""
+        if self.tangent is not None:
+            return self.tangent
+        zeros = self.__dict__.get("_zero_tangents")
+        if zeros is None:
+            zeros = np.zeros_like(self.n)
+            zeros.flags.writeable = False
+            self.__dict__["_zero_tangents"] = zeros  # frozen dataclass: cache beside the fields
+        return zeros
 
     def subset(self, rows: NDArray[np.int64]) -> LineConstraints:
         """The constraints ``rows`` (same model points)."""
