@@ -241,23 +241,31 @@ def bench_tracking() -> None:
     rig = studio_ring()
     poses = fast_arm_rotations(model, 30)
     frames = _studio_views(model, rig, poses)
+    from twistcap.silhouette.correspondences import MatchOptions
+
     walls = {}
-    for threads in (1, 0):  # cameras in turn (the baseline, with the breakdown), then in threads
-        fitter = SilhouetteFitter(model, rig, IcpOptions(threads=threads))
+    # cameras in turn (the baseline, with the breakdown), then in threads; then the paper's rays
+    # instead of the default tangent planes, in threads
+    for threads, planes in ((1, True), (0, True), (0, False)):
+        opts = IcpOptions(threads=threads, match=MatchOptions(tangent_planes=planes))
+        fitter = SilhouetteFitter(model, rig, opts)
         t0 = time.perf_counter()
         result = track_sequence(fitter, frames, poses[0])
-        wall = walls[threads] = time.perf_counter() - t0
+        wall = walls[threads, planes] = time.perf_counter() - t0
         fitter.close()
         rounds = np.mean([f.rounds for f in result.fits])
+        note = f"{len(frames) / wall:.2f} frames/s, {rounds:.1f} ICP rounds per frame"
         if threads == 1:
             parts = ", ".join(f"{k} {v / wall * 100:.0f}%" for k, v in fitter.timings.items())
-            note = f"{len(frames) / wall:.2f} frames/s, {rounds:.1f} ICP rounds per frame; {parts}"
+            note = f"{note}; {parts}"
             label = "cameras in turn"
             base = None
-        else:
-            note = f"{len(frames) / wall:.2f} frames/s, {rounds:.1f} ICP rounds per frame"
+        elif planes:
             label = "cameras in threads, one per core"
-            base = walls[1] / len(frames)
+            base = walls[1, True] / len(frames)
+        else:
+            label = "rays instead of tangent planes, cameras in threads (against the planes)"
+            base = walls[0, True] / len(frames)
         report(
             f"silhouette tracking, 8 cameras, {len(frames)} frames of fast arm rotations, "
             f"{label}, per frame",
