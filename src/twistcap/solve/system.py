@@ -267,7 +267,7 @@ def normal_equations(
         grouped.point_ids, grouped.Pbar, grouped.cbar, M0, M1, M2, me, mxe, X,
     )  # fmt: skip
     dist = np.empty(len(lines))
-    _line_distances_kernel(X, grouped.slot, lines.n, lines.m, lines.tangents(), dist)
+    _distances(X, grouped.slot, lines, dist)
     C, D = segment_forms(skeleton, kin)
     Cf = C.reshape(3 * J, P)
     Df = D.reshape(3 * J, P)
@@ -335,11 +335,23 @@ def _positions_kernel(G, pts, segs, wts, uid, out):
 
 
 @numba.njit(cache=True)
-def _line_distances_kernel(X, slot, n, m, t, out):
+def _line_distances_kernel(X, slot, n, m, out):
+    """``out[i] = |X[slot[i]] x n[i] - m[i]|``: the distance to the line."""
+    for i in range(slot.shape[0]):
+        u = slot[i]
+        x0, x1, x2 = X[u, 0], X[u, 1], X[u, 2]
+        d0 = x1 * n[i, 2] - x2 * n[i, 1] - m[i, 0]
+        d1 = x2 * n[i, 0] - x0 * n[i, 2] - m[i, 1]
+        d2 = x0 * n[i, 1] - x1 * n[i, 0] - m[i, 2]
+        out[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+
+
+@numba.njit(cache=True)
+def _plane_distances_kernel(X, slot, n, m, t, out):
     """``out[i] = |(I - s s^T)(X[slot[i]] x n[i] - m[i])|`` with ``s = t[i] x n[i]``: the
-    distance to the line, or to the plane of the line and its tangent ``t[i]`` (``X x n - m`` is
-    the perpendicular error turned a quarter about ``n``, so the tangent's part lies along
-    ``t x n``)."""
+    distance to the plane of the line and its tangent ``t[i]``, or to the line where ``t[i]`` is
+    zero (``X x n - m`` is the perpendicular error turned a quarter about ``n``, so the tangent's
+    part lies along ``t x n``)."""
     for i in range(slot.shape[0]):
         u = slot[i]
         x0, x1, x2 = X[u, 0], X[u, 1], X[u, 2]
@@ -358,6 +370,15 @@ def _line_distances_kernel(X, slot, n, m, t, out):
         out[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
+def _distances(X: Array, slot: NDArray[np.int64], lines: LineConstraints, out: Array) -> None:
+    """``out`` ``(M,)``: each constraint's distance, to its line or to its plane (the rays-only
+    kernel when no constraint has a tangent: the experiments' hot path)."""
+    if lines.tangent is None:
+        _line_distances_kernel(X, slot, lines.n, lines.m, out)
+    else:
+        _plane_distances_kernel(X, slot, lines.n, lines.m, lines.tangent, out)
+
+
 def point_line_distances(kin: Kinematics, lines: LineConstraints) -> Array:
     """``(M,)`` distances of the constrained model points to their lines at the pose of ``kin``."""
     pts = lines.points
@@ -368,5 +389,5 @@ def point_line_distances(kin: Kinematics, lines: LineConstraints) -> Array:
         grouped.point_ids, X,
     )  # fmt: skip
     out = np.empty(len(lines))
-    _line_distances_kernel(X, grouped.slot, lines.n, lines.m, lines.tangents(), out)
+    _distances(X, grouped.slot, lines, out)
     return out
