@@ -43,8 +43,8 @@ class MatchOptions:
     # nearest contour pixel says how far the outline is from the contour, not where along it the
     # point belongs, so the ray holds points to a guess along the contour (point-to-plane
     # against point-to-point ICP). The default since 2026-12-15; measured then on the 90-frame
-    # demo, ball joints, MPJPE CMU / arms (rays -> planes): clean 1.8 / 2.6 -> 1.8 / 1.3 mm,
-    # 28.2 -> 18.4 solver iterations per frame; 3 blobs + 3 holes 21.5 / 9.6 -> 6.6 / 4.0 mm
+    # demo, ball joints, MPJPE CMU / arms (rays -> planes): clean 1.8 / 2.6 -> 1.8 / 1.5 mm,
+    # 28.2 -> 18.5 solver iterations per frame; 3 blobs + 3 holes 21.5 / 9.6 -> 6.5 / 4.0 mm
     # (21 / 7 -> 0 / 0 frames over 100 mm); the README's noise table has every level.
     tangent_planes: bool = True
 

@@ -91,10 +91,29 @@ def _forms_kernel(kinds, offsets, parents, q, axes, C, D):
 
 
 @numba.njit(cache=True)
-def _group_kernel(idx, n, m, t, w, slot, Pbar, cbar):
-    """Per model point ``u``: ``Pbar[u] = sum_i w_i P_i`` and ``cbar[u] = sum_i w_i P_i n_i x m_i``
-    over its constraints ``i`` (``slot[i] = u``), with the projector ``P_i = I - n_i n_i^T -
-    t_i t_i^T`` (``t_i`` the tangent, zero for a plain line: then ``P_i n_i x m_i = n_i x m_i``)."""
+def _group_kernel(idx, n, m, w, slot, Pbar, cbar):
+    """Per model point ``u``: ``Pbar[u] = sum_i w_i (I - n_i n_i^T)`` and
+    ``cbar[u] = sum_i w_i n_i x m_i`` over its constraints ``i`` (``slot[i] = u``)."""
+    for i in range(idx.shape[0]):
+        u = slot[i]
+        wi = w[i]
+        n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
+        Pbar[u, 0, 0] += wi * (1.0 - n0 * n0)
+        Pbar[u, 0, 1] -= wi * n0 * n1
+        Pbar[u, 0, 2] -= wi * n0 * n2
+        Pbar[u, 1, 1] += wi * (1.0 - n1 * n1)
+        Pbar[u, 1, 2] -= wi * n1 * n2
+        Pbar[u, 2, 2] += wi * (1.0 - n2 * n2)
+        cbar[u, 0] += wi * (n1 * m[i, 2] - n2 * m[i, 1])
+        cbar[u, 1] += wi * (n2 * m[i, 0] - n0 * m[i, 2])
+        cbar[u, 2] += wi * (n0 * m[i, 1] - n1 * m[i, 0])
+    _symmetrise(Pbar)
+
+
+@numba.njit(cache=True)
+def _group_plane_kernel(idx, n, m, t, w, slot, Pbar, cbar):
+    """As :func:`_group_kernel` with the projector ``P_i = I - n_i n_i^T - t_i t_i^T`` (``t_i``
+    the tangent, zero for a plain line) and ``cbar[u] = sum_i w_i P_i n_i x m_i``."""
     for i in range(idx.shape[0]):
         u = slot[i]
         wi = w[i]
@@ -113,6 +132,11 @@ def _group_kernel(idx, n, m, t, w, slot, Pbar, cbar):
         cbar[u, 0] += wi * (c0 - tc * t0)
         cbar[u, 1] += wi * (c1 - tc * t1)
         cbar[u, 2] += wi * (c2 - tc * t2)
+    _symmetrise(Pbar)
+
+
+@numba.njit(cache=True)
+def _symmetrise(Pbar):
     for u in range(Pbar.shape[0]):
         Pbar[u, 1, 0] = Pbar[u, 0, 1]
         Pbar[u, 2, 0] = Pbar[u, 0, 2]
@@ -228,9 +252,12 @@ def group_lines(lines: LineConstraints) -> GroupedLines:
     Pbar = np.zeros((uid.size, 3, 3))
     cbar = np.zeros((uid.size, 3))
     slot = slot.astype(np.int64)
-    _group_kernel(
-        lines.point_index, lines.n, lines.m, lines.tangents(), lines.weights, slot, Pbar, cbar
-    )
+    if lines.tangent is None:  # plain lines: the experiments' path
+        _group_kernel(lines.point_index, lines.n, lines.m, lines.weights, slot, Pbar, cbar)
+    else:
+        _group_plane_kernel(
+            lines.point_index, lines.n, lines.m, lines.tangent, lines.weights, slot, Pbar, cbar
+        )
     grouped = GroupedLines(uid.astype(np.int64), Pbar, cbar, slot)
     lines.__dict__["_grouped"] = grouped  # frozen dataclass: cache beside the fields
     return grouped

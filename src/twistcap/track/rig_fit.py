@@ -2,7 +2,7 @@
 
 A calibration whose cameras are turned by a fraction of a degree moves each view's silhouette by
 several pixels, in every camera differently, and no pose explains all the views (the noise
-table: 0.5° costs the tracker about 38 mm). Over the first frames this module alternates:
+table: 0.5° costs the tracker 36-56 mm). Over the first frames this module alternates:
 
 1. track the frames with the current cameras (:func:`twistcap.track.subject.tracked_frames`);
 2. hold those poses and turn every camera about its own centre by the small rotation that best
