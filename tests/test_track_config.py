@@ -389,3 +389,14 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     # a new run without refinement into that folder removes the stale file
     assert main(["track", str(cfg), "--out", str(tmp_path / "refined"), "--quiet"]) == 0
     assert not (tmp_path / "refined" / "calibration_refined.json").exists()
+    # the rays instead of the tangent planes: recorded, and a resume must keep them
+    assert load_config(cfg).options["tangent_planes"] is True
+    cfg.write_text(plain.replace("tangent_planes = true", "tangent_planes = false"))
+    assert load_config(cfg).options["tangent_planes"] is False
+    with pytest.raises(ConfigError, match="tangent_planes"):
+        run_config(cfg, tmp_path / "refined", resume=True, progress=False)
+    assert main(["track", str(cfg), "--out", str(tmp_path / "rays"), "--quiet"]) == 0
+    assert (
+        json.loads((tmp_path / "rays" / "summary.json").read_text())["settings"]["tangent_planes"]
+        is False
+    )

@@ -362,6 +362,21 @@ def _run_cameras(
     return refined, info
 
 
+def _check_same_matching(cfg: TrackConfig, tangent_planes: bool, out: Path, resume: bool) -> None:
+    """A resumed run goes on with the contour matches its first session used."""
+    if not (resume and (out / "poses.npz").exists()):
+        return
+    try:
+        old = json.loads((out / "summary.json").read_text())["settings"]["tangent_planes"]
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        return  # a run from before the option: nothing to compare with
+    if bool(old) != tangent_planes:
+        raise ConfigError(
+            f"{cfg.path}: {out} was started with tangent_planes = {str(bool(old)).lower()}; "
+            "resume it with the same [options] tangent_planes, or start a new run"
+        )
+
+
 def _check_same_intrinsics(path: Path, refined: CameraRig, rig: CameraRig) -> None:
     """Refined cameras read back must be the config's cameras, turned (same names, images,
     intrinsics and distortion)."""
@@ -569,6 +584,7 @@ def run_config(
         )  # fmt: skip
         ball, start, subject = _subject_and_start(cfg, ball, rig, source, icp, Path(out), resume,
                                                   progress)  # fmt: skip
+        _check_same_matching(cfg, o["tangent_planes"], Path(out), resume)
         rig, cameras = _run_cameras(cfg, o["refine_cameras"], ball, rig, source, start, icp,
                                     Path(out), resume)  # fmt: skip
         variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
