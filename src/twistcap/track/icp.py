@@ -248,13 +248,21 @@ class SilhouetteFitter:
     ) -> LineConstraints:
         """The constraints one matching round makes at ``pose`` (what :meth:`fit` solves;
         arguments as there). Raises ``ValueError`` when no camera gives a correspondence."""
+        keypoints = self._checked(contours, keypoints)
+        return self._round_constraints(contours, pose, keypoints)[0]
+
+    def _checked(
+        self, contours: Sequence[ContourIndex | None], keypoints: NDArray[np.float64] | None
+    ) -> NDArray[np.float64] | None:
+        """The keypoints checked against the fitter's set; one contour (or ``None``) per
+        camera, or ``ValueError``."""
         if keypoints is not None and self.keypoint_set is not None:
             keypoints = check_detections(keypoints, len(self.rig), self.keypoint_set, "keypoints")
         if len(contours) != len(self.rig):
             raise ValueError(
                 f"got contours for {len(contours)} cameras, the rig has {len(self.rig)}"
             )
-        return self._round_constraints(contours, pose, keypoints)[0]
+        return keypoints
 
     def _round_constraints(
         self,
@@ -326,14 +334,9 @@ class SilhouetteFitter:
         ``None`` for a camera that sits the frame out; ``keypoints`` ``(C, K, 3)`` are the
         detections of the fitter's keypoint set (used when ``cues`` asks for them). Raises
         ``ValueError`` when no camera gives a correspondence."""
-        if keypoints is not None and self.keypoint_set is not None:
-            keypoints = check_detections(keypoints, len(self.rig), self.keypoint_set, "keypoints")
+        keypoints = self._checked(contours, keypoints)
         if self.options.max_rounds < 1:
             raise ValueError("IcpOptions.max_rounds must be at least 1")
-        if len(contours) != len(self.rig):
-            raise ValueError(
-                f"got contours for {len(contours)} cameras, the rig has {len(self.rig)}"
-            )
         opt = self.options
         pose = start
         total = 0

@@ -125,8 +125,7 @@ def solve_turns(
 def turned_camera(camera: Camera, turn: Array) -> Camera:
     """``camera`` turned about its centre by the world-frame rotation vector ``turn``: its world
     rays turn by ``exp(hat(turn))``, so ``R' = R exp(hat(turn))^T`` and ``t' = -R' C``."""
-    R = camera.R_cam_world @ lie.so3_exp(np.asarray(turn, dtype=np.float64)).T
-    R = _orthonormal(R)
+    R = lie.so3_project(camera.R_cam_world @ lie.so3_exp(np.asarray(turn, dtype=np.float64)).T)
     t = -R @ camera.centre_world
     return Camera(camera.name, camera.K, camera.dist, R, t, camera.width, camera.height)
 
@@ -145,11 +144,6 @@ def turned_rig(rig: CameraRig, turns: Array) -> CameraRig:
     return CameraRig(tuple(turned_camera(cam, T[c]) for c, cam in enumerate(rig)))
 
 
-def _orthonormal(R: Array) -> Array:
-    u, _, vt = np.linalg.svd(R)
-    return u @ vt
-
-
 def refine_camera_rotations(
     model: BodyModel,
     rig: CameraRig,
@@ -164,7 +158,7 @@ def refine_camera_rotations(
     from ``start`` with ``model``; see the module docstring. Raises ``ValueError`` when no frame
     can be fitted."""
     from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
-    from twistcap.track.subject import track_first_frames
+    from twistcap.track.subject import cues_for_source, track_first_frames
 
     if rounds < 1 or n_frames < 1:
         raise ValueError(f"rounds and n_frames must be at least 1, got {rounds} and {n_frames}")
@@ -181,7 +175,7 @@ def refine_camera_rotations(
         H = np.zeros((len(rig), 3, 3))
         g = np.zeros((len(rig), 3))
         counts = np.zeros(len(rig), dtype=np.int64)
-        fitter = SilhouetteFitter(model, current, _cues_for(icp, kset), kset)
+        fitter = SilhouetteFitter(model, current, cues_for_source(icp, kset), kset)
         try:
             for k, pose, views in frames:
                 kp = source.keypoints(k) if kset is not None else None
@@ -201,14 +195,6 @@ def refine_camera_rotations(
         current = turned_rig(current, turns)
         total = _compose(total, turns)
     return RigFit(current, total, tuple(per_round), used)
-
-
-def _cues_for(icp: IcpOptions, kset: Any) -> IcpOptions:
-    from dataclasses import replace
-
-    return (
-        icp if kset is not None or icp.cues == "silhouettes" else replace(icp, cues="silhouettes")
-    )
 
 
 def _compose(total: Array, turns: Array) -> Array:

@@ -109,18 +109,23 @@ def tracked_frames(
     return [(p, v) for _, p, v in track_first_frames(model, rig, source, start, icp, n_frames)]
 
 
+def cues_for_source(icp: IcpOptions, keypoint_set: Any) -> IcpOptions:
+    """``icp``, with silhouettes as the only cue when the source has no keypoint set."""
+    from dataclasses import replace
+
+    if keypoint_set is None and icp.cues != "silhouettes":
+        return replace(icp, cues="silhouettes")
+    return icp
+
+
 def track_first_frames(
     model: BodyModel, rig: CameraRig, source: Any, start: Pose, icp: IcpOptions, n_frames: int
 ) -> list[tuple[int, Pose, Sequence[CameraView]]]:
     """As :func:`tracked_frames`, each fitted frame with its index in the source."""
-    from dataclasses import replace
-
     from twistcap.track.icp import NoCorrespondences, SilhouetteFitter
 
     kset = getattr(source, "keypoint_set", None)
-    if kset is None and icp.cues != "silhouettes":
-        icp = replace(icp, cues="silhouettes")
-    fitter = SilhouetteFitter(model, rig, icp, kset)
+    fitter = SilhouetteFitter(model, rig, cues_for_source(icp, kset), kset)
     frames, pose = [], start
     try:
         for k in range(min(n_frames, len(source))):
