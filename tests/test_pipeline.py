@@ -80,6 +80,13 @@ def test_run_folder_holds_what_the_tracker_found(human, motion, tmp_path):
     P = bvh.world_positions() @ BVH_FROM_OURS  # back to z-up (row vectors)
     idx = [bvh.index(n) for n in human.skeleton.names]
     np.testing.assert_allclose(P[:, idx], X, atol=1e-5)
+    # joints.trc: the same joints, in OpenSim's axes (y up, facing +x, right at +z)
+    lines = (out / "joints.trc").read_text().split("\n")
+    assert lines[3].split("\t")[2::3] == list(human.skeleton.names)
+    T = np.array([[float(x) for x in ln.split("\t")[2:]] for ln in lines[5:-1]])
+    T = T.reshape(6, -1, 3)
+    np.testing.assert_allclose(T, np.stack([-X[..., 1], X[..., 2], -X[..., 0]], -1), atol=2e-6)
+    assert [int(ln.split("\t")[0]) for ln in lines[5:-1]] == list(range(1, 7))
     # summary.json, plots and overlays
     saved = json.loads((out / "summary.json").read_text())
     assert saved["mpjpe_mm"] == pytest.approx(summary["mpjpe_mm"])
@@ -136,7 +143,7 @@ def test_resume_gives_the_uninterrupted_result(human, motion, tmp_path):
     ):
         for key in ("frame", "root", "rotations", "angles", "params", "joint_error_mm"):
             np.testing.assert_array_equal(a[key], b[key])
-    for name in ("joints.csv",):
+    for name in ("joints.csv", "joints.trc", "motion.bvh"):
         assert (tmp_path / "whole" / name).read_text() == (tmp_path / "part" / name).read_text()
     assert again["mpjpe_mm"] == whole["mpjpe_mm"]
 

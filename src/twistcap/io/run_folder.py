@@ -24,6 +24,8 @@ Layout (``DIR/``):
   triangulated from the frame's detections alone, ``triangulation_px_<camera>`` (a check of the
   calibration; views the triangulation left out count too, so a wrong camera shows).
 * ``motion.bvh``: the motion for Blender and other tools (see :mod:`twistcap.io.bvh_export`).
+* ``joints.trc``: the joint centres as TRC markers, for OpenSim and other biomechanics tools
+  (OpenSim's y-up axes; see :mod:`twistcap.io.trc_export`).
 * ``plots/`` and ``overlays/``: written at the end (see :mod:`twistcap.io.figures`).
 """
 
@@ -51,6 +53,7 @@ JOINTS = "joints.csv"
 POSES = "poses.npz"
 DIAGNOSTICS = "diagnostics.csv"
 MOTION = "motion.bvh"
+MARKERS = "joints.trc"
 
 
 @dataclass(frozen=True)
@@ -135,7 +138,7 @@ class RunFolder:
     """Writes (and, with ``resume``, reopens) one run folder for ``model`` seen by cameras named
     ``camera_names``; ``ground_truth`` adds the error columns, ``keypoints`` the keypoint
     reprojection columns. ``poses.npz`` holds ``model``'s
-    parameters; ``joints.csv`` and ``motion.bvh`` are written for ``export_model`` (default
+    parameters; ``joints.csv``, ``motion.bvh`` and ``joints.trc`` are written for ``export_model`` (default
     ``model``), whose pose ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a
     three-revolute pose), and ``FrameRecord.joints_world`` must follow its joint order."""
 
@@ -167,7 +170,7 @@ class RunFolder:
         if resume and (self.path / POSES).exists():
             self._reopen()
         else:
-            for name in (JOINTS, DIAGNOSTICS, POSES, MOTION):
+            for name in (JOINTS, DIAGNOSTICS, POSES, MOTION, MARKERS):
                 (self.path / name).unlink(missing_ok=True)
             # a new run over an old folder: the old run's figures go too (not a resumed run's,
             # whose figures are rewritten at the end anyway)
@@ -385,12 +388,18 @@ class RunFolder:
         _atomic_write(self.path / POSES, write)
 
     def write_motion(self) -> None:
-        """``motion.bvh`` from every frame done."""
+        """``motion.bvh`` and ``joints.trc`` from every frame done."""
         from twistcap.io.bvh_export import write_bvh
+        from twistcap.io.trc_export import write_trc
 
         if self.records:
             poses = [self.to_export(r.pose) for r in self.records]
             write_bvh(self.path / MOTION, self.export_model, poses, self.fps)
+            write_trc(
+                self.path / MARKERS, self.export_model.skeleton.names,
+                np.array([r.joints_world for r in self.records]), self.fps,
+                [r.frame for r in self.records],
+            )  # fmt: skip
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         write_json(self.path / SUMMARY, summary)

@@ -1,0 +1,110 @@
+"""TRC export of tracked joint centres, for OpenSim and other biomechanics tools.
+
+A TRC file (Motion Analysis' "track row column" text format, which OpenSim reads as marker
+data) holds one 3D trajectory per marker. Here every joint centre of the skeleton is a marker,
+named as the joint.
+
+Conventions:
+
+* **Layout.** Tab-separated. Line 1 ``PathFileType 4 (X/Y/Z) <file name>``; line 2 the header
+  names ``DataRate CameraRate NumFrames NumMarkers Units OrigDataRate OrigDataStartFrame
+  OrigNumFrames``; line 3 their values; line 4 ``Frame# Time`` and each marker's name over its
+  three columns; line 5 the column labels ``X1 Y1 Z1 X2 ...``; then one row per frame. Lines end
+  with ``\\n``.
+* **Frames.** ``Frame#`` is the input's frame number plus one (TRC counts from 1), ``Time`` is
+  the input's frame number divided by the frame rate, so the rows line up with the video even
+  when the run starts later or skips frames. ``OrigDataStartFrame`` is the first row's
+  ``Frame#``. A coordinate that is not finite is written as an empty cell (a marker not seen).
+* **Axes.** OpenSim's ground frame is y-up with the model facing +x at zero pelvis rotation (its
+  right side at +z). Ours is z-up with the default human facing -y, its left at +x. Points go
+  through ``(x, y, z) -> (-y, z, -x)`` (:data:`OPENSIM_FROM_OURS`, a rotation), so a model in
+  OpenSim's default orientation faces the same way as ours in its rest pose.
+* **Units.** Metres (``Units m``), 6 decimals (micrometres).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+# Ours (z-up, facing -y, left at +x) to OpenSim (y-up, facing +x, right at +z).
+OPENSIM_FROM_OURS = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+HEADER_NAMES = (
+    "DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units", "OrigDataRate",
+    "OrigDataStartFrame", "OrigNumFrames",
+)  # fmt: skip
+
+
+def _rate(fps: float) -> str:
+    """The frame rate as written: an integer without decimals, else 6 significant digits."""
+    return str(int(fps)) if float(fps).is_integer() else f"{fps:.6g}"
+
+
+def _cell(x: float) -> str:
+    return f"{x:.6f}" if math.isfinite(x) else ""
+
+
+def trc_text(
+    marker_names: Sequence[str],
+    positions_world: ArrayLike,
+    fps: float,
+    frames: ArrayLike | None = None,
+    file_name: str = "joints.trc",
+) -> str:
+    """The TRC file of ``positions_world`` ``(N, M, 3)`` (metres, our world frame) for the markers
+    ``marker_names`` ``(M,)`` at ``fps`` frames per second; ``frames`` ``(N,)`` are the input's
+    frame numbers (default ``0 .. N-1``, increasing). See the module docstring."""
+    names = [str(n) for n in marker_names]
+    P = np.asarray(positions_world, dtype=np.float64)
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise ValueError(f"positions_world must be (N, M, 3), got {P.shape}")
+    N, M = P.shape[0], P.shape[1]
+    if len(names) != M:
+        raise ValueError(f"{len(names)} marker names for {M} markers")
+    for n in names:
+        if not n or any(c.isspace() for c in n):
+            raise ValueError(f"marker name {n!r} cannot be written to TRC (empty or has spaces)")
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps}")
+    f = np.arange(N, dtype=np.int64) if frames is None else np.asarray(frames, dtype=np.int64)
+    if f.shape != (N,):
+        raise ValueError(f"frames must be ({N},), got {f.shape}")
+    if N and (f.min() < 0 or np.any(np.diff(f) <= 0)):
+        raise ValueError("frames must be non-negative and increasing")
+    Q = P @ OPENSIM_FROM_OURS.T
+    first = int(f[0]) + 1 if N else 1
+    values = (_rate(fps), _rate(fps), N, M, "m", _rate(fps), first, N)
+    lines = [
+        "\t".join(("PathFileType", "4", "(X/Y/Z)", file_name)),
+        "\t".join(HEADER_NAMES),
+        "\t".join(str(v) for v in values),
+        "\t".join(["Frame#", "Time"] + [x for n in names for x in (n, "", "")]),
+        "\t".join(["", ""] + [f"{a}{i + 1}" for i in range(M) for a in "XYZ"]),
+    ]
+    for k in range(N):
+        cells = [str(int(f[k]) + 1), f"{f[k] / fps:.6f}"]
+        cells += [_cell(x) for x in Q[k].reshape(-1)]
+        lines.append("\t".join(cells))
+    return "\n".join(lines) + "\n"
+
+
+def write_trc(
+    path: str | Path,
+    marker_names: Sequence[str],
+    positions_world: ArrayLike,
+    fps: float,
+    frames: ArrayLike | None = None,
+) -> None:
+    """Write :func:`trc_text` to ``path`` atomically (a reader never sees half a file)."""
+    p = Path(path)
+    text = trc_text(marker_names, positions_world, fps, frames, file_name=p.name)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(text, newline="\n")
+    os.replace(tmp, p)
