@@ -137,10 +137,10 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
 class RunFolder:
     """Writes (and, with ``resume``, reopens) one run folder for ``model`` seen by cameras named
     ``camera_names``; ``ground_truth`` adds the error columns, ``keypoints`` the keypoint
-    reprojection columns. ``poses.npz`` holds ``model``'s
-    parameters; ``joints.csv``, ``motion.bvh`` and ``joints.trc`` are written for ``export_model`` (default
-    ``model``), whose pose ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a
-    three-revolute pose), and ``FrameRecord.joints_world`` must follow its joint order."""
+    reprojection columns. ``poses.npz`` holds ``model``'s parameters; ``joints.csv``,
+    ``motion.bvh`` and ``joints.trc`` are written for ``export_model`` (default ``model``), whose
+    pose ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a three-revolute
+    pose), and ``FrameRecord.joints_world`` must follow its joint order."""
 
     def __init__(
         self,
