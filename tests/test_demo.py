@@ -31,7 +31,7 @@ def test_demo_writes_both_runs_and_their_folders(tmp_path, capsys):
             per = json.loads((folder / "summary.json").read_text())
             assert per["status"] == "complete" and per["frames"] == 3
             assert run["motions"][motion]["mpjpe_mm"] == pytest.approx(per["mpjpe_mm"])
-            for name in ("joints.csv", "poses.npz", "motion.bvh", "joints.trc", "diagnostics.csv"):
+            for name in ("joints.csv", "poses.npz", "motion.bvh", "joints.trc", "joints.c3d"):
                 assert (folder / name).stat().st_size > 0
         assert run["mpjpe_mm"] < 20.0
 

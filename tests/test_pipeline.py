@@ -53,6 +53,7 @@ def test_run_folder_holds_what_the_tracker_found(human, motion, tmp_path):
         ]
         params = z["params"]
         err = z["joint_error_mm"]
+        joints_world = z["joints_world"]
     # joints.csv: the joint centres of the stored poses, one row per joint and frame
     rows = _read_csv(out / "joints.csv")
     assert len(rows) == 6 * human.skeleton.n_joints
@@ -87,6 +88,11 @@ def test_run_folder_holds_what_the_tracker_found(human, motion, tmp_path):
     T = T.reshape(6, -1, 3)
     np.testing.assert_allclose(T, np.stack([-X[..., 1], X[..., 2], -X[..., 0]], -1), atol=2e-6)
     assert [int(ln.split("\t")[0]) for ln in lines[5:-1]] == list(range(1, 7))
+    # joints.c3d: the same joints in millimetres, our axes (read by ezc3d in tests/test_c3d.py)
+    from twistcap.io.c3d_export import c3d_bytes
+
+    names = human.skeleton.names
+    assert (out / "joints.c3d").read_bytes() == c3d_bytes(names, joints_world, 60.0, range(6))
     # summary.json, plots and overlays
     saved = json.loads((out / "summary.json").read_text())
     assert saved["mpjpe_mm"] == pytest.approx(summary["mpjpe_mm"])

@@ -26,6 +26,8 @@ Layout (``DIR/``):
 * ``motion.bvh``: the motion for Blender and other tools (see :mod:`twistcap.io.bvh_export`).
 * ``joints.trc``: the joint centres as TRC markers, for OpenSim and other biomechanics tools
   (OpenSim's y-up axes; see :mod:`twistcap.io.trc_export`).
+* ``joints.c3d``: the same points as C3D, the labs' binary format (our z-up axes, millimetres;
+  see :mod:`twistcap.io.c3d_export`).
 * ``plots/`` and ``overlays/``: written at the end (see :mod:`twistcap.io.figures`).
 """
 
@@ -54,6 +56,7 @@ POSES = "poses.npz"
 DIAGNOSTICS = "diagnostics.csv"
 MOTION = "motion.bvh"
 MARKERS = "joints.trc"
+MARKERS_C3D = "joints.c3d"
 
 
 @dataclass(frozen=True)
@@ -138,9 +141,9 @@ class RunFolder:
     """Writes (and, with ``resume``, reopens) one run folder for ``model`` seen by cameras named
     ``camera_names``; ``ground_truth`` adds the error columns, ``keypoints`` the keypoint
     reprojection columns. ``poses.npz`` holds ``model``'s parameters; ``joints.csv``,
-    ``motion.bvh`` and ``joints.trc`` are written for ``export_model`` (default ``model``), whose
-    pose ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a three-revolute
-    pose), and ``FrameRecord.joints_world`` must follow its joint order."""
+    ``motion.bvh``, ``joints.trc`` and ``joints.c3d`` are written for ``export_model`` (default
+    ``model``), whose pose ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a
+    three-revolute pose), and ``FrameRecord.joints_world`` must follow its joint order."""
 
     def __init__(
         self,
@@ -170,7 +173,7 @@ class RunFolder:
         if resume and (self.path / POSES).exists():
             self._reopen()
         else:
-            for name in (JOINTS, DIAGNOSTICS, POSES, MOTION, MARKERS):
+            for name in (JOINTS, DIAGNOSTICS, POSES, MOTION, MARKERS, MARKERS_C3D):
                 (self.path / name).unlink(missing_ok=True)
             # a new run over an old folder: the old run's figures go too (not a resumed run's,
             # whose figures are rewritten at the end anyway)
@@ -388,18 +391,19 @@ class RunFolder:
         _atomic_write(self.path / POSES, write)
 
     def write_motion(self) -> None:
-        """``motion.bvh`` and ``joints.trc`` from every frame done."""
+        """``motion.bvh``, ``joints.trc`` and ``joints.c3d`` from every frame done."""
         from twistcap.io.bvh_export import write_bvh
+        from twistcap.io.c3d_export import write_c3d
         from twistcap.io.trc_export import write_trc
 
         if self.records:
             poses = [self.to_export(r.pose) for r in self.records]
             write_bvh(self.path / MOTION, self.export_model, poses, self.fps)
-            write_trc(
-                self.path / MARKERS, self.export_model.skeleton.names,
-                np.array([r.joints_world for r in self.records]), self.fps,
-                [r.frame for r in self.records],
-            )  # fmt: skip
+            names = self.export_model.skeleton.names
+            joints = np.array([r.joints_world for r in self.records])
+            frames = [r.frame for r in self.records]
+            write_trc(self.path / MARKERS, names, joints, self.fps, frames)
+            write_c3d(self.path / MARKERS_C3D, names, joints, self.fps, frames)
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         write_json(self.path / SUMMARY, summary)

@@ -1,0 +1,202 @@
+"""C3D export of tracked joint centres, for biomechanics software (Visual3D, Mokka, Vicon Nexus,
+OpenSim, ezc3d, ...).
+
+C3D is the binary interchange format of motion-capture labs. This writer needs no library: it
+writes the subset a file of 3D points needs, in the layout of the C3D User Guide.
+
+* **Blocks of 512 bytes**, little-endian (processor type 84, "Intel"), 32-bit float data
+  (``POINT:SCALE`` negative). Block 1 is the header, the parameters start at block 2, the data
+  follow the parameters.
+* **Header words** (16-bit, 1-based): 1 holds the parameter block (2) and the key 0x50; 2 the
+  number of points; 3 the analog samples per frame (0); 4 and 5 the first and last frame; 6 the
+  largest interpolation gap (0); 7-8 the scale (-1.0); 9 the first data block; 10 the analog
+  samples per point frame (0); 11-12 the frame rate; 150 the key 12345 (four-character event
+  labels); the rest 0.
+* **Parameters**: groups ``POINT`` (``USED``, ``FRAMES``, ``DATA_START``, ``SCALE``, ``RATE``,
+  ``UNITS``, ``LABELS``, ``DESCRIPTIONS``, ``X_SCREEN``, ``Y_SCREEN``), ``ANALOG`` (``USED`` 0,
+  ``RATE``), ``TRIAL`` (``ACTUAL_START_FIELD``, ``ACTUAL_END_FIELD``) and ``MANUFACTURER``.
+* **Frames.** C3D frames are consecutive: the first is the input's first frame number plus one
+  (C3D counts from 1), the last the input's last plus one, and frames the run did not track
+  (skipped or lost) are written as invalid points (residual -1), which readers show as gaps, as
+  are coordinates that are not finite. At most 65535 frames (the header's 16-bit count).
+* **Axes and units.** Our world frame unchanged (z up, as in most labs; ``POINT:X_SCREEN`` +X,
+  ``POINT:Y_SCREEN`` +Z tell viewers which way is up), millimetres (``POINT:UNITS`` ``mm``, the
+  unit most tools assume). A valid point's residual is 0.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+BLOCK = 512
+INTEL = 84
+MAX_FRAMES = 65535
+LABEL_CHARS = 32  # POINT:LABELS entries are padded to this many characters
+
+# data types of parameters
+_CHAR, _INT16, _FLOAT = -1, 2, 4
+
+
+def _group(gid: int, name: str, description: str) -> bytes:
+    """A group record (its id negative in the file); the offset word is patched later."""
+    n = name.encode("ascii")
+    d = description.encode("ascii")
+    return struct.pack("<bb", len(n), -gid) + n + struct.pack("<h", 0) + bytes([len(d)]) + d
+
+
+def _param(gid: int, name: str, kind: int, dims: Sequence[int], data: bytes, desc: str) -> bytes:
+    n = name.encode("ascii")
+    d = desc.encode("ascii")
+    head = struct.pack("<bb", len(n), gid) + n + struct.pack("<h", 0)
+    body = struct.pack("<bB", kind, len(dims)) + bytes(dims) + data + bytes([len(d)]) + d
+    return head + body
+
+
+def _chars(text: str, width: int | None = None) -> tuple[list[int], bytes]:
+    b = text.encode("ascii")
+    return [len(b) if width is None else width], b.ljust(width or len(b))
+
+
+def _char_table(items: Sequence[str], width: int) -> tuple[list[int], bytes]:
+    data = b"".join(s.encode("ascii").ljust(width)[:width] for s in items)
+    return [width, len(items)], data
+
+
+def _chain(records: list[bytes]) -> bytes:
+    """The records with each one's offset word pointing at the next (0 after the last)."""
+    out = bytearray()
+    for i, r in enumerate(records):
+        name_len = abs(struct.unpack("<b", r[:1])[0])
+        at = 2 + name_len  # the offset word follows the name
+        nxt = 0 if i == len(records) - 1 else len(r) - at
+        out += r[:at] + struct.pack("<h", nxt) + r[at + 2 :]
+    return bytes(out)
+
+
+def c3d_bytes(
+    marker_names: Sequence[str],
+    positions_world: ArrayLike,
+    fps: float,
+    frames: ArrayLike | None = None,
+    descriptions: Sequence[str] | None = None,
+) -> bytes:
+    """The C3D file of ``positions_world`` ``(N, M, 3)`` (metres, our world frame) for the markers
+    ``marker_names`` ``(M,)`` at ``fps`` frames per second; ``frames`` ``(N,)`` are the input's
+    frame numbers (default ``0 .. N-1``, increasing). See the module docstring."""
+    names = [str(n) for n in marker_names]
+    P = np.asarray(positions_world, dtype=np.float64)
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise ValueError(f"positions_world must be (N, M, 3), got {P.shape}")
+    N, M = P.shape[0], P.shape[1]
+    if len(names) != M:
+        raise ValueError(f"{len(names)} marker names for {M} markers")
+    if N == 0 or M == 0:
+        raise ValueError("a C3D file needs at least one frame and one marker")
+    if M > 255:
+        raise ValueError(f"this writer holds at most 255 markers, got {M}")
+    for n in names:
+        if not n or len(n) > LABEL_CHARS or not n.isascii() or any(c.isspace() for c in n):
+            raise ValueError(
+                f"marker name {n!r} cannot be written to C3D (empty, longer than {LABEL_CHARS}, "
+                "not ASCII, or has spaces)"
+            )
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps}")
+    f = np.arange(N, dtype=np.int64) if frames is None else np.asarray(frames, dtype=np.int64)
+    if f.shape != (N,):
+        raise ValueError(f"frames must be ({N},), got {f.shape}")
+    if f.min() < 0 or np.any(np.diff(f) <= 0):
+        raise ValueError("frames must be non-negative and increasing")
+    first, last = int(f[0]) + 1, int(f[-1]) + 1
+    count = last - first + 1
+    if last > MAX_FRAMES:
+        raise ValueError(f"C3D holds frames up to {MAX_FRAMES}; the last frame here is {last}")
+    desc = list(descriptions) if descriptions is not None else [""] * M
+    if len(desc) != M:
+        raise ValueError(f"{len(desc)} descriptions for {M} markers")
+
+    # the data: every frame from first to last, (x, y, z, residual) float32 per marker
+    data = np.zeros((count, M, 4), dtype="<f4")
+    data[:, :, 3] = -1.0  # invalid unless tracked
+    rows = f - f[0]
+    mm = 1000.0 * P
+    ok = np.all(np.isfinite(mm), axis=2)
+    block = np.where(ok[..., None], mm, 0.0)
+    data[rows, :, :3] = block
+    data[rows, :, 3] = np.where(ok, 0.0, -1.0)
+
+    def int16(*v: int) -> bytes:
+        return struct.pack(f"<{len(v)}h", *v)
+
+    def u16(v: int) -> bytes:  # frame counts are unsigned 16-bit in practice
+        return struct.pack("<H", v)
+
+    def f32(*v: float) -> bytes:
+        return struct.pack(f"<{len(v)}f", *v)
+
+    def build(data_start: int) -> bytes:
+        recs = [
+            _group(1, "POINT", "3D point data"),
+            _param(1, "USED", _INT16, [], int16(M), "number of points"),
+            _param(1, "FRAMES", _INT16, [], u16(count), "number of frames"),
+            _param(1, "DATA_START", _INT16, [], int16(data_start), "first data block"),
+            _param(1, "SCALE", _FLOAT, [], f32(-1.0), "negative: float data"),
+            _param(1, "RATE", _FLOAT, [], f32(fps), "frames per second"),
+            _param(1, "UNITS", _CHAR, *_chars("mm"), "length unit"),
+            _param(1, "LABELS", _CHAR, *_char_table(names, LABEL_CHARS), "point labels"),
+            _param(1, "DESCRIPTIONS", _CHAR, *_char_table(desc, LABEL_CHARS), "descriptions"),
+            _param(1, "X_SCREEN", _CHAR, *_chars("+X"), "screen x axis"),
+            _param(1, "Y_SCREEN", _CHAR, *_chars("+Z"), "screen up axis"),
+            _group(2, "ANALOG", "analog data"),
+            _param(2, "USED", _INT16, [], int16(0), "no analog channels"),
+            _param(2, "RATE", _FLOAT, [], f32(0.0), "no analog samples"),
+            _group(3, "TRIAL", "trial"),
+            _param(3, "ACTUAL_START_FIELD", _INT16, [2], int16(first, 0), "first frame"),
+            _param(3, "ACTUAL_END_FIELD", _INT16, [2], u16(last) + int16(0), "last frame"),
+            _group(4, "MANUFACTURER", "the writer"),
+            _param(4, "COMPANY", _CHAR, *_chars("twistcap"), "software"),
+        ]
+        body = _chain(recs)
+        n_blocks = (4 + len(body) + BLOCK - 1) // BLOCK
+        section = bytes([1, 0x50, n_blocks, INTEL]) + body
+        return section.ljust(n_blocks * BLOCK, b"\0")
+
+    params = build(0)
+    data_start = 2 + len(params) // BLOCK
+    params = build(data_start)
+    assert 2 + len(params) // BLOCK == data_start
+
+    header = bytearray(BLOCK)
+    header[0], header[1] = 2, 0x50
+    struct.pack_into("<H", header, 2, M)  # word 2
+    struct.pack_into("<H", header, 4, 0)  # word 3: analog samples per frame
+    struct.pack_into("<HH", header, 6, first, last)  # words 4, 5
+    struct.pack_into("<H", header, 10, 0)  # word 6: interpolation gap
+    struct.pack_into("<f", header, 12, -1.0)  # words 7-8: scale (float data)
+    struct.pack_into("<H", header, 16, data_start)  # word 9
+    struct.pack_into("<H", header, 18, 0)  # word 10: analog samples per point frame
+    struct.pack_into("<f", header, 20, float(fps))  # words 11-12
+    struct.pack_into("<H", header, 2 * 149, 12345)  # word 150: four-character event labels
+    return bytes(header) + params + data.tobytes()
+
+
+def write_c3d(
+    path: str | Path,
+    marker_names: Sequence[str],
+    positions_world: ArrayLike,
+    fps: float,
+    frames: ArrayLike | None = None,
+) -> None:
+    """Write :func:`c3d_bytes` to ``path`` atomically."""
+    p = Path(path)
+    blob = c3d_bytes(marker_names, positions_world, fps, frames)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_bytes(blob)
+    os.replace(tmp, p)
