@@ -1,20 +1,45 @@
-"""C3D export, read back by an independent reader (ezc3d, pyomeca's C++ implementation): labels,
+"""C3D export, read back by two independent readers (ezc3d, pyomeca's C++ implementation, and
+the pure-Python ``c3d`` package, which also checks the header against the parameters): labels,
 rate, units, frame numbers, values to float32 precision, gaps, and clear errors."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
-from twistcap.io.c3d_export import c3d_bytes, write_c3d
+from twistcap.io.c3d_export import BLOCK, c3d_bytes, write_c3d
 
 ezc3d = pytest.importorskip("ezc3d", reason="the dev extra's ezc3d reads the files back")
+c3d = pytest.importorskip("c3d", reason="the dev extra's c3d package reads the files back")
 
 
 def _read(path):
+    """ezc3d's reading, after the ``c3d`` package has read the same file without a warning
+    (besides the one it gives every file without analog channels) and agreed on every value."""
     c = ezc3d.c3d(str(path))
     point = c["parameters"]["POINT"]
-    return c, point, c["data"]["points"]  # points (4, M, frames), millimetres
+    pts = c["data"]["points"]  # (4, M, frames), millimetres, NaN where invalid
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error")
+        warnings.filterwarnings("ignore", message="No analog data found")
+        with open(path, "rb") as f:
+            r = c3d.Reader(f)
+            labels = [x.strip() for x in r.point_labels]
+            frames = list(r.read_frames())
+    assert labels == list(point["LABELS"]["value"])
+    assert r.point_rate == pytest.approx(point["RATE"]["value"][0])
+    # c3d counts frames from 1, ezc3d from 0
+    assert r.first_frame == c["header"]["points"]["first_frame"] + 1
+    assert r.last_frame == c["header"]["points"]["last_frame"] + 1
+    assert [i for i, _, _ in frames] == list(range(r.first_frame, r.last_frame + 1))
+    other = np.stack([p[:, :3] for _, p, _ in frames]).transpose(2, 1, 0)  # (3, M, frames)
+    invalid = np.stack([p[:, 3] < 0 for _, p, _ in frames]).T
+    np.testing.assert_array_equal(invalid, np.isnan(pts[0]))
+    np.testing.assert_array_equal(other[:, ~invalid], pts[:3][:, ~invalid])
+    assert path.stat().st_size % BLOCK == 0
+    return c, point, pts
 
 
 def test_points_read_back(human, rng, tmp_path):
@@ -60,17 +85,34 @@ def test_many_frames_span_blocks(tmp_path):
     np.testing.assert_allclose(np.transpose(pts[:3], (2, 1, 0)), 1000 * P, rtol=1e-6, atol=1e-4)
 
 
+def test_late_frame_numbers(tmp_path):
+    """A run that starts late in a long recording: frame numbers above 32767 (16-bit words)."""
+    P = np.ones((2, 1, 3))
+    path = tmp_path / "late.c3d"
+    write_c3d(path, ["a"], P, 60.0, [40000, 40001])
+    c, _, pts = _read(path)
+    assert c["header"]["points"]["first_frame"] == 40000
+    trial = c["parameters"]["TRIAL"]
+    # unsigned words, low then high (ezc3d shows them as signed)
+    assert [v & 0xFFFF for v in trial["ACTUAL_START_FIELD"]["value"]] == [40001, 0]
+    assert [v & 0xFFFF for v in trial["ACTUAL_END_FIELD"]["value"]] == [40002, 0]
+    np.testing.assert_allclose(pts[:3, 0, :], 1000.0)
+
+
 @pytest.mark.parametrize(
     ("names", "shape", "fps", "frames", "message"),
     [
         (["a"], (2, 2, 3), 60.0, None, "1 marker names for 2 markers"),
         (["a", "b c"], (2, 2, 3), 60.0, None, "'b c' cannot be written"),
-        (["a", "x" * 33], (2, 2, 3), 60.0, None, "longer than 32"),
+        (["a", "x" * 33], (2, 2, 3), 60.0, None, "longer than C3D's 32"),
         (["a", "b"], (0, 2, 3), 60.0, None, "at least one frame"),
         (["a", "b"], (2, 2), 60.0, None, r"must be \(N, M, 3\)"),
         (["a", "b"], (2, 2, 3), -1.0, None, "fps must be a positive number"),
         (["a", "b"], (2, 2, 3), 60.0, [4, 2], "increasing"),
         (["a", "b"], (2, 2, 3), 60.0, [1, 70000], "up to 65535"),
+        (["a", "b"], (2, 2, 3), 60.0, [0.5, 1], "whole numbers"),
+        (["a", "b"], (2, 2, 3), 1e40, None, "fps must be a positive number"),
+        (["a", "a"], (2, 2, 3), 60.0, None, "unique"),
     ],
 )
 def test_bad_input_is_named(names, shape, fps, frames, message):

@@ -19,6 +19,11 @@ from twistcap.synth.bvh import load_bvh
 from twistcap.synth.motions import fast_arm_rotations
 from twistcap.synth.studio import StudioSource
 
+try:
+    import ezc3d
+except ImportError:  # the dev extra has it
+    ezc3d = None
+
 RIG = studio_ring(4)
 FAST = RunOptions(progress=False, overlay_video=False, overlay_every=100)
 
@@ -88,11 +93,16 @@ def test_run_folder_holds_what_the_tracker_found(human, motion, tmp_path):
     T = T.reshape(6, -1, 3)
     np.testing.assert_allclose(T, np.stack([-X[..., 1], X[..., 2], -X[..., 0]], -1), atol=2e-6)
     assert [int(ln.split("\t")[0]) for ln in lines[5:-1]] == list(range(1, 7))
-    # joints.c3d: the same joints in millimetres, our axes (read by ezc3d in tests/test_c3d.py)
-    from twistcap.io.c3d_export import c3d_bytes
-
-    names = human.skeleton.names
-    assert (out / "joints.c3d").read_bytes() == c3d_bytes(names, joints_world, 60.0, range(6))
+    # joints.c3d: the same joints in millimetres, our axes, frames 0..5 (ezc3d, of the dev
+    # extra, counts from 0; tests/test_c3d.py reads the format with two readers)
+    np.testing.assert_allclose(joints_world, X, atol=1e-6)
+    if ezc3d is not None:
+        ez = ezc3d.c3d(str(out / "joints.c3d"))
+        assert list(ez["parameters"]["POINT"]["LABELS"]["value"]) == list(human.skeleton.names)
+        assert ez["header"]["points"]["first_frame"] == 0
+        assert ez["header"]["points"]["last_frame"] == 5
+        got = np.transpose(ez["data"]["points"][:3], (2, 1, 0)) / 1000.0
+        np.testing.assert_allclose(got, joints_world, atol=1e-6)
     # summary.json, plots and overlays
     saved = json.loads((out / "summary.json").read_text())
     assert saved["mpjpe_mm"] == pytest.approx(summary["mpjpe_mm"])
@@ -130,6 +140,44 @@ class _Interrupted:
 
     def truth(self):
         return self.source.truth()
+
+
+class _LateFrames:
+    """A source whose frames are numbered from ``first`` (a run late in a long recording)."""
+
+    def __init__(self, source, first):
+        self.source, self.frames = source, range(first, first + len(source))
+
+    def __len__(self):
+        return len(self.source)
+
+    def views(self, k):
+        return self.source.views(k)
+
+    def image(self, k, c):
+        return None
+
+    def truth(self):
+        return self.source.truth()
+
+
+def test_an_export_that_cannot_hold_the_run_is_left_out_and_said(human, motion, tmp_path):
+    """C3D numbers frames up to 65535: past that, joints.c3d is left out (a stale one removed)
+    and the summary says why; the run and its other exports complete."""
+    out = tmp_path / "late"
+    out.mkdir()
+    (out / "joints.c3d").write_bytes(b"stale")
+    src = _LateFrames(StudioSource(human, RIG, motion[:2]), 70000)
+    summary = _run(human, motion[:2], out, source=src)
+    assert summary["status"] == "complete"
+    assert list(summary["exports_skipped"]) == ["joints.c3d"]
+    assert "65535" in summary["exports_skipped"]["joints.c3d"]
+    assert not (out / "joints.c3d").exists()
+    saved = json.loads((out / "summary.json").read_text())
+    assert saved["exports_skipped"] == summary["exports_skipped"]
+    rows = (out / "joints.trc").read_text().split("\n")[5:-1]
+    assert [r.split("\t")[0] for r in rows] == ["70001", "70002"]
+    assert (out / "motion.bvh").stat().st_size > 0
 
 
 def test_resume_gives_the_uninterrupted_result(human, motion, tmp_path):

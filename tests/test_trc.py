@@ -59,14 +59,16 @@ def test_axes_are_opensims(human):
     assert at["RightHand"][0] - at["RightArm"][0] > 0.1
 
 
-def test_missing_values_are_empty_cells(tmp_path):
-    P = np.zeros((2, 2, 3))
+def test_missing_values_are_nan_and_rows_keep_their_length(tmp_path):
+    P = np.zeros((3, 2, 3))
     P[1, 0] = np.nan
+    P[2, 1, 2] = np.inf  # the last cell of a row: OpenSim drops an empty one
     path = tmp_path / "m.trc"
     write_trc(path, ["a", "b"], P, 100.0)
     _, header, _, _, data = _parse(path.read_text())
-    assert data[1][2:5] == ["", "", ""] and data[1][5:8] == ["0.000000"] * 3
+    assert data[1][2:5] == ["NaN"] * 3 and data[1][5:8] == ["0.000000"] * 3
     assert data[0][2:] == ["0.000000"] * 6
+    assert data[2][5:] == ["NaN"] * 3 and all(len(r) == 2 + 3 * 2 for r in data)
     assert header["DataRate"] == "100"
     assert not list(tmp_path.glob("*.tmp"))
     # a fractional frame rate is written as such
@@ -84,6 +86,11 @@ def test_missing_values_are_empty_cells(tmp_path):
         (["a", "b"], (2, 2, 3), 60.0, [3], r"frames must be \(2,\)"),
         (["a", "b"], (2, 2, 3), 60.0, [3, 3], "increasing"),
         (["a", "b"], (2, 2, 3), 60.0, [-1, 0], "non-negative"),
+        (["a", "b"], (2, 2, 3), 60.0, [0.2, 1.9], "whole numbers"),
+        (["a", "b"], (2, 2, 3), 60.0, [0, float("nan")], "whole numbers"),
+        (["a", "b"], (2, 2, 3), 1e40, None, "fps must be a positive number"),
+        (["a", "a"], (2, 2, 3), 60.0, None, "unique"),
+        (["a", "bé"], (2, 2, 3), 60.0, None, "not ASCII"),
     ],
 )
 def test_bad_input_is_named(names, shape, fps, frames, message):

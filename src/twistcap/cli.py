@@ -352,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
         "camera ring, tracked from the first frame with ball joints and with three revolute "
         "joints. Writes DIR/summary.json (runs.ball, runs.revolute3) and one run folder per "
         "model and motion (DIR/<model>/<motion>/: summary.json, joints.csv, poses.npz, "
-        "motion.bvh, diagnostics.csv, plots/, overlays/).",
+        "motion.bvh, joints.trc (OpenSim), joints.c3d, diagnostics.csv, plots/, overlays/).",
     )
     demo.add_argument(
         "--out", default="twistcap-out/demo", help="output folder (default: %(default)s)"
@@ -455,7 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
         "options. Commented examples that run as they are (in the repository): "
         "examples/studio/track.toml (synthetic silhouettes) and examples/pose2sim-demo/track.toml "
         "(a real four-camera recording). Writes a run folder: summary.json, joints.csv, "
-        "poses.npz, motion.bvh, diagnostics.csv, plots/, overlays/.",
+        "poses.npz, motion.bvh, joints.trc (OpenSim), joints.c3d, diagnostics.csv, plots/, overlays/.",
     )
     track.add_argument(
         "config",

@@ -251,7 +251,7 @@ def run_tracking(
         bar.close()
         fitter.close()
     wall = time.perf_counter() - t_start
-    folder.write_motion()
+    exports_skipped = folder.write_motion()
     recs = folder.records
     fit_s = sum(r.seconds for r in recs)
     summary = {
@@ -261,6 +261,7 @@ def run_tracking(
         **summarise(recs, export_model.skeleton.names, rig.names, opt, reference),
         "fps": len(recs) / fit_s if fit_s > 0 else None,
         "cameras_sat_out": {str(r.frame): json.loads(r.notes) for r in recs if r.notes},
+        **({"exports_skipped": exports_skipped} if exports_skipped else {}),
         **(
             {
                 "limb_recoveries_this_session": recoveries,

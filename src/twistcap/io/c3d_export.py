@@ -6,7 +6,7 @@ writes the subset a file of 3D points needs, in the layout of the C3D User Guide
 
 * **Blocks of 512 bytes**, little-endian (processor type 84, "Intel"), 32-bit float data
   (``POINT:SCALE`` negative). Block 1 is the header, the parameters start at block 2, the data
-  follow the parameters.
+  follow the parameters (padded with zeros to a whole block).
 * **Header words** (16-bit, 1-based): 1 holds the parameter block (2) and the key 0x50; 2 the
   number of points; 3 the analog samples per frame (0); 4 and 5 the first and last frame; 6 the
   largest interpolation gap (0); 7-8 the scale (-1.0); 9 the first data block; 10 the analog
@@ -26,7 +26,6 @@ writes the subset a file of 3D points needs, in the layout of the C3D User Guide
 
 from __future__ import annotations
 
-import math
 import os
 import struct
 from collections.abc import Sequence
@@ -34,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from twistcap.io.marker_data import checked_marker_data
 
 BLOCK = 512
 INTEL = 84
@@ -90,44 +91,33 @@ def c3d_bytes(
     """The C3D file of ``positions_world`` ``(N, M, 3)`` (metres, our world frame) for the markers
     ``marker_names`` ``(M,)`` at ``fps`` frames per second; ``frames`` ``(N,)`` are the input's
     frame numbers (default ``0 .. N-1``, increasing). See the module docstring."""
-    names = [str(n) for n in marker_names]
-    P = np.asarray(positions_world, dtype=np.float64)
-    if P.ndim != 3 or P.shape[2] != 3:
-        raise ValueError(f"positions_world must be (N, M, 3), got {P.shape}")
+    d = checked_marker_data("C3D", marker_names, positions_world, fps, frames)
+    names, P, f = d.names, d.positions, d.frames
     N, M = P.shape[0], P.shape[1]
-    if len(names) != M:
-        raise ValueError(f"{len(names)} marker names for {M} markers")
     if N == 0 or M == 0:
         raise ValueError("a C3D file needs at least one frame and one marker")
     if M > 255:
         raise ValueError(f"this writer holds at most 255 markers, got {M}")
     for n in names:
-        if not n or len(n) > LABEL_CHARS or not n.isascii() or any(c.isspace() for c in n):
-            raise ValueError(
-                f"marker name {n!r} cannot be written to C3D (empty, longer than {LABEL_CHARS}, "
-                "not ASCII, or has spaces)"
-            )
-    if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps}")
-    f = np.arange(N, dtype=np.int64) if frames is None else np.asarray(frames, dtype=np.int64)
-    if f.shape != (N,):
-        raise ValueError(f"frames must be ({N},), got {f.shape}")
-    if f.min() < 0 or np.any(np.diff(f) <= 0):
-        raise ValueError("frames must be non-negative and increasing")
+        if len(n) > LABEL_CHARS:
+            raise ValueError(f"marker name {n!r} is longer than C3D's {LABEL_CHARS} characters")
     first, last = int(f[0]) + 1, int(f[-1]) + 1
     count = last - first + 1
     if last > MAX_FRAMES:
         raise ValueError(f"C3D holds frames up to {MAX_FRAMES}; the last frame here is {last}")
-    desc = list(descriptions) if descriptions is not None else [""] * M
+    desc = [str(x) for x in descriptions] if descriptions is not None else [""] * M
     if len(desc) != M:
         raise ValueError(f"{len(desc)} descriptions for {M} markers")
+    for x in desc:
+        if len(x) > LABEL_CHARS or not x.isascii():
+            raise ValueError(f"description {x!r}: C3D takes up to {LABEL_CHARS} ASCII characters")
 
     # the data: every frame from first to last, (x, y, z, residual) float32 per marker
     data = np.zeros((count, M, 4), dtype="<f4")
     data[:, :, 3] = -1.0  # invalid unless tracked
     rows = f - f[0]
     mm = 1000.0 * P
-    ok = np.all(np.isfinite(mm), axis=2)
+    ok = np.all(np.isfinite(mm) & (np.abs(mm) < 1e30), axis=2)  # and within float32
     block = np.where(ok[..., None], mm, 0.0)
     data[rows, :, :3] = block
     data[rows, :, 3] = np.where(ok, 0.0, -1.0)
@@ -158,8 +148,9 @@ def c3d_bytes(
             _param(2, "USED", _INT16, [], int16(0), "no analog channels"),
             _param(2, "RATE", _FLOAT, [], f32(0.0), "no analog samples"),
             _group(3, "TRIAL", "trial"),
-            _param(3, "ACTUAL_START_FIELD", _INT16, [2], int16(first, 0), "first frame"),
-            _param(3, "ACTUAL_END_FIELD", _INT16, [2], u16(last) + int16(0), "last frame"),
+            # two unsigned 16-bit words each, low then high
+            _param(3, "ACTUAL_START_FIELD", _INT16, [2], u16(first) + u16(0), "first frame"),
+            _param(3, "ACTUAL_END_FIELD", _INT16, [2], u16(last) + u16(0), "last frame"),
             _group(4, "MANUFACTURER", "the writer"),
             _param(4, "COMPANY", _CHAR, *_chars("twistcap"), "software"),
         ]
@@ -184,7 +175,8 @@ def c3d_bytes(
     struct.pack_into("<H", header, 18, 0)  # word 10: analog samples per point frame
     struct.pack_into("<f", header, 20, float(fps))  # words 11-12
     struct.pack_into("<H", header, 2 * 149, 12345)  # word 150: four-character event labels
-    return bytes(header) + params + data.tobytes()
+    blob = data.tobytes()
+    return bytes(header) + params + blob.ljust(-(-len(blob) // BLOCK) * BLOCK, b"\0")
 
 
 def write_c3d(

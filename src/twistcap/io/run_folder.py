@@ -390,20 +390,33 @@ class RunFolder:
 
         _atomic_write(self.path / POSES, write)
 
-    def write_motion(self) -> None:
-        """``motion.bvh``, ``joints.trc`` and ``joints.c3d`` from every frame done."""
+    def write_motion(self) -> dict[str, str]:
+        """``motion.bvh``, ``joints.trc`` and ``joints.c3d`` from every frame done. An export that
+        cannot hold the run (e.g. C3D's 65535 frames) is left out, not raised: the run's other
+        files are still written. Returns the file names left out, each with why."""
         from twistcap.io.bvh_export import write_bvh
         from twistcap.io.c3d_export import write_c3d
         from twistcap.io.trc_export import write_trc
 
-        if self.records:
-            poses = [self.to_export(r.pose) for r in self.records]
-            write_bvh(self.path / MOTION, self.export_model, poses, self.fps)
-            names = self.export_model.skeleton.names
-            joints = np.array([r.joints_world for r in self.records])
-            frames = [r.frame for r in self.records]
-            write_trc(self.path / MARKERS, names, joints, self.fps, frames)
-            write_c3d(self.path / MARKERS_C3D, names, joints, self.fps, frames)
+        skipped: dict[str, str] = {}
+        if not self.records:
+            return skipped
+        poses = [self.to_export(r.pose) for r in self.records]
+        names = self.export_model.skeleton.names
+        joints = np.array([r.joints_world for r in self.records])
+        frames = [r.frame for r in self.records]
+        exports = (
+            (MOTION, lambda p: write_bvh(p, self.export_model, poses, self.fps)),
+            (MARKERS, lambda p: write_trc(p, names, joints, self.fps, frames)),
+            (MARKERS_C3D, lambda p: write_c3d(p, names, joints, self.fps, frames)),
+        )
+        for name, write in exports:
+            try:
+                write(self.path / name)
+            except ValueError as e:
+                (self.path / name).unlink(missing_ok=True)  # not a stale file from before
+                skipped[name] = str(e)
+        return skipped
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         write_json(self.path / SUMMARY, summary)

@@ -14,7 +14,9 @@ Conventions:
 * **Frames.** ``Frame#`` is the input's frame number plus one (TRC counts from 1), ``Time`` is
   the input's frame number divided by the frame rate, so the rows line up with the video even
   when the run starts later or skips frames. ``OrigDataStartFrame`` is the first row's
-  ``Frame#``. A coordinate that is not finite is written as an empty cell (a marker not seen).
+  ``Frame#``. A marker with a coordinate that is not finite is written as ``NaN`` in its three
+  cells (not seen; OpenSim reads it as missing, where an empty last cell would make the row one
+  cell short).
 * **Axes.** OpenSim's ground frame is y-up with the model facing +x at zero pelvis rotation (its
   right side at +z). Ours is z-up with the default human facing -y, its left at +x. Points go
   through ``(x, y, z) -> (-y, z, -x)`` (:data:`OPENSIM_FROM_OURS`, a rotation), so a model in
@@ -32,6 +34,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twistcap.io.marker_data import checked_marker_data
+
 Array = NDArray[np.float64]
 
 # Ours (z-up, facing -y, left at +x) to OpenSim (y-up, facing +x, right at +z).
@@ -48,7 +52,7 @@ def _rate(fps: float) -> str:
 
 
 def _cell(x: float) -> str:
-    return f"{x:.6f}" if math.isfinite(x) else ""
+    return f"{x:.6f}" if math.isfinite(x) else "NaN"
 
 
 def trc_text(
@@ -61,24 +65,11 @@ def trc_text(
     """The TRC file of ``positions_world`` ``(N, M, 3)`` (metres, our world frame) for the markers
     ``marker_names`` ``(M,)`` at ``fps`` frames per second; ``frames`` ``(N,)`` are the input's
     frame numbers (default ``0 .. N-1``, increasing). See the module docstring."""
-    names = [str(n) for n in marker_names]
-    P = np.asarray(positions_world, dtype=np.float64)
-    if P.ndim != 3 or P.shape[2] != 3:
-        raise ValueError(f"positions_world must be (N, M, 3), got {P.shape}")
+    d = checked_marker_data("TRC", marker_names, positions_world, fps, frames)
+    names, P, f = d.names, d.positions, d.frames
     N, M = P.shape[0], P.shape[1]
-    if len(names) != M:
-        raise ValueError(f"{len(names)} marker names for {M} markers")
-    for n in names:
-        if not n or any(c.isspace() for c in n):
-            raise ValueError(f"marker name {n!r} cannot be written to TRC (empty or has spaces)")
-    if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps}")
-    f = np.arange(N, dtype=np.int64) if frames is None else np.asarray(frames, dtype=np.int64)
-    if f.shape != (N,):
-        raise ValueError(f"frames must be ({N},), got {f.shape}")
-    if N and (f.min() < 0 or np.any(np.diff(f) <= 0)):
-        raise ValueError("frames must be non-negative and increasing")
-    Q = P @ OPENSIM_FROM_OURS.T
+    seen = np.all(np.isfinite(P), axis=2, keepdims=True)  # a marker is missing whole
+    Q = np.where(seen, np.where(seen, P, 0.0) @ OPENSIM_FROM_OURS.T, np.nan)
     first = int(f[0]) + 1 if N else 1
     values = (_rate(fps), _rate(fps), N, M, "m", _rate(fps), first, N)
     lines = [
@@ -106,5 +97,5 @@ def write_trc(
     p = Path(path)
     text = trc_text(marker_names, positions_world, fps, frames, file_name=p.name)
     tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(text, newline="\n")
+    tmp.write_text(text, encoding="utf-8", newline="\n")
     os.replace(tmp, p)
