@@ -130,6 +130,13 @@ def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
         assert np.all(np.isfinite(z["params"]))
     findings = " ".join(s["settings"]["calibration_findings"])
     assert "cam01" in findings and "1080x1920" in findings
+    # the example refines the cameras: small turns, written beside the run
+    turns = s["settings"]["cameras_refined"]["turns_deg"]
+    assert sorted(turns) == ["cam01", "cam02", "cam03", "cam04"]
+    assert all(0.0 <= t < 2.0 for t in turns.values())
+    if cues != "keypoints":  # a few dozen landmarks per view are too few to turn a camera
+        assert all(t > 0.0 for t in turns.values())
+    assert (out / "calibration_refined.json").exists()
 
 
 def test_overlays_of_a_real_recording(detections, tmp_path):
