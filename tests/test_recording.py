@@ -118,7 +118,8 @@ def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
     s = run_config(cfg, out, progress=False)
     assert s["status"] == "complete" and s["frames"] == FRAMES
     assert s["settings"]["cues"] == cues
-    assert s["iou"]["min"] > 0.55  # every camera, every frame (0.65 over 100 frames, both cues)
+    # every camera, every frame (over 100 frames, both cues: 0.746; 0.650 with the file's cameras)
+    assert s["iou"]["min"] > 0.55
     assert s["keypoint_px"]["median"] < 30.0
     tri = s["triangulation_px"]  # the calibration, model-free
     assert tri["median"] < 20.0 and all(v < 25.0 for v in tri["per_camera_median"].values())

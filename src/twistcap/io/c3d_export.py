@@ -18,7 +18,8 @@ writes the subset a file of 3D points needs, in the layout of the C3D User Guide
 * **Frames.** C3D frames are consecutive: the first is the input's first frame number plus one
   (C3D counts from 1), the last the input's last plus one, and frames the run did not track
   (skipped or lost) are written as invalid points (residual -1), which readers show as gaps, as
-  are coordinates that are not finite. At most 65535 frames (the header's 16-bit count).
+  are coordinates that are not finite. Frame numbers (C3D's) up to 65535: the header's 16-bit
+  words.
 * **Axes and units.** Our world frame unchanged (z up, as in most labs; ``POINT:X_SCREEN`` +X,
   ``POINT:Y_SCREEN`` +Z tell viewers which way is up), millimetres (``POINT:UNITS`` ``mm``, the
   unit most tools assume). A valid point's residual is 0.
