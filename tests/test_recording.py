@@ -112,13 +112,13 @@ def test_masks_and_landmarks_are_plausible_and_cached(detections, monkeypatch):
 
 @pytest.mark.parametrize("cues", ["both", "silhouettes", "keypoints"])
 def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
-    _, cache, _, _ = detections
+    rig, cache, kps, _ = detections
     cfg = config_copy(tmp_path, cache, **{'cues = "both"': f'cues = "{cues}"'})
     out = tmp_path / "run"
     s = run_config(cfg, out, progress=False)
     assert s["status"] == "complete" and s["frames"] == FRAMES
     assert s["settings"]["cues"] == cues
-    # every camera, every frame (over 100 frames, both cues: 0.746; 0.650 with the file's cameras)
+    # every camera, every frame (over 100 frames, both cues: 0.745; 0.650 with the file's cameras)
     assert s["iou"]["min"] > 0.55
     assert s["keypoint_px"]["median"] < 30.0
     tri = s["triangulation_px"]  # the calibration, model-free
@@ -138,6 +138,26 @@ def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
     if cues != "keypoints":  # a few dozen landmarks per view are too few to turn a camera
         assert all(t > 0.0 for t in turns.values())
     assert (out / "calibration_refined.json").exists()
+    if cues == "both":
+        # the body is fitted again through the refined cameras: the measured lengths are those
+        # of the landmarks triangulated through them, not through the file's
+        from twistcap.body import load_default_human
+        from twistcap.calibration.opencv_json import load_rig_json
+        from twistcap.keypoints.initialise import fit_subject
+        from twistcap.keypoints.sets import MEDIAPIPE_POSE
+
+        subject = s["settings"]["subject"]
+        assert subject["fitted_through"] == "refined cameras"
+        human = load_default_human("decimated")
+
+        def measured(rig):
+            points = np.stack([triangulate(rig, kp).points for kp in kps])
+            return fit_subject(human, MEDIAPIPE_POSE, points).measured_m
+
+        refined, file_rig = measured(load_rig_json(out / "calibration_refined.json")), measured(rig)
+        for name, value in subject["measured_m"].items():
+            assert value == pytest.approx(refined[name], rel=1e-9), name
+        assert max(abs(refined[n] - file_rig[n]) for n in refined) > 1e-4
 
 
 def test_overlays_of_a_real_recording(detections, tmp_path):
