@@ -16,6 +16,8 @@ from twistcap.track.rig_fit import (
     MAX_TURN_DEG,
     MIN_CONSTRAINTS,
     camera_turn_system,
+    camera_turn_terms,
+    hold_the_subject,
     solve_turns,
     turned_camera,
     turned_rig,
@@ -71,6 +73,52 @@ def test_turns_from_exact_correspondences_recover_the_true_cameras(human, rng, p
         np.testing.assert_allclose(a.centre_world, b.centre_world, atol=1e-12)
 
 
+def _turns_for(rig, human, pose, seen_by, shift):
+    """The cameras' least-squares turns and terms when ``seen_by``'s pixels of the body at
+    ``pose`` are read by ``rig`` and the model stands ``shift`` metres away from there."""
+    pts = ModelPoints.from_mesh(human.mesh)
+    X = human.vertices(pose)
+    ids, cams, pix = [], [], []
+    for c, cam in enumerate(seen_by):
+        px, _ = cam.project(X)
+        ids.append(np.arange(X.shape[0]))
+        cams.append(np.full(X.shape[0], c))
+        pix.append(px)
+    ids, cams, pix = (np.concatenate(a) for a in (ids, cams, pix))
+    lines = lines_from_pixels(rig, pts, ids, cams, pix)
+    H, g, B = camera_turn_terms(rig, lines, (X + shift)[lines.point_index])
+    return solve_turns(H, g, max_turn_deg=np.inf), H, B
+
+
+def test_holding_the_subject_takes_out_what_a_common_shift_explains(human, rng):
+    """A model standing 5 mm away from where the true cameras saw it: every camera's own
+    least-squares turn follows it (no image tells the two apart), and holding the subject takes
+    that out and names the shift. With wrong cameras as well, the held turns do not depend on
+    the shift."""
+    pose = random_pose(human.skeleton, rng, max_angle=0.4)
+    d_true = np.array([0.004, -0.003, 0.002])
+    raw, H, B = _turns_for(RIG, human, pose, RIG, d_true)
+    raw_deg = np.degrees(np.linalg.norm(raw, axis=1))
+    assert raw_deg.min() > 0.01  # every camera turns to follow the shift (0.018-0.062 deg)
+    held, d = hold_the_subject(raw, H, B)  # exactly, in the linearised turns
+    np.testing.assert_allclose(d, d_true, rtol=1e-9)
+    assert np.degrees(np.linalg.norm(held, axis=1)).max() < 1e-9
+    # wrong cameras: the held turns are the same whether or not the model is shifted
+    wrong = perturb_rig(RIG, rng, rotation_deg=0.5)
+    a, Ha, Ba = _turns_for(wrong, human, pose, RIG, np.zeros(3))
+    b, Hb, Bb = _turns_for(wrong, human, pose, RIG, d_true)
+    assert np.degrees(np.abs(a - b)).max() > 0.02  # the shift moves the raw turns
+    ha, _ = hold_the_subject(a, Ha, Ba)
+    hb, _ = hold_the_subject(b, Hb, Bb)
+    assert np.degrees(np.linalg.norm(ha - hb, axis=1)).max() < 0.002  # measured 0.0006
+    # a camera left alone stays so, and one camera alone cannot tell a shift
+    lone = raw.copy()
+    lone[1:] = 0.0
+    kept, d0 = hold_the_subject(lone, H, B)
+    np.testing.assert_array_equal(kept, lone)
+    np.testing.assert_array_equal(d0, 0.0)
+
+
 def test_a_camera_without_constraints_is_left_as_it_is(human, rng):
     pts = ModelPoints.joint_centres(human.skeleton)
     X = human.joint_centres(human.rest_pose())
@@ -120,5 +168,5 @@ def test_refined_cameras_fit_the_studio_silhouettes_again(human):
         shape_mm[label] = 1000 * np.linalg.norm(d - d.mean(axis=1, keepdims=True), axis=2).mean()
     assert scores["wrong"] < scores["true"] - 0.1, scores
     assert scores["refined"] > scores["true"] - 0.02, scores  # measured: 0.986 against 0.995
-    assert shape_mm["refined"] < 0.5 * shape_mm["wrong"], shape_mm  # measured: 2.9 against 14.1
+    assert shape_mm["refined"] < 0.5 * shape_mm["wrong"], shape_mm  # measured: 2.8 against 14.1
     assert fit.frames == 3 and len(fit.round_max_deg) == 4

@@ -24,7 +24,14 @@ the camera's normal equations are ``sum w J^T P J delta = -sum w J^T e`` with
 What the silhouettes cannot tell apart is left as it was found: moving the whole subject by a
 few millimetres while every camera turns to follow it changes no image, so the first round's
 compromise between the views stays in the poses (the subject is where the cameras, on average,
-saw it).
+saw it). Every round enforces this (:func:`hold_the_subject`): of the cameras' least-squares
+turns it removes the part that a common shift ``d`` of the subject would call for. Following a
+shift, camera ``c`` would turn by ``W_c d`` with ``W_c = -H_c^{-1} B_c``, ``B_c = sum w J^T P``
+(the turn that keeps ``P (d + J delta)`` smallest); the ``d`` that explains most of the turns, in
+the metric of each camera's ``H_c``, solves ``(sum W_c^T H_c W_c) d = sum W_c^T H_c delta_c``,
+and ``W_c d`` is taken off every camera. Without it the rounds drift along that direction, which
+no image can stop: on the clean studio, 4 rounds cost 1.8 / 1.5 -> 2.9 / 2.3 mm and 12 rounds
+6.5 / 4.1 mm (CMU / arms, ball joints; measured 2026-12-15), against 1.8 / 1.7 mm with it.
 """
 
 from __future__ import annotations
@@ -79,6 +86,16 @@ def camera_turn_system(
 
     ``points_world`` ``(M, 3)`` are the constraints' model points at the pose (one per
     constraint); constraints with camera ``-1`` (none) are left out."""
+    H, g, _ = camera_turn_terms(rig, lines, points_world)
+    return H, g
+
+
+def camera_turn_terms(
+    rig: CameraRig, lines: LineConstraints, points_world: Array
+) -> tuple[Array, Array, Array]:
+    """:func:`camera_turn_system`'s ``H`` and ``g``, and ``B`` ``(C, 3, 3)`` = ``sum w J^T P``
+    per camera: a shift ``d`` of every point asks camera ``c`` for the turn
+    ``-H_c^{-1} B_c d`` (see :func:`hold_the_subject`)."""
     X = np.asarray(points_world, dtype=np.float64)
     M = len(lines)
     if X.shape != (M, 3):
@@ -86,6 +103,7 @@ def camera_turn_system(
     C = len(rig)
     H = np.zeros((C, 3, 3))
     g = np.zeros((C, 3))
+    B = np.zeros((C, 3, 3))
     n, t = lines.n, lines.tangents()
     P = np.eye(3) - n[:, :, None] * n[:, None, :] - t[:, :, None] * t[:, None, :]
     foot = np.einsum("mab,mb->ma", P, np.cross(n, lines.m))
@@ -100,7 +118,8 @@ def camera_turn_system(
         PJ = P[sel] @ J
         H[c] = np.einsum("k,kba,kbc->ac", w, J, PJ)
         g[c] = np.einsum("k,kba,kb->a", w, J, e[sel])
-    return H, g
+        B[c] = np.einsum("k,kba,kbc->ac", w, J, P[sel])
+    return H, g, B
 
 
 def solve_turns(
@@ -110,16 +129,44 @@ def solve_turns(
     for a camera whose system is empty or singular (fewer than three independent directions
     seen) or, when ``counts`` ``(C,)`` are given, with fewer than ``MIN_CONSTRAINTS``."""
     out = np.zeros_like(g)
-    limit = np.radians(max_turn_deg)
     for c in range(H.shape[0]):
         if counts is not None and counts[c] < MIN_CONSTRAINTS:
             continue
         if not np.trace(H[c]) > 0 or np.linalg.cond(H[c]) > 1e8:
             continue
-        turn = -np.linalg.solve(H[c], g[c])
-        size = float(np.linalg.norm(turn))
-        out[c] = turn if size <= limit else turn * (limit / size)
-    return out
+        out[c] = -np.linalg.solve(H[c], g[c])
+    return clamp_turns(out, max_turn_deg)
+
+
+def clamp_turns(turns: Array, max_turn_deg: float) -> Array:
+    """``turns`` ``(C, 3)`` with each row shortened to ``max_turn_deg`` at most."""
+    T = np.asarray(turns, dtype=np.float64)
+    size = np.linalg.norm(T, axis=1, keepdims=True)
+    limit = np.radians(max_turn_deg)
+    return np.where(size > limit, T * (limit / np.maximum(size, 1e-300)), T)
+
+
+def hold_the_subject(turns: Array, H: Array, B: Array) -> tuple[Array, Array]:
+    """``turns`` ``(C, 3)`` less the part a common shift of the subject would explain (see the
+    module docstring), and that shift ``d`` ``(3,)`` (metres). Cameras with a zero turn (left
+    alone by :func:`solve_turns`) take no part and stay at zero."""
+    T = np.asarray(turns, dtype=np.float64).copy()
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    follow = {}
+    for c in range(T.shape[0]):
+        if not np.any(T[c]):
+            continue
+        W = -np.linalg.solve(H[c], B[c])
+        follow[c] = W
+        A += W.T @ H[c] @ W
+        b += W.T @ H[c] @ T[c]
+    if not follow or np.linalg.cond(A) > 1e8:  # too few cameras to tell a shift: as they are
+        return T, np.zeros(3)
+    d = np.linalg.solve(A, b)
+    for c, W in follow.items():
+        T[c] -= W @ d
+    return T, d
 
 
 def turned_camera(camera: Camera, turn: Array) -> Camera:
@@ -174,6 +221,7 @@ def refine_camera_rotations(
         used = len(frames)
         H = np.zeros((len(rig), 3, 3))
         g = np.zeros((len(rig), 3))
+        B = np.zeros((len(rig), 3, 3))
         counts = np.zeros(len(rig), dtype=np.int64)
         fitter = SilhouetteFitter(model, current, cues_for_source(icp, kset), kset)
         try:
@@ -184,13 +232,15 @@ def refine_camera_rotations(
                 except NoCorrespondences:
                     continue
                 X = lines.points.positions(model.kinematics(pose))[lines.point_index]
-                Hk, gk = camera_turn_system(current, lines, X)
+                Hk, gk, Bk = camera_turn_terms(current, lines, X)
                 H += Hk
                 g += gk
+                B += Bk
                 counts += np.bincount(lines.camera[lines.camera >= 0], minlength=len(rig))
         finally:
             fitter.close()
-        turns = solve_turns(H, g, counts)
+        free = solve_turns(H, g, counts, max_turn_deg=np.inf)
+        turns = clamp_turns(hold_the_subject(free, H, B)[0], MAX_TURN_DEG)
         per_round.append(float(np.degrees(np.linalg.norm(turns, axis=1).max())))
         current = turned_rig(current, turns)
         total = _compose(total, turns)
