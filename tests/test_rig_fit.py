@@ -15,6 +15,7 @@ from twistcap.synth.noise import perturb_rig
 from twistcap.track.rig_fit import (
     MAX_TURN_DEG,
     MIN_CONSTRAINTS,
+    MIN_HOLDING_CAMERAS,
     camera_turn_system,
     camera_turn_terms,
     hold_the_subject,
@@ -75,7 +76,8 @@ def test_turns_from_exact_correspondences_recover_the_true_cameras(human, rng, p
 
 def _turns_for(rig, human, pose, seen_by, shift):
     """The cameras' least-squares turns and terms when ``seen_by``'s pixels of the body at
-    ``pose`` are read by ``rig`` and the model stands ``shift`` metres away from there."""
+    ``pose`` are read by ``rig`` and the model stands ``shift`` metres away from there; half of
+    the constraints are tangent planes, and the weights vary (fixed seeds)."""
     pts = ModelPoints.from_mesh(human.mesh)
     X = human.vertices(pose)
     ids, cams, pix = [], [], []
@@ -85,7 +87,11 @@ def _turns_for(rig, human, pose, seen_by, shift):
         cams.append(np.full(X.shape[0], c))
         pix.append(px)
     ids, cams, pix = (np.concatenate(a) for a in (ids, cams, pix))
-    lines = lines_from_pixels(rig, pts, ids, cams, pix)
+    local = np.random.default_rng(7)
+    weights = local.uniform(0.2, 2.0, ids.size)
+    ang = local.uniform(0, 2 * np.pi, ids.size)
+    tan = np.stack([np.cos(ang), np.sin(ang)], axis=1) * (local.random(ids.size) < 0.5)[:, None]
+    lines = lines_from_pixels(rig, pts, ids, cams, pix, weights, tan)
     H, g, B = camera_turn_terms(rig, lines, (X + shift)[lines.point_index])
     return solve_turns(H, g, max_turn_deg=np.inf), H, B
 
@@ -111,12 +117,18 @@ def test_holding_the_subject_takes_out_what_a_common_shift_explains(human, rng):
     ha, _ = hold_the_subject(a, Ha, Ba)
     hb, _ = hold_the_subject(b, Hb, Bb)
     assert np.degrees(np.linalg.norm(ha - hb, axis=1)).max() < 0.002  # measured 0.0006
-    # a camera left alone stays so, and one camera alone cannot tell a shift
-    lone = raw.copy()
-    lone[1:] = 0.0
-    kept, d0 = hold_the_subject(lone, H, B)
-    np.testing.assert_array_equal(kept, lone)
-    np.testing.assert_array_equal(d0, 0.0)
+    # cameras left alone stay so, and one or two cameras do not hold a shift (too few)
+    for n in (1, MIN_HOLDING_CAMERAS - 1):
+        few = a.copy()
+        few[n:] = 0.0
+        kept, d0 = hold_the_subject(few, Ha, Ba)
+        np.testing.assert_array_equal(kept, few)
+        np.testing.assert_array_equal(d0, 0.0)
+    three = a.copy()
+    three[MIN_HOLDING_CAMERAS:] = 0.0
+    held3, _ = hold_the_subject(three, Ha, Ba)
+    np.testing.assert_array_equal(held3[MIN_HOLDING_CAMERAS:], 0.0)
+    assert np.abs(held3[:MIN_HOLDING_CAMERAS] - three[:MIN_HOLDING_CAMERAS]).max() > 0
 
 
 def test_a_camera_without_constraints_is_left_as_it_is(human, rng):

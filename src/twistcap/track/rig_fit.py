@@ -31,7 +31,10 @@ shift, camera ``c`` would turn by ``W_c d`` with ``W_c = -H_c^{-1} B_c``, ``B_c 
 the metric of each camera's ``H_c``, solves ``(sum W_c^T H_c W_c) d = sum W_c^T H_c delta_c``,
 and ``W_c d`` is taken off every camera. Without it the rounds drift along that direction, which
 no image can stop: on the clean studio, 4 rounds cost 1.8 / 1.5 -> 2.9 / 2.3 mm and 12 rounds
-6.5 / 4.1 mm (CMU / arms, ball joints; measured 2026-12-15), against 1.8 / 1.7 mm with it.
+6.5 / 4.1 mm (CMU / arms, ball joints; measured 2026-12-15), against 1.8 / 1.7 mm with it. The
+next weakest direction, a tilt of the subject with the cameras following, leaves about ten
+times more residual than a shift (a review measured 10-11 % against 0.3-1.3 %) and is not held:
+the images see part of it.
 """
 
 from __future__ import annotations
@@ -59,6 +62,7 @@ RIG_FIT_ROUNDS = 4  # track, turn the cameras; this many times
 # camera as it is, and no round turns a camera by more than this.
 MIN_CONSTRAINTS = 100
 MAX_TURN_DEG = 1.0
+MIN_HOLDING_CAMERAS = 3  # cameras that must take part in holding the subject
 
 
 @dataclass(frozen=True)
@@ -149,7 +153,11 @@ def clamp_turns(turns: Array, max_turn_deg: float) -> Array:
 def hold_the_subject(turns: Array, H: Array, B: Array) -> tuple[Array, Array]:
     """``turns`` ``(C, 3)`` less the part a common shift of the subject would explain (see the
     module docstring), and that shift ``d`` ``(3,)`` (metres). Cameras with a zero turn (left
-    alone by :func:`solve_turns`) take no part and stay at zero."""
+    alone by :func:`solve_turns`) take no part and stay at zero. With fewer than
+    ``MIN_HOLDING_CAMERAS`` cameras taking part the turns are returned as they are: a camera
+    cannot follow a shift along its own rays, so one camera leaves the shift undetermined
+    (its condition number then depends only on the residuals) and two would give up about half
+    of their turns to it."""
     T = np.asarray(turns, dtype=np.float64).copy()
     A = np.zeros((3, 3))
     b = np.zeros(3)
@@ -161,8 +169,8 @@ def hold_the_subject(turns: Array, H: Array, B: Array) -> tuple[Array, Array]:
         follow[c] = W
         A += W.T @ H[c] @ W
         b += W.T @ H[c] @ T[c]
-    if not follow or np.linalg.cond(A) > 1e8:  # too few cameras to tell a shift: as they are
-        return T, np.zeros(3)
+    if len(follow) < MIN_HOLDING_CAMERAS or np.linalg.cond(A) > 1e8:
+        return T, np.zeros(3)  # too few cameras to tell a shift: as they are
     d = np.linalg.solve(A, b)
     for c, W in follow.items():
         T[c] -= W @ d
