@@ -144,10 +144,12 @@ def solve_turns(
 
 def clamp_turns(turns: Array, max_turn_deg: float) -> Array:
     """``turns`` ``(C, 3)`` with each row shortened to ``max_turn_deg`` at most."""
-    T = np.asarray(turns, dtype=np.float64)
-    size = np.linalg.norm(T, axis=1, keepdims=True)
+    T = np.array(turns, dtype=np.float64)
     limit = np.radians(max_turn_deg)
-    return np.where(size > limit, T * (limit / np.maximum(size, 1e-300)), T)
+    size = np.linalg.norm(T, axis=1)
+    big = size > limit  # never true for an infinite limit
+    T[big] *= (limit / size[big])[:, None]
+    return T
 
 
 def hold_the_subject(turns: Array, H: Array, B: Array) -> tuple[Array, Array]:
