@@ -143,10 +143,12 @@ class _Interrupted:
 
 
 class _LateFrames:
-    """A source whose frames are numbered from ``first`` (a run late in a long recording)."""
+    """A source whose frames are numbered from ``first`` (a run late in a long recording),
+    every ``step``-th frame of the input."""
 
-    def __init__(self, source, first):
-        self.source, self.frames = source, range(first, first + len(source))
+    def __init__(self, source, first, step=1):
+        self.source = source
+        self.frames = range(first, first + step * len(source), step)
 
     def __len__(self):
         return len(self.source)
@@ -178,6 +180,25 @@ def test_an_export_that_cannot_hold_the_run_is_left_out_and_said(human, motion, 
     rows = (out / "joints.trc").read_text().split("\n")[5:-1]
     assert [r.split("\t")[0] for r in rows] == ["70001", "70002"]
     assert (out / "motion.bvh").stat().st_size > 0
+
+
+def test_a_strided_run_keeps_the_inputs_clock_in_its_exports(human, motion, tmp_path):
+    """Every second frame of a 60 fps input, from frame 10, tracked at 30 frames/s: the TRC's
+    times and the C3D's frames are those of the input, the C3D without gaps."""
+    out = tmp_path / "strided"
+    src = _LateFrames(StudioSource(human, RIG, motion[:3]), 10, step=2)
+    truth = src.source.truth()
+    s = run_tracking(human, RIG, src, motion[0], out, 30.0, FAST, truth=truth)
+    assert s["status"] == "complete" and "exports_skipped" not in s
+    rows = [r.split("\t") for r in (out / "joints.trc").read_text().split("\n")[5:-1]]
+    assert [r[0] for r in rows] == ["11", "13", "15"]
+    np.testing.assert_allclose([float(r[1]) for r in rows], [10 / 60, 12 / 60, 14 / 60], atol=1e-6)
+    if ezc3d is not None:
+        ez = ezc3d.c3d(str(out / "joints.c3d"))
+        assert ez["parameters"]["POINT"]["RATE"]["value"][0] == pytest.approx(30.0)
+        assert ez["header"]["points"]["first_frame"] == 5  # frame 10 at 60 fps = sample 5 at 30
+        assert ez["header"]["points"]["last_frame"] == 7
+        assert not np.isnan(ez["data"]["points"][:3]).any()
 
 
 def test_resume_gives_the_uninterrupted_result(human, motion, tmp_path):

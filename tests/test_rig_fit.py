@@ -124,6 +124,10 @@ def test_holding_the_subject_takes_out_what_a_common_shift_explains(human, rng):
         kept, d0 = hold_the_subject(few, Ha, Ba)
         np.testing.assert_array_equal(kept, few)
         np.testing.assert_array_equal(d0, 0.0)
+    broken = a.copy()
+    broken[2] = np.nan  # a broken camera is not spread to the others
+    out, _ = hold_the_subject(broken, Ha, Ba)
+    np.testing.assert_array_equal(out, broken)
     three = a.copy()
     three[MIN_HOLDING_CAMERAS:] = 0.0
     held3, _ = hold_the_subject(three, Ha, Ba)

@@ -42,6 +42,16 @@ def test_layout_and_values(human, rng):
     np.testing.assert_allclose(Q, np.stack([-P[..., 1], P[..., 2], -P[..., 0]], -1), atol=5e-7)
 
 
+def test_every_nth_frame_keeps_the_inputs_clock():
+    """A run at 30 rows/s over every second frame of a 60 fps input: the times are the input's."""
+    _, header, _, _, data = _parse(trc_text(["a"], np.zeros((3, 1, 3)), 30.0, [2, 4, 6], "x", 60.0))
+    assert header["DataRate"] == "30" and header["OrigDataRate"] == "60"
+    assert header["CameraRate"] == "60" and header["OrigDataStartFrame"] == "3"
+    np.testing.assert_allclose([float(r[1]) for r in data], [2 / 60, 4 / 60, 6 / 60], atol=1e-6)
+    with pytest.raises(ValueError, match="input_fps"):
+        trc_text(["a"], np.zeros((3, 1, 3)), 30.0, [2, 4, 6], "x", 20.0)
+
+
 def test_axes_are_opensims(human):
     """y up, the body facing +x, its right side at +z: checked on the rest pose's anatomy."""
     R = OPENSIM_FROM_OURS

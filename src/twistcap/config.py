@@ -588,16 +588,18 @@ def run_config(
         _check_same_matching(cfg, o["tangent_planes"], Path(out), resume)
         rig, cameras = _run_cameras(cfg, o["refine_cameras"], ball, rig, source, start, icp,
                                     Path(out), resume)  # fmt: skip
-        if cameras is not None and not cameras["reused_on_resume"]:
+        fitting = cfg.fit_subject or cfg.fit_girth or cfg.fit_lengths
+        through_cameras = fitting or cfg.initial_pose == "auto"
+        if cameras is not None and not cameras["reused_on_resume"] and through_cameras:
             # The refinement needed a body and a first pose, so they were fitted through the
             # file's cameras; fit them again through the refined ones (a resumed run reuses the
             # body and the cameras its first session saved, which are these).
             if progress:
-                print("the body and the first pose again, through the refined cameras",
-                      file=sys.stderr)  # fmt: skip
+                what = "the body and the first pose" if fitting else "the first pose"
+                print(f"{what} again, through the refined cameras", file=sys.stderr)
             ball, start, subject = _subject_and_start(cfg, base, rig, source, icp, Path(out),
                                                       resume, progress)  # fmt: skip
-            if subject is not None:
+            if subject is not None and fitting:
                 subject = {**subject, "fitted_through": "refined cameras"}
         variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
         model = variant.model if variant else ball

@@ -137,6 +137,19 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
     _atomic_write(path, lambda p: p.write_text(json.dumps(clean(data), indent=2) + "\n"))
 
 
+def _input_step(frames: NDArray[np.int64], index: NDArray[np.int64]) -> int:
+    """How many input frames one step of the run spans (its stride): ``n`` when the input's
+    frame numbers are ``frames[0] + n * (index - index[0])`` for the positions ``index`` in the
+    run, else 1 (the exports then take the frame numbers as they are)."""
+    if frames.size < 2 or np.any(np.diff(index) <= 0):
+        return 1
+    span, steps = int(frames[-1] - frames[0]), int(index[-1] - index[0])
+    n = span // steps if steps and span % steps == 0 else 0
+    if n >= 1 and np.array_equal(frames - frames[0], n * (index - index[0])):
+        return n
+    return 1
+
+
 class RunFolder:
     """Writes (and, with ``resume``, reopens) one run folder for ``model`` seen by cameras named
     ``camera_names``; ``ground_truth`` adds the error columns, ``keypoints`` the keypoint
@@ -392,8 +405,10 @@ class RunFolder:
 
     def write_motion(self) -> dict[str, str]:
         """``motion.bvh``, ``joints.trc`` and ``joints.c3d`` from every frame done. An export that
-        cannot hold the run (e.g. C3D's 65535 frames) is left out, not raised: the run's other
-        files are still written. Returns the file names left out, each with why."""
+        cannot hold the run (e.g. C3D's 65535 frames) or cannot be written is left out, not
+        raised: the run's other files and its summary are still written. Returns the file names
+        left out, each with why. With a stride (every n-th input frame), the TRC's times and the
+        C3D's frame numbers stay on the input's clock."""
         from twistcap.io.bvh_export import write_bvh
         from twistcap.io.c3d_export import write_c3d
         from twistcap.io.trc_export import write_trc
@@ -404,18 +419,21 @@ class RunFolder:
         poses = [self.to_export(r.pose) for r in self.records]
         names = self.export_model.skeleton.names
         joints = np.array([r.joints_world for r in self.records])
-        frames = [r.frame for r in self.records]
+        frames = np.array([r.frame for r in self.records], dtype=np.int64)
+        step = _input_step(frames, np.array([r.index for r in self.records], dtype=np.int64))
         exports = (
             (MOTION, lambda p: write_bvh(p, self.export_model, poses, self.fps)),
-            (MARKERS, lambda p: write_trc(p, names, joints, self.fps, frames)),
-            (MARKERS_C3D, lambda p: write_c3d(p, names, joints, self.fps, frames)),
+            # rows at the run's rate, times on the input's clock
+            (MARKERS, lambda p: write_trc(p, names, joints, self.fps, frames, self.fps * step)),
+            # C3D's frames are consecutive samples at its rate: the run's, numbered as the input's
+            (MARKERS_C3D, lambda p: write_c3d(p, names, joints, self.fps, frames // step)),
         )
         for name, write in exports:
             try:
                 write(self.path / name)
-            except ValueError as e:
+            except (ValueError, OSError) as e:
                 (self.path / name).unlink(missing_ok=True)  # not a stale file from before
-                skipped[name] = str(e)
+                skipped[name] = f"{type(e).__name__}: {e}"
         return skipped
 
     def write_summary(self, summary: dict[str, Any]) -> None:

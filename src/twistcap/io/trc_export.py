@@ -12,9 +12,10 @@ Conventions:
   three columns; line 5 the column labels ``X1 Y1 Z1 X2 ...``; then one row per frame. Lines end
   with ``\\n``.
 * **Frames.** ``Frame#`` is the input's frame number plus one (TRC counts from 1), ``Time`` is
-  the input's frame number divided by the frame rate, so the rows line up with the video even
-  when the run starts later or skips frames. ``OrigDataStartFrame`` is the first row's
-  ``Frame#``. A marker with a coordinate that is not finite is written as ``NaN`` in its three
+  the input's frame number divided by the input's frame rate (``OrigDataRate``), so the rows
+  line up with the video even when the run starts later or takes every n-th frame (then
+  ``DataRate``, the rows' rate, is the input's divided by n). ``OrigDataStartFrame`` is the
+  first row's ``Frame#``. A marker with a coordinate that is not finite is written as ``NaN`` in its three
   cells (not seen; OpenSim reads it as missing, where an empty last cell would make the row one
   cell short).
 * **Axes.** OpenSim's ground frame is y-up with the model facing +x at zero pelvis rotation (its
@@ -61,17 +62,22 @@ def trc_text(
     fps: float,
     frames: ArrayLike | None = None,
     file_name: str = "joints.trc",
+    input_fps: float | None = None,
 ) -> str:
     """The TRC file of ``positions_world`` ``(N, M, 3)`` (metres, our world frame) for the markers
-    ``marker_names`` ``(M,)`` at ``fps`` frames per second; ``frames`` ``(N,)`` are the input's
-    frame numbers (default ``0 .. N-1``, increasing). See the module docstring."""
+    ``marker_names`` ``(M,)``, rows at ``fps`` per second; ``frames`` ``(N,)`` are the input's
+    frame numbers (default ``0 .. N-1``, increasing) and ``input_fps`` the input's frame rate
+    (default ``fps``: every input frame tracked). See the module docstring."""
     d = checked_marker_data("TRC", marker_names, positions_world, fps, frames)
+    orig = d.fps if input_fps is None else float(input_fps)
+    if not (math.isfinite(orig) and orig >= d.fps):
+        raise ValueError(f"input_fps must be a number >= fps ({d.fps}), got {input_fps}")
     names, P, f = d.names, d.positions, d.frames
     N, M = P.shape[0], P.shape[1]
     seen = np.all(np.isfinite(P), axis=2, keepdims=True)  # a marker is missing whole
     Q = np.where(seen, np.where(seen, P, 0.0) @ OPENSIM_FROM_OURS.T, np.nan)
     first = int(f[0]) + 1 if N else 1
-    values = (_rate(fps), _rate(fps), N, M, "m", _rate(fps), first, N)
+    values = (_rate(fps), _rate(orig), N, M, "m", _rate(orig), first, N)
     lines = [
         "\t".join(("PathFileType", "4", "(X/Y/Z)", file_name)),
         "\t".join(HEADER_NAMES),
@@ -80,7 +86,7 @@ def trc_text(
         "\t".join(["", ""] + [f"{a}{i + 1}" for i in range(M) for a in "XYZ"]),
     ]
     for k in range(N):
-        cells = [str(int(f[k]) + 1), f"{f[k] / fps:.6f}"]
+        cells = [str(int(f[k]) + 1), f"{f[k] / orig:.6f}"]
         cells += [_cell(x) for x in Q[k].reshape(-1)]
         lines.append("\t".join(cells))
     return "\n".join(lines) + "\n"
@@ -92,10 +98,11 @@ def write_trc(
     positions_world: ArrayLike,
     fps: float,
     frames: ArrayLike | None = None,
+    input_fps: float | None = None,
 ) -> None:
     """Write :func:`trc_text` to ``path`` atomically (a reader never sees half a file)."""
     p = Path(path)
-    text = trc_text(marker_names, positions_world, fps, frames, file_name=p.name)
+    text = trc_text(marker_names, positions_world, fps, frames, p.name, input_fps)
     tmp = p.with_name(p.name + ".tmp")
     tmp.write_text(text, encoding="utf-8", newline="\n")
     os.replace(tmp, p)

@@ -161,6 +161,8 @@ def hold_the_subject(turns: Array, H: Array, B: Array) -> tuple[Array, Array]:
     (its condition number then depends only on the residuals) and two would give up about half
     of their turns to it."""
     T = np.asarray(turns, dtype=np.float64).copy()
+    if not np.all(np.isfinite(T)):
+        return T, np.zeros(3)  # a broken camera is not spread to the others
     A = np.zeros((3, 3))
     b = np.zeros(3)
     follow = {}
@@ -249,8 +251,9 @@ def refine_camera_rotations(
                 counts += np.bincount(lines.camera[lines.camera >= 0], minlength=len(rig))
         finally:
             fitter.close()
-        free = solve_turns(H, g, counts, max_turn_deg=np.inf)
-        turns = clamp_turns(hold_the_subject(free, H, B)[0], MAX_TURN_DEG)
+        # clamped before the hold too, so that one camera's large turn cannot pull the shift
+        # taken off the others
+        turns = clamp_turns(hold_the_subject(solve_turns(H, g, counts), H, B)[0], MAX_TURN_DEG)
         per_round.append(float(np.degrees(np.linalg.norm(turns, axis=1).max())))
         current = turned_rig(current, turns)
         total = _compose(total, turns)
