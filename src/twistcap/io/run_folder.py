@@ -432,8 +432,11 @@ class RunFolder:
             try:
                 write(self.path / name)
             except (ValueError, OSError) as e:
-                (self.path / name).unlink(missing_ok=True)  # not a stale file from before
                 skipped[name] = f"{type(e).__name__}: {e}"
+                try:
+                    (self.path / name).unlink(missing_ok=True)  # not a stale file from before
+                except OSError:
+                    pass  # said in the summary already
         return skipped
 
     def write_summary(self, summary: dict[str, Any]) -> None:
