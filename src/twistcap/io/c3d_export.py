@@ -2,7 +2,9 @@
 OpenSim, ezc3d, ...).
 
 C3D is the binary interchange format of motion-capture labs. This writer needs no library: it
-writes the subset a file of 3D points needs, in the layout of the C3D User Guide.
+writes the subset a file of 3D points needs, in the layout of the C3D User Guide. Its files are
+checked with two independent readers (ezc3d and the ``c3d`` package, ``tests/test_c3d.py``);
+they have not been tried in the commercial tools.
 
 * **Blocks of 512 bytes**, little-endian (processor type 84, "Intel"), 32-bit float data
   (``POINT:SCALE`` negative). Block 1 is the header, the parameters start at block 2, the data
