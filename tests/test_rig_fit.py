@@ -44,6 +44,18 @@ def test_a_turned_camera_turns_its_rays_about_its_centre(rng):
     assert _angle_deg(moved.R_cam_world, cam.R_cam_world) == pytest.approx(0.7, abs=1e-9)
 
 
+def _pixels_seen(rig, X):
+    """Every point of ``X`` ``(N, 3)`` projected into every camera of ``rig``: point ids,
+    camera ids and pixels, camera by camera."""
+    ids, cams, pix = [], [], []
+    for c, cam in enumerate(rig):
+        px, _ = cam.project(X)
+        ids.append(np.arange(X.shape[0]))
+        cams.append(np.full(X.shape[0], c))
+        pix.append(px)
+    return tuple(np.concatenate(a) for a in (ids, cams, pix))
+
+
 @pytest.mark.parametrize("planes", [False, True])
 def test_turns_from_exact_correspondences_recover_the_true_cameras(human, rng, planes):
     """Pixels of the true cameras, read as rays (or tangent planes) of cameras turned by 0.5
@@ -52,13 +64,7 @@ def test_turns_from_exact_correspondences_recover_the_true_cameras(human, rng, p
     pose = random_pose(human.skeleton, rng, max_angle=0.6)
     pts = ModelPoints.from_mesh(human.mesh)
     X = human.vertices(pose)
-    ids, cams, pix = [], [], []
-    for c, cam in enumerate(RIG):
-        px, _ = cam.project(X)
-        ids.append(np.arange(X.shape[0]))
-        cams.append(np.full(X.shape[0], c))
-        pix.append(px)
-    ids, cams, pix = (np.concatenate(a) for a in (ids, cams, pix))
+    ids, cams, pix = _pixels_seen(RIG, X)
     ang = rng.uniform(0, 2 * np.pi, ids.size)
     tan = np.stack([np.cos(ang), np.sin(ang)], axis=1) if planes else None
     before = max(_angle_deg(a.R_cam_world, b.R_cam_world) for a, b in zip(wrong, RIG, strict=True))
@@ -80,13 +86,7 @@ def _turns_for(rig, human, pose, seen_by, shift):
     the constraints are tangent planes, and the weights vary (fixed seeds)."""
     pts = ModelPoints.from_mesh(human.mesh)
     X = human.vertices(pose)
-    ids, cams, pix = [], [], []
-    for c, cam in enumerate(seen_by):
-        px, _ = cam.project(X)
-        ids.append(np.arange(X.shape[0]))
-        cams.append(np.full(X.shape[0], c))
-        pix.append(px)
-    ids, cams, pix = (np.concatenate(a) for a in (ids, cams, pix))
+    ids, cams, pix = _pixels_seen(seen_by, X)
     local = np.random.default_rng(7)
     weights = local.uniform(0.2, 2.0, ids.size)
     ang = local.uniform(0, 2 * np.pi, ids.size)

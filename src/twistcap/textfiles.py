@@ -1,10 +1,13 @@
 """Reading JSON and TOML files with errors that name the file and the line: one place for
-what model files, calibrations, pose files and tracking configs all do."""
+what model files, calibrations, pose files and tracking configs all do; and writing a file so
+that a reader never sees half of it (:func:`atomic_write`)."""
 
 from __future__ import annotations
 
 import json
+import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -44,3 +47,11 @@ def read_toml(
         raise error(f"{p}: {what} not found{hint}") from None
     except tomllib.TOMLDecodeError as e:
         raise error(f"{p}: not valid TOML ({e})") from None
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
+    """Call ``write`` on a temporary file beside ``path``, then move it to ``path`` in one step."""
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, p)

@@ -29,7 +29,6 @@ they have not been tried in the commercial tools.
 
 from __future__ import annotations
 
-import os
 import struct
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,6 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from twistcap.io.marker_data import checked_marker_data
+from twistcap.textfiles import atomic_write
 
 BLOCK = 512
 INTEL = 84
@@ -190,8 +190,5 @@ def write_c3d(
     frames: ArrayLike | None = None,
 ) -> None:
     """Write :func:`c3d_bytes` to ``path`` atomically."""
-    p = Path(path)
     blob = c3d_bytes(marker_names, positions_world, fps, frames)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_bytes(blob)
-    os.replace(tmp, p)
+    atomic_write(path, lambda tmp: tmp.write_bytes(blob))

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import platform
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -47,6 +46,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
+from twistcap.textfiles import atomic_write
 
 Array = NDArray[np.float64]
 
@@ -110,12 +110,6 @@ def versions() -> dict[str, str]:
     }
 
 
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    os.replace(tmp, path)
-
-
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """Write ``data`` as indented JSON, atomically (NaN written as null)."""
 
@@ -134,7 +128,7 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
             return bool(x)
         return x
 
-    _atomic_write(path, lambda p: p.write_text(json.dumps(clean(data), indent=2) + "\n"))
+    atomic_write(path, lambda p: p.write_text(json.dumps(clean(data), indent=2) + "\n"))
 
 
 def _input_step(frames: NDArray[np.int64], index: NDArray[np.int64]) -> int:
@@ -401,7 +395,7 @@ class RunFolder:
             with open(p, "wb") as f:
                 np.savez(f, **arrays)
 
-        _atomic_write(self.path / POSES, write)
+        atomic_write(self.path / POSES, write)
 
     def write_motion(self) -> dict[str, str]:
         """``motion.bvh``, ``joints.trc`` and ``joints.c3d`` from every frame done. An export that

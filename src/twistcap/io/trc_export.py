@@ -28,7 +28,6 @@ Conventions:
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -36,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twistcap.io.marker_data import checked_marker_data
+from twistcap.textfiles import atomic_write
 
 Array = NDArray[np.float64]
 
@@ -103,6 +103,4 @@ def write_trc(
     """Write :func:`trc_text` to ``path`` atomically (a reader never sees half a file)."""
     p = Path(path)
     text = trc_text(marker_names, positions_world, fps, frames, p.name, input_fps)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8", newline="\n")
-    os.replace(tmp, p)
+    atomic_write(p, lambda tmp: tmp.write_text(text, encoding="utf-8", newline="\n"))
