@@ -116,6 +116,53 @@ def test_tangent_planes_fit_recovers_a_perturbed_pose_and_match_the_contour_tang
     assert errors[True] < 0.02 and errors[True] <= errors[False], errors
 
 
+def test_round_constraints_are_the_lines_of_the_matched_pixels(human):
+    """The fitter makes the rays of a frame's contour pixels once and gathers the matched ones:
+    the constraints equal ``lines_from_pixels`` on the matched pixels (the definition), with
+    planes and with rays, again when the same contours come back (made once) and after the
+    fitter's cameras change (made again)."""
+    from twistcap.solve import lines_from_pixels
+    from twistcap.synth.noise import perturb_rig
+
+    poses = fast_arm_rotations(human, n_frames=30)
+    contours = contours_of(human, poses[20])
+    pose = poses[18]
+    verts = human.vertices(pose)
+
+    def reference(rig, options):
+        vid, cam, pix, wts, tan = [], [], [], [], []
+        for c, camera in enumerate(rig):
+            m = match_outline(camera, verts, human.mesh.faces, contours[c], options=options)
+            np.testing.assert_array_equal(m.pixels, contours[c].pixels[m.contour_row])
+            vid.append(m.vertex)
+            cam.append(np.full(m.vertex.size, c))
+            pix.append(m.pixels)
+            wts.append(m.weights)
+            tan.append(m.tangents)
+        cat = np.concatenate
+        return lines_from_pixels(
+            rig, fitter.points, cat(vid), cat(cam), cat(pix), cat(wts),
+            cat(tan) if options.tangent_planes else None,
+        )  # fmt: skip
+
+    moved = perturb_rig(RIG, 5, rotation_deg=0.5, translation_mm=10.0)
+    for planes in (True, False):
+        options = MatchOptions(tangent_planes=planes)
+        fitter = SilhouetteFitter(human, RIG, IcpOptions(threads=1, match=options))
+        for rig in (RIG, RIG, moved):
+            fitter.rig = rig
+            got, want = fitter.constraints_at(contours, pose), reference(rig, options)
+            np.testing.assert_array_equal(got.point_index, want.point_index)
+            np.testing.assert_array_equal(got.camera, want.camera)
+            np.testing.assert_array_equal(got.weights, want.weights)
+            for name in ("n", "m", "tangent"):
+                a, b = getattr(got, name), getattr(want, name)
+                assert (a is None) == (b is None) == (not planes and name == "tangent")
+                if a is not None:
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=name)
+        assert len(fitter._rays) == len(RIG)
+
+
 def test_fit_needs_one_contour_per_camera(human):
     fitter = SilhouetteFitter(human, RIG)
     with pytest.raises(ValueError, match="got contours for 2 cameras, the rig has 8"):
@@ -146,3 +193,10 @@ def test_a_lost_person_stops_the_run_with_a_clear_error(human):
     frames = [contours_of(human, rest), contours_of(human, moved)]
     with pytest.raises(TrackingLost, match="tracking lost at frame 1"):
         track_sequence(SilhouetteFitter(human, RIG, IcpOptions(max_rounds=3)), frames, rest)
+
+
+def test_a_contour_with_non_finite_pixels_is_named():
+    with pytest.raises(ValueError, match="no points"):
+        ContourIndex.build(np.zeros((0, 2)))
+    with pytest.raises(ValueError, match=r"pixel 2 is NaN or infinite"):
+        ContourIndex.build([[1.0, 2.0], [3.0, 4.0], [np.nan, 5.0]])

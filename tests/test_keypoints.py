@@ -224,25 +224,13 @@ def test_both_cues_weigh_keypoints_by_their_share(human, rig):
     views = [observe(rasterize(cam, verts, human.mesh.faces).mask) for cam in rig]
     kp, _ = detections_of(rig, human, MEDIAPIPE_POSE, pose)
     fitter = SilhouetteFitter(human, rig, IcpOptions(cues="both", max_rounds=1), MEDIAPIPE_POSE)
-    import twistcap.track.icp as icp
-
-    real = icp.lines_from_pixels
 
     def share_of_keypoints(detections):
-        captured = {}
-
-        def spy(rig_, points, ids, cams, pix, w, tangents=None):
-            captured["ids"], captured["w"] = np.asarray(ids), np.asarray(w)
-            return real(rig_, points, ids, cams, pix, w, tangents)
-
-        icp.lines_from_pixels = spy
-        try:
-            fitter.fit([v.contour for v in views], pose, detections)
-        finally:
-            icp.lines_from_pixels = real
-        is_kp = captured["ids"] >= human.mesh.n_vertices
+        # the constraints of the first round, as fit() solves them
+        lines = fitter.constraints_at([v.contour for v in views], pose, detections)
+        is_kp = lines.point_index >= human.mesh.n_vertices
         assert is_kp.sum() == 15 * len(rig)
-        return captured["w"][is_kp].sum() / captured["w"].sum()
+        return lines.weights[is_kp].sum() / lines.weights.sum()
 
     assert share_of_keypoints(kp) == pytest.approx(0.25, rel=1e-9)
     # every detection 200 px off: Huber weights 20 / 200 lower the keypoints' pull to

@@ -118,6 +118,34 @@ def test_vertices_far_outside_or_nan_are_skipped_not_drawn():
         assert rasterize(cam, verts, np.array([[0, 1, 2]])).mask.sum() == 0
 
 
+def test_crop_region_holds_the_finite_vertices_in_front():
+    """The crop is the box from ``floor`` of the least to ``ceil`` of the greatest coordinates
+    (+1) of the finite vertices in front of the near plane, clipped to the image (a plain numpy
+    reference); vertices behind the camera, NaN and infinite ones do not count."""
+    from twistcap.synth.raster import NEAR_M, _crop_kernel
+
+    def reference(px, z, W, H):
+        ok = (z > NEAR_M) & np.all(np.isfinite(px), axis=1)
+        if not ok.any():
+            return 0, 0, 0, 0
+        lo = np.clip(np.floor(px[ok].min(axis=0)), 0, [W, H]).astype(int)
+        hi = np.clip(np.ceil(px[ok].max(axis=0)) + 1, 0, [W, H]).astype(int)
+        return lo[0], lo[1], max(hi[0], lo[0]), max(hi[1], lo[1])
+
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        n = int(rng.integers(1, 30))
+        px = rng.uniform(-300, 1300, (n, 2))
+        z = rng.uniform(-1, 3, n)
+        if trial % 3 == 0:
+            px[rng.integers(n)] = [np.nan, 5.0]
+            px[rng.integers(n), 1] = np.inf
+        if trial % 7 == 0:
+            z[:] = -1.0  # all behind the camera: an empty crop
+        assert _crop_kernel(px, z, NEAR_M, 1000, 800) == reference(px, z, 1000, 800)
+    assert _crop_kernel(np.array([[10.5, 20.0]]), np.array([1.0]), NEAR_M, 64, 48) == (10, 20, 12, 21)
+
+
 def test_cropped_rendering_is_the_same_pixels(human):
     """``crop=True`` renders only the projected vertices' bounding box: the same depth and faces
     there, nothing outside it; also for a body cut by the image border."""

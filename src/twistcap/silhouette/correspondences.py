@@ -63,6 +63,9 @@ class ContourIndex:
         px = np.asarray(contour_pixels, dtype=np.float64).reshape(-1, 2)
         if px.shape[0] == 0:
             raise ValueError("an image contour has no points (empty silhouette?)")
+        if not np.all(np.isfinite(px)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(px), axis=1))[0])
+            raise ValueError(f"an image contour's pixel {bad} is NaN or infinite: {px[bad]}")
         t = None
         if tangents is not None:
             t = np.asarray(tangents, dtype=np.float64)
@@ -74,14 +77,17 @@ class ContourIndex:
 @dataclass(frozen=True)
 class Matches:
     """``vertex`` ``(K,)`` model vertex ids, ``pixels`` ``(K, 2)`` image points they should project
-    to, ``weights`` ``(K,)``, ``distance_px`` ``(K,)``, and ``tangents`` ``(K, 2)``: the image
-    contour's unit tangent at each matched pixel (zero rows where the contour has none)."""
+    to, ``weights`` ``(K,)``, ``distance_px`` ``(K,)``, ``tangents`` ``(K, 2)``: the image
+    contour's unit tangent at each matched pixel (zero rows where the contour has none), and
+    ``contour_row`` ``(K,)``: the row of ``ContourIndex.pixels`` each pixel is (so that what
+    depends only on the contour, such as its rays, can be made once per frame)."""
 
     vertex: NDArray[np.int64]
     pixels: Array
     weights: Array
     distance_px: Array
     tangents: Array
+    contour_row: NDArray[np.int64]
 
 
 def _huber(d: Array, k: float) -> Array:
@@ -121,27 +127,25 @@ def match_outline(
     )
     if ids.size == 0:
         z = np.zeros((0, 2))
-        return Matches(np.zeros(0, np.int64), z, np.zeros(0), np.zeros(0), z)
+        return Matches(np.zeros(0, np.int64), z, np.zeros(0), np.zeros(0), z, np.zeros(0, np.int64))
     tangents = np.zeros_like(contour.pixels) if contour.tangents is None else contour.tangents
     d_fw, j_fw = contour.tree.query(px)
     vert = [ids]
-    pix = [contour.pixels[j_fw]]
+    rows = [j_fw]
     dist = [d_fw]
-    tan = [tangents[j_fw]]
     if opt.contour_to_model:
         back = np.ones(contour.pixels.shape[0], dtype=bool)
         if opt.backward_outside_only:
             back = ~_inside(raster, contour.pixels, rcam.width / camera.width)
-        cpx = contour.pixels[back]
-        if cpx.shape[0]:
-            d_bw, j_bw = cKDTree(px).query(cpx)
+        back_rows = np.flatnonzero(back)
+        if back_rows.size:
+            d_bw, j_bw = cKDTree(px).query(contour.pixels[back_rows])
             vert.append(ids[j_bw])
-            pix.append(cpx)
+            rows.append(back_rows)
             dist.append(d_bw)
-            tan.append(tangents[back])
-    v = np.concatenate(vert)
-    p = np.concatenate(pix)
     d = np.concatenate(dist)
-    t = np.concatenate(tan)
     keep = d <= opt.max_px
-    return Matches(v[keep], p[keep], _huber(d[keep], opt.huber_px), d[keep], t[keep])
+    v = np.concatenate(vert)[keep]
+    r = np.concatenate(rows).astype(np.int64)[keep]
+    d = d[keep]
+    return Matches(v, contour.pixels[r], _huber(d, opt.huber_px), d, tangents[r], r)

@@ -6,6 +6,7 @@ from twistcap.solve.constraints import (
     ModelPoints,
     lines_from_pixels,
     lines_through_points,
+    pixel_rays,
 )
 from twistcap.solve.solver import SolveResult, SolverOptions, solve_pose
 from twistcap.solve.system import dense_system, normal_equations, segment_forms
@@ -20,6 +21,7 @@ __all__ = [
     "lines_from_pixels",
     "lines_through_points",
     "normal_equations",
+    "pixel_rays",
     "segment_forms",
     "solve_pose",
 ]

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from twistcap.body.kinematics import Kinematics
 from twistcap.body.skeleton import Skeleton
 from twistcap.body.skinning import SkinnedMesh
-from twistcap.camera import CameraRig
+from twistcap.camera import Camera, CameraRig
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -272,11 +272,21 @@ def lines_from_pixels(
     t = None if tpx is None else np.zeros((M, 3))
     for c in np.unique(ci):
         sel = ci == c
-        cam = rig[int(c)]
-        n[sel], m[sel] = cam.backproject(px[sel])
+        n[sel], m[sel], tc = pixel_rays(rig[int(c)], px[sel], None if tpx is None else tpx[sel])
         if t is not None:
-            t[sel] = _world_tangents(cam, px[sel], n[sel], tpx[sel])
+            t[sel] = tc
     return LineConstraints(points, pi.astype(np.int64), n, m, w, ci.astype(np.int64), t)
+
+
+def pixel_rays(
+    camera: Camera, pixels: Array, tangents_px: Array | None = None
+) -> tuple[Array, Array, Array | None]:
+    """The world rays ``(n, m)`` ``(K, 3)`` through ``pixels`` ``(K, 2)`` of ``camera`` and, with
+    image directions ``tangents_px`` ``(K, 2)``, the constraints' world tangents ``(K, 3)`` (see
+    :func:`lines_from_pixels`, which checks its input and calls this per camera)."""
+    n, m = camera.backproject(pixels)
+    t = None if tangents_px is None else _world_tangents(camera, pixels, n, tangents_px)
+    return n, m, t
 
 
 def _world_tangents(camera, pixels: Array, n: Array, tangents_px: Array) -> Array:

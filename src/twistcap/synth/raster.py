@@ -182,6 +182,30 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
                 w2 += s2
 
 
+@numba.njit(cache=True, nogil=True)
+def _crop_kernel(px, z, near, W, H):
+    """The region ``(u0, v0, u1, v1)`` of a ``W x H`` image that holds every finite projected
+    vertex in front of ``near`` (``floor`` of the least coordinates to ``ceil`` of the greatest,
+    plus one, clipped to the image); empty when there is none."""
+    lo_u = lo_v = np.inf
+    hi_u = hi_v = -np.inf
+    for i in range(px.shape[0]):
+        u = px[i, 0]
+        v = px[i, 1]
+        if z[i] > near and np.isfinite(u) and np.isfinite(v):
+            lo_u = min(lo_u, u)
+            lo_v = min(lo_v, v)
+            hi_u = max(hi_u, u)
+            hi_v = max(hi_v, v)
+    if lo_u > hi_u:
+        return 0, 0, 0, 0
+    u0 = int(min(max(math.floor(lo_u), 0.0), W))
+    v0 = int(min(max(math.floor(lo_v), 0.0), H))
+    u1 = int(min(max(math.ceil(hi_u) + 1.0, 0.0), W))
+    v1 = int(min(max(math.ceil(hi_v) + 1.0, 0.0), H))
+    return u0, v0, max(u1, u0), max(v1, v0)
+
+
 def rasterize(
     camera: Camera,
     vertices_world: Array,
@@ -229,15 +253,7 @@ def rasterize_projected(
     W, H = image_size
     u0, v0, u1, v1 = 0, 0, W, H
     if crop:
-        front = px[(z > near) & np.all(np.isfinite(px), axis=1)]
-        if front.shape[0] == 0:
-            u1 = v1 = 0
-        else:
-            lo = np.floor(front.min(axis=0))
-            hi = np.ceil(front.max(axis=0)) + 1
-            u0, v0 = (int(np.clip(x, 0, n)) for x, n in zip(lo, (W, H), strict=True))
-            u1, v1 = (int(np.clip(x, 0, n)) for x, n in zip(hi, (W, H), strict=True))
-            u1, v1 = max(u1, u0), max(v1, v0)
+        u0, v0, u1, v1 = _crop_kernel(px, z, near, W, H)
     inv_depth = np.zeros((v1 - v0, u1 - u0))
     face = np.full((v1 - v0, u1 - u0), -1, dtype=np.int32)
     _raster_kernel(px, z, F, near, SUBPIXEL, u0, v0, bool(cull_back_faces), inv_depth, face)

@@ -25,7 +25,7 @@ from twistcap.body.kinematics import Kinematics
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.body.skinning import skin_vertices
-from twistcap.camera import CameraRig
+from twistcap.camera import Camera, CameraRig
 from twistcap.keypoints.sets import (
     KeypointSet,
     check_detections,
@@ -38,11 +38,14 @@ from twistcap.solve import (
     ModelPoints,
     SolverOptions,
     lines_from_pixels,
+    pixel_rays,
     solve_pose,
 )
 from twistcap.synth.raster import rasterize_projected
 
 Array = NDArray[np.float64]
+# world rays (n, m) (K, 3) and, with tangent planes, their world tangents (K, 3)
+Rays = tuple[Array, Array, Array | None]
 
 
 def usable_cores() -> int:
@@ -182,6 +185,8 @@ class SilhouetteFitter:
             )
         s = self.options.outline_scale
         self.outline_cameras = tuple(c if s == 1.0 else c.scaled(s) for c in rig)
+        # per camera: (contour, camera, rays of every contour pixel), see _contour_rays
+        self._rays: dict[int, tuple[ContourIndex, Camera, Rays]] = {}
         # seconds spent per stage over the fitter's lifetime (for benchmarks and diagnostics)
         self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0}
 
@@ -214,10 +219,29 @@ class SilhouetteFitter:
             self._pool = ThreadPoolExecutor(max_workers=n)
         return self._pool
 
-    def _match_camera(self, job: tuple[int, Array, ContourIndex]) -> tuple[Matches, float, float]:
+    def _contour_rays(self, c: int, contour: ContourIndex) -> Rays:
+        """The world rays ``(n, m)`` of every pixel of camera ``c``'s ``contour`` and, with
+        tangent planes, their world tangents: made once per contour and camera, since the
+        contour is the frame's and stays the same over its matching rounds."""
+        camera = self.rig[c]
+        cached = self._rays.get(c)
+        if cached is not None and cached[0] is contour and cached[1] is camera:
+            return cached[2]
+        tangents = None
+        if self.options.match.tangent_planes:
+            px = contour.pixels
+            tangents = np.zeros_like(px) if contour.tangents is None else contour.tangents
+        rays = pixel_rays(camera, contour.pixels, tangents)
+        self._rays[c] = (contour, camera, rays)
+        return rays
+
+    def _match_camera(
+        self, job: tuple[int, Array, ContourIndex]
+    ) -> tuple[Matches, Rays, float, float, float]:
         """Render camera ``c`` at the posed ``vertices`` and match its outline to ``contour``;
-        returns the matches and the seconds spent rendering and matching (runs in a thread:
-        the rasteriser and the KD-tree queries release the GIL)."""
+        returns the matches, the rays of their pixels, and the seconds spent rendering, matching
+        and on the rays (runs in a thread: the rasteriser and the KD-tree queries release the
+        GIL)."""
         c, verts, contour = job
         opt = self.options
         camera, rcam = self.rig[c], self.outline_cameras[c]
@@ -232,7 +256,11 @@ class SilhouetteFitter:
         )  # fmt: skip
         t1 = time.perf_counter()
         m = match_outline(camera, verts, faces, contour, r, opt.match, rcam, px, rpx)
-        return m, t1 - t0, time.perf_counter() - t1
+        t2 = time.perf_counter()
+        n, mo, t = self._contour_rays(c, contour)
+        rows = m.contour_row
+        rays = (n[rows], mo[rows], None if t is None else t[rows])
+        return m, rays, t1 - t0, t2 - t1, time.perf_counter() - t2
 
     def close(self) -> None:
         """Stop the fitter's threads (they also stop when the fitter is collected)."""
@@ -277,7 +305,7 @@ class SilhouetteFitter:
         use_kp = opt.cues != "silhouettes" and keypoints is not None
         kin = self.model.kinematics(pose)  # once per round, for the mesh and the keypoints
         verts = skin_vertices(kin, self.model.mesh)
-        vid, cam, pix, wts, dist, tan = [], [], [], [], [], []
+        vid, cam, wts, dist, ns, ms, ts = [], [], [], [], [], [], []
         active = [c for c in range(len(self.rig)) if use_sil and contours[c] is not None]
         counts = np.zeros(len(self.rig), dtype=np.int64)
         jobs = [(c, verts, contours[c]) for c in active]
@@ -285,15 +313,17 @@ class SilhouetteFitter:
         results = list(pool.map(self._match_camera, jobs)) if pool else [
             self._match_camera(j) for j in jobs
         ]  # fmt: skip
-        for c, (m, t_render, t_match) in zip(active, results, strict=True):
+        for c, (m, (n, mo, t), t_render, t_match, t_lines) in zip(active, results, strict=True):
             self.timings["render"] += t_render
             self.timings["outline_and_match"] += t_match
+            self.timings["lines"] += t_lines
             vid.append(m.vertex)
-            cam.append(np.full(m.vertex.size, c))
-            pix.append(m.pixels)
+            cam.append(np.full(m.vertex.size, c, dtype=np.int64))
             wts.append(m.weights)
             dist.append(m.distance_px)
-            tan.append(m.tangents)
+            ns.append(n)
+            ms.append(mo)
+            ts.append(t)
             counts[c] = m.vertex.size
         n_sil = int(counts.sum())
         if use_kp:
@@ -303,11 +333,16 @@ class SilhouetteFitter:
                 # the Huber weights of those that do not lower it
                 share = opt.keypoints.share
                 kw = kw * (share / (1 - share)) * np.concatenate(wts).sum() / kconf.sum()
+            t0 = time.perf_counter()
+            if kid.size:
+                kl = lines_from_pixels(self.rig, self.points, kid, kc, kpix, kw)
+                ns.append(kl.n)
+                ms.append(kl.m)
+            self.timings["lines"] += time.perf_counter() - t0
             vid.append(kid)
-            cam.append(kc)
-            pix.append(kpix)
+            cam.append(kc.astype(np.int64))
             wts.append(kw)
-            tan.append(np.zeros((kid.size, 2)))  # a keypoint is held to its ray
+            ts.append(np.zeros((kid.size, 3)))  # a keypoint is held to its ray
             counts = counts + kcounts
             if not n_sil:
                 dist.append(kdist)
@@ -316,10 +351,10 @@ class SilhouetteFitter:
             raise NoCorrespondences(f"no {what} correspondences in any camera".replace("  ", " "))
         residual = float(np.concatenate(dist).mean())
         t0 = time.perf_counter()
-        lines = lines_from_pixels(
-            self.rig, self.points, np.concatenate(vid), np.concatenate(cam),
-            np.concatenate(pix), np.concatenate(wts),
-            np.concatenate(tan) if opt.match.tangent_planes else None,
+        lines = LineConstraints(
+            self.points, np.concatenate(vid), np.concatenate(ns), np.concatenate(ms),
+            np.concatenate(wts), np.concatenate(cam),
+            np.concatenate(ts) if opt.match.tangent_planes else None,
         )  # fmt: skip
         self.timings["lines"] += time.perf_counter() - t0
         return lines, residual, counts
