@@ -143,7 +143,12 @@ def test_crop_region_holds_the_finite_vertices_in_front():
         if trial % 7 == 0:
             z[:] = -1.0  # all behind the camera: an empty crop
         assert _crop_kernel(px, z, NEAR_M, 1000, 800) == reference(px, z, 1000, 800)
-    assert _crop_kernel(np.array([[10.5, 20.0]]), np.array([1.0]), NEAR_M, 64, 48) == (10, 20, 12, 21)
+    assert _crop_kernel(np.array([[10.5, 20.0]]), np.array([1.0]), NEAR_M, 64, 48) == (
+        10,
+        20,
+        12,
+        21,
+    )
 
 
 def test_cropped_rendering_is_the_same_pixels(human):
