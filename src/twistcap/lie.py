@@ -152,6 +152,7 @@ def _theta_over_sin_half_py(t: float, sin_half: float) -> float:
 
 _a_s = numba.njit(cache=True)(_a_py)
 _b_s = numba.njit(cache=True)(_b_py)
+_c_s = numba.njit(cache=True)(_c_py)
 _theta_over_sin_half_s = numba.njit(cache=True)(_theta_over_sin_half_py)
 coef_a = numba.vectorize(cache=True)(_a_py)
 coef_b = numba.vectorize(cache=True)(_b_py)
