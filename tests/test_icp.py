@@ -119,17 +119,18 @@ def test_tangent_planes_fit_recovers_a_perturbed_pose_and_match_the_contour_tang
 def test_round_constraints_are_the_lines_of_the_matched_pixels(human):
     """The fitter makes the rays of a frame's contour pixels once and gathers the matched ones:
     the constraints equal ``lines_from_pixels`` on the matched pixels (the definition), with
-    planes and with rays, again when the same contours come back (made once) and after the
-    fitter's cameras change (made again)."""
+    planes and with rays, in turn and in threads, again when the same contours come back (made
+    once), for the next frame's contours, after the fitter's cameras change and after the
+    option for planes changes (made again)."""
     from twistcap.solve import lines_from_pixels
     from twistcap.synth.noise import perturb_rig
 
     poses = fast_arm_rotations(human, n_frames=30)
-    contours = contours_of(human, poses[20])
+    frames = {20: contours_of(human, poses[20]), 21: contours_of(human, poses[21])}
     pose = poses[18]
     verts = human.vertices(pose)
 
-    def reference(rig, options):
+    def reference(rig, options, contours):
         vid, cam, pix, wts, tan = [], [], [], [], []
         for c, camera in enumerate(rig):
             m = match_outline(camera, verts, human.mesh.faces, contours[c], options=options)
@@ -146,12 +147,17 @@ def test_round_constraints_are_the_lines_of_the_matched_pixels(human):
         )  # fmt: skip
 
     moved = perturb_rig(RIG, 5, rotation_deg=0.5, translation_mm=10.0)
-    for planes in (True, False):
-        options = MatchOptions(tangent_planes=planes)
-        fitter = SilhouetteFitter(human, RIG, IcpOptions(threads=1, match=options))
-        for rig in (RIG, RIG, moved):
+    fitter = SilhouetteFitter(human, RIG)
+    # each step changes one thing: nothing, the planes option, the frame, the cameras
+    steps = [(True, RIG, 20), (True, RIG, 20), (False, RIG, 20), (False, RIG, 21),
+             (False, moved, 21), (True, moved, 21)]  # fmt: skip
+    for threads in (1, 2):
+        for planes, rig, k in steps:
+            options = MatchOptions(tangent_planes=planes)
+            fitter.options = IcpOptions(threads=threads, match=options)
             fitter.rig = rig
-            got, want = fitter.constraints_at(contours, pose), reference(rig, options)
+            contours = frames[k]
+            got, want = fitter.constraints_at(contours, pose), reference(rig, options, contours)
             np.testing.assert_array_equal(got.point_index, want.point_index)
             np.testing.assert_array_equal(got.camera, want.camera)
             np.testing.assert_array_equal(got.weights, want.weights)
@@ -160,7 +166,7 @@ def test_round_constraints_are_the_lines_of_the_matched_pixels(human):
                 assert (a is None) == (b is None) == (not planes and name == "tangent")
                 if a is not None:
                     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=name)
-        assert len(fitter._rays) == len(RIG)
+    fitter.close()
 
 
 def test_fit_needs_one_contour_per_camera(human):
@@ -200,3 +206,5 @@ def test_a_contour_with_non_finite_pixels_is_named():
         ContourIndex.build(np.zeros((0, 2)))
     with pytest.raises(ValueError, match=r"pixel 2 is NaN or infinite"):
         ContourIndex.build([[1.0, 2.0], [3.0, 4.0], [np.nan, 5.0]])
+    with pytest.raises(ValueError, match=r"tangent 1 is NaN or infinite"):
+        ContourIndex.build([[1.0, 2.0], [3.0, 4.0]], [[1.0, 0.0], [np.inf, 0.0]])

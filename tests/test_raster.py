@@ -135,7 +135,7 @@ def test_crop_region_holds_the_finite_vertices_in_front():
     rng = np.random.default_rng(3)
     for trial in range(200):
         n = int(rng.integers(1, 30))
-        px = rng.uniform(-300, 1300, (n, 2))
+        px = rng.uniform(-300, 1300, (n, 2)) * (1e17 if trial % 5 == 1 else 1.0)
         z = rng.uniform(-1, 3, n)
         if trial % 3 == 0:
             px[rng.integers(n)] = [np.nan, 5.0]
@@ -148,6 +148,12 @@ def test_crop_region_holds_the_finite_vertices_in_front():
         20,
         12,
         21,
+    )
+    far = np.array([[5.0, 1e19], [-1e300, 3.0]])  # beyond 2^63: clipped before any int
+    assert (
+        _crop_kernel(far, np.ones(2), NEAR_M, 64, 48)
+        == (0, 3, 6, 48)
+        == reference(far, np.ones(2), 64, 48)
     )
 
 

@@ -71,6 +71,9 @@ class ContourIndex:
             t = np.asarray(tangents, dtype=np.float64)
             if t.shape != px.shape:
                 raise ValueError(f"contour tangents must be {px.shape}, got {t.shape}")
+            if not np.all(np.isfinite(t)):
+                bad = int(np.flatnonzero(~np.all(np.isfinite(t), axis=1))[0])
+                raise ValueError(f"an image contour's tangent {bad} is NaN or infinite: {t[bad]}")
         return cls(px, cKDTree(px), t)
 
 

@@ -199,10 +199,12 @@ def _crop_kernel(px, z, near, W, H):
             hi_v = max(hi_v, v)
     if lo_u > hi_u:
         return 0, 0, 0, 0
-    u0 = int(min(max(math.floor(lo_u), 0.0), W))
-    v0 = int(min(max(math.floor(lo_v), 0.0), H))
-    u1 = int(min(max(math.ceil(hi_u) + 1.0, 0.0), W))
-    v1 = int(min(max(math.ceil(hi_v) + 1.0, 0.0), H))
+    # clipped as floats before any conversion to integers (math.floor of a float beyond 2^63
+    # would overflow in compiled code)
+    u0 = math.floor(min(max(lo_u, 0.0), W))
+    v0 = math.floor(min(max(lo_v, 0.0), H))
+    u1 = math.ceil(min(max(hi_u, -1.0), W - 1.0)) + 1
+    v1 = math.ceil(min(max(hi_v, -1.0), H - 1.0)) + 1
     return u0, v0, max(u1, u0), max(v1, v0)
 
 

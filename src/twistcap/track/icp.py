@@ -165,8 +165,8 @@ class SilhouetteFitter:
         keypoint_set: KeypointSet | None = None,
     ) -> None:
         self.model = model
-        self.rig = rig
         self.options = options or IcpOptions()
+        self.rig = rig  # also sets outline_cameras
         self.points = ModelPoints.from_mesh(model.mesh)
         self.keypoint_set = keypoint_set
         self.last_mirrored = np.zeros(len(rig), bool)  # cameras used with left/right swapped
@@ -183,10 +183,9 @@ class SilhouetteFitter:
                 np.vstack([self.points.segments, kp.segments]),
                 np.vstack([self.points.weights, kp.weights]),
             )
-        s = self.options.outline_scale
-        self.outline_cameras = tuple(c if s == 1.0 else c.scaled(s) for c in rig)
-        # per camera: (contour, camera, rays of every contour pixel), see _contour_rays
-        self._rays: dict[int, tuple[ContourIndex, Camera, Rays]] = {}
+        # per camera: (contour, camera, tangent planes?, rays of every contour pixel), see
+        # _contour_rays
+        self._rays: dict[int, tuple[ContourIndex, Camera, bool, Rays]] = {}
         # seconds spent per stage over the fitter's lifetime (for benchmarks and diagnostics)
         self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0}
 
@@ -219,20 +218,38 @@ class SilhouetteFitter:
             self._pool = ThreadPoolExecutor(max_workers=n)
         return self._pool
 
+    @property
+    def rig(self) -> CameraRig:
+        """The cameras; assigning new ones also renews the cameras the outline is rendered
+        with."""
+        return self._rig
+
+    @rig.setter
+    def rig(self, rig: CameraRig) -> None:
+        self._rig = rig
+        s = self.options.outline_scale
+        self.outline_cameras = tuple(c if s == 1.0 else c.scaled(s) for c in rig)
+
     def _contour_rays(self, c: int, contour: ContourIndex) -> Rays:
         """The world rays ``(n, m)`` of every pixel of camera ``c``'s ``contour`` and, with
         tangent planes, their world tangents: made once per contour and camera, since the
         contour is the frame's and stays the same over its matching rounds."""
         camera = self.rig[c]
+        planes = self.options.match.tangent_planes
         cached = self._rays.get(c)
-        if cached is not None and cached[0] is contour and cached[1] is camera:
-            return cached[2]
+        if (
+            cached is not None
+            and cached[0] is contour
+            and cached[1] is camera
+            and cached[2] == planes
+        ):
+            return cached[3]
         tangents = None
-        if self.options.match.tangent_planes:
+        if planes:
             px = contour.pixels
             tangents = np.zeros_like(px) if contour.tangents is None else contour.tangents
         rays = pixel_rays(camera, contour.pixels, tangents)
-        self._rays[c] = (contour, camera, rays)
+        self._rays[c] = (contour, camera, planes, rays)
         return rays
 
     def _match_camera(
