@@ -29,6 +29,31 @@ def test_projection_matches_cv2_project_points(rng):
     np.testing.assert_allclose(ours, ref[:, 0], atol=1e-9, rtol=0)
 
 
+def test_compiled_projection_is_the_distortion_model_written_out(rng):
+    """The compiled projection gives the model of ``_distort`` and ``K`` bit for bit, with and
+    without distortion and skew, and inf or NaN (not an error) for points in the camera's
+    plane (z = 0); points behind the camera project as the formula says."""
+    from twistcap.camera import _distort
+
+    def written_out(cam, X):
+        Xc = cam.world_to_camera(X)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = _distort(Xc[:, :2] / Xc[:, 2:], cam.dist)
+        K = cam.K
+        u = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
+        return np.stack([u, K[1, 1] * xy[:, 1] + K[1, 2]], axis=-1), Xc[:, 2]
+
+    for cam in (lab_camera(), lab_camera(dist=np.zeros(5)), lab_camera(skew=3.5)):
+        X = rng.uniform([-3.0, -3.0, -1.0], [3.0, 3.0, 3.0], size=(300, 3))
+        c, R = cam.centre_world, cam.R_cam_world
+        X[0] = c + R[0]  # in the camera's plane (z = 0): x / 0
+        X[1] = c  # the centre itself: 0 / 0
+        got, want = cam.project(X), written_out(cam, X)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+        assert not np.isfinite(got[0][:2]).any()  # inf or NaN, as the formula gives
+
+
 def test_backprojected_line_reprojects_to_the_same_pixel(rng):
     cam = lab_camera()
     px = rng.uniform([0, 0], [1087, 1919], size=(400, 2))

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -33,6 +34,25 @@ def _distort(xy: Array, dist: Array) -> Array:
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
     return np.stack([xd, yd], axis=-1)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pixels_kernel(Xc: Array, K: Array, dist: Array, px: Array) -> None:
+    """``px`` ``(N, 2)``: the pixels of camera-frame points ``Xc`` ``(N, 3)``, by the same
+    operations in the same order as :func:`_distort` and ``K`` (inf or NaN for points at z = 0)."""
+    k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
+    distorted = k1 != 0.0 or k2 != 0.0 or p1 != 0.0 or p2 != 0.0 or k3 != 0.0
+    for i in range(Xc.shape[0]):
+        x = Xc[i, 0] / Xc[i, 2]
+        y = Xc[i, 1] / Xc[i, 2]
+        if distorted:
+            r2 = x * x + y * y
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+            yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+            x, y = xd, yd
+        px[i, 0] = K[0, 0] * x + K[0, 1] * y + K[0, 2]
+        px[i, 1] = K[1, 1] * y + K[1, 2]
 
 
 def _undistort(xy_d: Array, dist: Array) -> Array:
@@ -152,13 +172,12 @@ class Camera:
             raise ValueError(f"points_world must have shape (..., 3), got {X.shape}")
         batch = X.shape[:-1]
         Xc = self.world_to_camera(X.reshape(-1, 3))
-        z = Xc[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            xy = _distort(Xc[:, :2] / z[:, None], self.dist)  # inf/NaN for points at z = 0
-        K = self.K
-        u = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
-        v = K[1, 1] * xy[:, 1] + K[1, 2]
-        return np.stack([u, v], axis=-1).reshape(*batch, 2), z.reshape(batch)
+        px = np.empty((Xc.shape[0], 2))
+        _pixels_kernel(
+            Xc, np.ascontiguousarray(self.K, dtype=np.float64),
+            np.ascontiguousarray(self.dist, dtype=np.float64), px,
+        )  # fmt: skip
+        return px.reshape(*batch, 2), Xc[:, 2].reshape(batch)
 
     def pixels_to_normalised(self, pixels: ArrayLike) -> Array:
         """Undistorted normalised image points ``(..., 2)`` (z = 1 plane) of pixels ``(..., 2)``."""
