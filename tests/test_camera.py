@@ -81,6 +81,22 @@ def test_undistortion_matches_cv2_where_cv2_converges(rng):
     np.testing.assert_allclose(ours, ref, atol=1e-9)
 
 
+def test_compiled_undistortion_is_the_newton_method_and_inverts_the_distortion(rng):
+    """Point by point (the compiled form) and on whole arrays (the numpy form) the Newton method
+    lands on the same points, and they distort back onto the input, for the lab lens and a
+    strong one; an empty input gives an empty output."""
+    from twistcap.camera import _distort, _undistort, _undistort_numpy
+
+    for dist in (DIST, np.array([-0.4, 0.2, 0.004, -0.003, -0.05])):
+        xy = rng.uniform(-0.6, 0.6, size=(2000, 2))
+        xy_d = _distort(xy, dist)
+        got = _undistort(xy_d, dist)
+        np.testing.assert_allclose(got, _undistort_numpy(xy_d, dist), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(got, xy, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(_distort(got, dist), xy_d, rtol=0, atol=1e-14)
+    assert _undistort(np.zeros((0, 2)), DIST).shape == (0, 2)
+
+
 def test_skew_is_honoured_both_ways(rng):
     cam = lab_camera(skew=2.5)
     X = rng.uniform([-0.5, -0.5, 0.5], [0.5, 0.5, 1.5], size=(50, 3))

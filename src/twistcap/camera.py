@@ -55,8 +55,48 @@ def _pixels_kernel(Xc: Array, K: Array, dist: Array, px: Array) -> None:
         px[i, 1] = K[1, 1] * y + K[1, 2]
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _undistort_kernel(xy_d: Array, dist: Array, iterations: int, tol: float, out: Array) -> None:
+    """:func:`_undistort_numpy` point by point: each point stops after the Newton step at which
+    its own residual was below ``tol`` (the numpy form waits for every point)."""
+    k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
+    for i in range(xy_d.shape[0]):
+        xt, yt = xy_d[i, 0], xy_d[i, 1]
+        x, y = xt, yt
+        for _ in range(iterations):
+            r2 = x * x + y * y
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            dradial = 2.0 * k1 + r2 * (4.0 * k2 + 6.0 * k3 * r2)
+            ex = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xt
+            ey = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yt
+            j00 = radial + dradial * x * x + 2.0 * p1 * y + 6.0 * p2 * x
+            j01 = dradial * x * y + 2.0 * p1 * x + 2.0 * p2 * y
+            j11 = radial + dradial * y * y + 6.0 * p1 * y + 2.0 * p2 * x
+            det = j00 * j11 - j01 * j01
+            x -= (j11 * ex - j01 * ey) / det
+            y -= (-j01 * ex + j00 * ey) / det
+            if abs(ex) < tol and abs(ey) < tol:
+                break
+        out[i, 0] = x
+        out[i, 1] = y
+
+
 def _undistort(xy_d: Array, dist: Array) -> Array:
-    """Invert :func:`_distort` by Newton's method with the analytic Jacobian, ``(N, 2)``."""
+    """Invert :func:`_distort` by Newton's method with the analytic Jacobian, ``(N, 2)``
+    (compiled, point by point; :func:`_undistort_numpy` is the same method on whole arrays)."""
+    if not np.any(dist):
+        return xy_d.copy()
+    out = np.empty_like(xy_d, dtype=np.float64)
+    _undistort_kernel(
+        np.ascontiguousarray(xy_d, dtype=np.float64), np.ascontiguousarray(dist, dtype=np.float64),
+        UNDISTORT_ITERATIONS, UNDISTORT_TOLERANCE, out,
+    )  # fmt: skip
+    return out
+
+
+def _undistort_numpy(xy_d: Array, dist: Array) -> Array:
+    """:func:`_undistort` on whole arrays, every point stepping until all have converged (the
+    reference the compiled form is tested against)."""
     if not np.any(dist):
         return xy_d.copy()
     k1, k2, p1, p2, k3 = dist
