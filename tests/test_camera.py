@@ -180,3 +180,10 @@ def test_scaled_camera_maps_pixel_centres(rng):
         assert (small.width, small.height) == (round(1000 * f), round(1000 * f))
     with pytest.raises(ValueError, match="scale factor must be positive"):
         cam.scaled(0.0)
+
+
+def test_undistortion_needs_five_coefficients():
+    from twistcap.camera import _undistort
+
+    with pytest.raises(ValueError, match="5 values"):
+        _undistort(np.zeros((3, 2)), np.array([0.1, 0.0, 0.0, 0.0]))

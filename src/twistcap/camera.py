@@ -86,6 +86,8 @@ def _undistort(xy_d: Array, dist: Array) -> Array:
     (compiled, point by point; :func:`_undistort_numpy` is the same method on whole arrays)."""
     if not np.any(dist):
         return xy_d.copy()
+    if np.shape(dist) != (5,):  # the kernel reads five coefficients (Camera pads four)
+        raise ValueError(f"dist must hold 5 values (k1 k2 p1 p2 k3), got shape {np.shape(dist)}")
     out = np.empty_like(xy_d, dtype=np.float64)
     _undistort_kernel(
         np.ascontiguousarray(xy_d, dtype=np.float64), np.ascontiguousarray(dist, dtype=np.float64),
