@@ -95,6 +95,21 @@ def test_compiled_undistortion_is_the_newton_method_and_inverts_the_distortion(r
         np.testing.assert_allclose(got, xy, rtol=0, atol=1e-12)
         np.testing.assert_allclose(_distort(got, dist), xy_d, rtol=0, atol=1e-14)
     assert _undistort(np.zeros((0, 2)), DIST).shape == (0, 2)
+    # NaN stays NaN where the numpy form has it; a strided view gives what a copy gives; far
+    # outside the lens's range (where Newton need not converge) both forms agree on what is
+    # finite
+    xy_d = rng.uniform(-0.6, 0.6, size=(400, 2))
+    xy_d[3] = np.nan
+    xy_d[7, 1] = np.nan
+    got = _undistort(xy_d, DIST)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(_undistort_numpy(xy_d, DIST)))
+    assert np.isnan(got[3]).all() and np.isnan(got[7]).all()
+    wide = np.repeat(xy_d, 2, axis=1)[:, ::2]  # every second column: not contiguous
+    assert not wide.flags.c_contiguous
+    np.testing.assert_array_equal(_undistort(wide, DIST), got)
+    far = rng.uniform(-40.0, 40.0, size=(400, 2))
+    a, b = _undistort(far, DIST), _undistort_numpy(far, DIST)
+    np.testing.assert_array_equal(np.isfinite(a), np.isfinite(b))
 
 
 def test_skew_is_honoured_both_ways(rng):
