@@ -19,6 +19,44 @@ def lab_camera(dist=DIST, skew=0.0) -> Camera:
     return Camera("lab", K, dist, R, t, 1088, 1920)
 
 
+def reference_distort(xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """OpenCV's radial-tangential model on normalised points ``(N, 2)``, written out in numpy."""
+    if not np.any(dist):
+        return xy
+    k1, k2, p1, p2, k3 = dist
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([xd, yd], axis=-1)
+
+
+def reference_undistort(xy_d: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Newton's method on whole arrays, every point stepping until all have converged."""
+    from twistcap.camera import UNDISTORT_ITERATIONS, UNDISTORT_TOLERANCE
+
+    if not np.any(dist):
+        return xy_d.copy()
+    k1, k2, p1, p2, k3 = dist
+    xy = xy_d.copy()
+    for _ in range(UNDISTORT_ITERATIONS):
+        x, y = xy[:, 0], xy[:, 1]
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dradial = 2.0 * k1 + r2 * (4.0 * k2 + 6.0 * k3 * r2)
+        err = reference_distort(xy, dist) - xy_d
+        j00 = radial + dradial * x * x + 2.0 * p1 * y + 6.0 * p2 * x
+        j01 = dradial * x * y + 2.0 * p1 * x + 2.0 * p2 * y
+        j11 = radial + dradial * y * y + 6.0 * p1 * y + 2.0 * p2 * x
+        det = j00 * j11 - j01 * j01
+        xy[:, 0] -= (j11 * err[:, 0] - j01 * err[:, 1]) / det
+        xy[:, 1] -= (-j01 * err[:, 0] + j00 * err[:, 1]) / det
+        if np.all(np.abs(err) < UNDISTORT_TOLERANCE):
+            break
+    return xy
+
+
 def test_projection_matches_cv2_project_points(rng):
     cam = lab_camera()
     X = rng.uniform([-0.8, -0.8, 0.0], [0.8, 0.8, 2.0], size=(500, 3))
@@ -30,15 +68,14 @@ def test_projection_matches_cv2_project_points(rng):
 
 
 def test_compiled_projection_is_the_distortion_model_written_out(rng):
-    """The compiled projection gives the model of ``_distort`` and ``K`` bit for bit, with and
-    without distortion and skew, and inf or NaN (not an error) for points in the camera's
-    plane (z = 0); points behind the camera project as the formula says."""
-    from twistcap.camera import _distort
+    """The compiled projection gives the model of ``reference_distort`` and ``K`` bit for bit,
+    with and without distortion and skew, and inf or NaN (not an error) for points in the
+    camera's plane (z = 0); points behind the camera project as the formula says."""
 
     def written_out(cam, X):
         Xc = cam.world_to_camera(X)
         with np.errstate(divide="ignore", invalid="ignore"):
-            xy = _distort(Xc[:, :2] / Xc[:, 2:], cam.dist)
+            xy = reference_distort(Xc[:, :2] / Xc[:, 2:], cam.dist)
         K = cam.K
         u = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
         return np.stack([u, K[1, 1] * xy[:, 1] + K[1, 2]], axis=-1), Xc[:, 2]
@@ -85,15 +122,15 @@ def test_compiled_undistortion_is_the_newton_method_and_inverts_the_distortion(r
     """Point by point (the compiled form) and on whole arrays (the numpy form) the Newton method
     lands on the same points, and they distort back onto the input, for the lab lens and a
     strong one; an empty input gives an empty output."""
-    from twistcap.camera import _distort, _undistort, _undistort_numpy
+    from twistcap.camera import _undistort
 
     for dist in (DIST, np.array([-0.4, 0.2, 0.004, -0.003, -0.05])):
         xy = rng.uniform(-0.6, 0.6, size=(2000, 2))
-        xy_d = _distort(xy, dist)
+        xy_d = reference_distort(xy, dist)
         got = _undistort(xy_d, dist)
-        np.testing.assert_allclose(got, _undistort_numpy(xy_d, dist), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(got, reference_undistort(xy_d, dist), rtol=0, atol=1e-14)
         np.testing.assert_allclose(got, xy, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(_distort(got, dist), xy_d, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(reference_distort(got, dist), xy_d, rtol=0, atol=1e-14)
     assert _undistort(np.zeros((0, 2)), DIST).shape == (0, 2)
     # NaN stays NaN where the numpy form has it; a strided view gives what a copy gives; far
     # outside the lens's range (where Newton need not converge) both forms agree on what is
@@ -102,13 +139,13 @@ def test_compiled_undistortion_is_the_newton_method_and_inverts_the_distortion(r
     xy_d[3] = np.nan
     xy_d[7, 1] = np.nan
     got = _undistort(xy_d, DIST)
-    np.testing.assert_array_equal(np.isnan(got), np.isnan(_undistort_numpy(xy_d, DIST)))
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(reference_undistort(xy_d, DIST)))
     assert np.isnan(got[3]).all() and np.isnan(got[7]).all()
     wide = np.repeat(xy_d, 2, axis=1)[:, ::2]  # every second column: not contiguous
     assert not wide.flags.c_contiguous
     np.testing.assert_array_equal(_undistort(wide, DIST), got)
     far = rng.uniform(-40.0, 40.0, size=(400, 2))
-    a, b = _undistort(far, DIST), _undistort_numpy(far, DIST)
+    a, b = _undistort(far, DIST), reference_undistort(far, DIST)
     np.testing.assert_array_equal(np.isfinite(a), np.isfinite(b))
 
 

@@ -23,42 +23,35 @@ UNDISTORT_ITERATIONS = 20  # Newton steps; converges to ~1e-15 for lab-grade dis
 UNDISTORT_TOLERANCE = 1e-15
 
 
-def _distort(xy: Array, dist: Array) -> Array:
-    """Apply OpenCV's radial-tangential model to normalised points ``(N, 2)``."""
-    if not np.any(dist):
-        return xy
-    k1, k2, p1, p2, k3 = dist
-    x, y = xy[:, 0], xy[:, 1]
+@numba.njit(cache=True, nogil=True, inline="always")
+def _distort_point(x, y, k1, k2, p1, p2, k3):
+    """OpenCV's radial-tangential model for one normalised point: ``(x_d, y_d)``."""
     r2 = x * x + y * y
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    return np.stack([xd, yd], axis=-1)
+    return xd, yd
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _pixels_kernel(Xc: Array, K: Array, dist: Array, px: Array) -> None:
-    """``px`` ``(N, 2)``: the pixels of camera-frame points ``Xc`` ``(N, 3)``, by the same
-    operations in the same order as :func:`_distort` and ``K`` (inf or NaN for points at z = 0)."""
+    """``px`` ``(N, 2)``: the pixels of camera-frame points ``Xc`` ``(N, 3)``: divided by z,
+    distorted (:func:`_distort_point`) and mapped by ``K`` (inf or NaN for points at z = 0)."""
     k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
     distorted = k1 != 0.0 or k2 != 0.0 or p1 != 0.0 or p2 != 0.0 or k3 != 0.0
     for i in range(Xc.shape[0]):
         x = Xc[i, 0] / Xc[i, 2]
         y = Xc[i, 1] / Xc[i, 2]
         if distorted:
-            r2 = x * x + y * y
-            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-            yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-            x, y = xd, yd
+            x, y = _distort_point(x, y, k1, k2, p1, p2, k3)
         px[i, 0] = K[0, 0] * x + K[0, 1] * y + K[0, 2]
         px[i, 1] = K[1, 1] * y + K[1, 2]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _undistort_kernel(xy_d: Array, dist: Array, iterations: int, tol: float, out: Array) -> None:
-    """:func:`_undistort_numpy` point by point: each point stops after the Newton step at which
-    its own residual was below ``tol`` (the numpy form waits for every point)."""
+    """:func:`_undistort` for points ``xy_d`` ``(N, 2)``, each by Newton's method with the
+    analytic Jacobian, stopping after the step at which its own residual was below ``tol``."""
     k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
     for i in range(xy_d.shape[0]):
         xt, yt = xy_d[i, 0], xy_d[i, 1]
@@ -66,9 +59,10 @@ def _undistort_kernel(xy_d: Array, dist: Array, iterations: int, tol: float, out
         for _ in range(iterations):
             r2 = x * x + y * y
             radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            dradial = 2.0 * k1 + r2 * (4.0 * k2 + 6.0 * k3 * r2)
-            ex = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xt
-            ey = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yt
+            dradial = 2.0 * k1 + r2 * (4.0 * k2 + 6.0 * k3 * r2)  # d radial / d(x) = dradial * x
+            xd, yd = _distort_point(x, y, k1, k2, p1, p2, k3)
+            ex = xd - xt
+            ey = yd - yt
             j00 = radial + dradial * x * x + 2.0 * p1 * y + 6.0 * p2 * x
             j01 = dradial * x * y + 2.0 * p1 * x + 2.0 * p2 * y
             j11 = radial + dradial * y * y + 6.0 * p1 * y + 2.0 * p2 * x
@@ -82,8 +76,8 @@ def _undistort_kernel(xy_d: Array, dist: Array, iterations: int, tol: float, out
 
 
 def _undistort(xy_d: Array, dist: Array) -> Array:
-    """Invert :func:`_distort` by Newton's method with the analytic Jacobian, ``(N, 2)``
-    (compiled, point by point; :func:`_undistort_numpy` is the same method on whole arrays)."""
+    """Invert the distortion of normalised points ``(N, 2)`` (:func:`_distort_point`), point by
+    point (compiled)."""
     if not np.any(dist):
         return xy_d.copy()
     if np.shape(dist) != (5,):  # the kernel reads five coefficients (Camera pads four)
@@ -94,33 +88,6 @@ def _undistort(xy_d: Array, dist: Array) -> Array:
         UNDISTORT_ITERATIONS, UNDISTORT_TOLERANCE, out,
     )  # fmt: skip
     return out
-
-
-def _undistort_numpy(xy_d: Array, dist: Array) -> Array:
-    """:func:`_undistort` on whole arrays, every point stepping until all have converged (the
-    reference the compiled form is tested against)."""
-    if not np.any(dist):
-        return xy_d.copy()
-    k1, k2, p1, p2, k3 = dist
-    xy = xy_d.copy()
-    for _ in range(UNDISTORT_ITERATIONS):
-        x, y = xy[:, 0], xy[:, 1]
-        r2 = x * x + y * y
-        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        dradial = 2.0 * k1 + r2 * (4.0 * k2 + 6.0 * k3 * r2)  # d radial / d(x) = dradial * x
-        err = _distort(xy, dist) - xy_d
-        j00 = radial + dradial * x * x + 2.0 * p1 * y + 6.0 * p2 * x
-        j01 = dradial * x * y + 2.0 * p1 * x + 2.0 * p2 * y
-        j10 = j01
-        j11 = radial + dradial * y * y + 6.0 * p1 * y + 2.0 * p2 * x
-        det = j00 * j11 - j01 * j10
-        dx = (j11 * err[:, 0] - j01 * err[:, 1]) / det
-        dy = (-j10 * err[:, 0] + j00 * err[:, 1]) / det
-        xy[:, 0] -= dx
-        xy[:, 1] -= dy
-        if np.all(np.abs(err) < UNDISTORT_TOLERANCE):
-            break
-    return xy
 
 
 @dataclass(frozen=True)
