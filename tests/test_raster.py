@@ -174,3 +174,36 @@ def test_cropped_rendering_is_the_same_pixels(human):
             np.testing.assert_array_equal(crop.face, full.face[v0 : v0 + h, u0 : u0 + w])
             np.testing.assert_array_equal(crop.depth, full.depth[v0 : v0 + h, u0 : u0 + w])
             np.testing.assert_array_equal(crop.full_mask(), full.mask)
+
+
+def test_triangulations_with_vertices_on_pixel_centres_cover_each_pixel_once(rng):
+    """Random points on pixel centres (and half pixels), Delaunay-triangulated: rows then pass
+    exactly through vertices and along edges, where the top-left rule alone decides. Every pixel
+    centre strictly inside the hull is covered by exactly one triangle, none by two, and the
+    whole mesh drawn at once covers the same pixels."""
+    from scipy.spatial import Delaunay
+
+    cam = flat_camera(40, 30)
+    u, v = np.meshgrid(np.arange(cam.width), np.arange(cam.height))
+    centres = np.column_stack([u.ravel(), v.ravel()]).astype(float)
+    for trial in range(40):
+        step = 1.0 if trial % 2 == 0 else 0.5
+        pts = rng.integers(2, 36 / step, size=(25, 2)) * step
+        pts = np.unique(pts, axis=0)
+        tri = Delaunay(pts)
+        verts = np.column_stack([pts, np.ones(len(pts))])
+        count = np.zeros((cam.height, cam.width), dtype=int)
+        for f in tri.simplices:
+            count += rasterize(cam, verts, f[None]).mask
+        hull = Delaunay(pts[tri.convex_hull.ravel()])
+        # strictly inside the hull: inside, and not on any hull edge (distance > 0)
+        inside = hull.find_simplex(centres) >= 0
+        on_hull = np.zeros(len(centres), dtype=bool)
+        for a, b in tri.convex_hull:
+            d = pts[b] - pts[a]
+            cross = d[0] * (centres[:, 1] - pts[a, 1]) - d[1] * (centres[:, 0] - pts[a, 0])
+            on_hull |= cross == 0
+        strictly = (inside & ~on_hull).reshape(count.shape)
+        assert count.max() <= 1
+        np.testing.assert_array_equal(count[strictly], 1)
+        np.testing.assert_array_equal(rasterize(cam, verts, tri.simplices).mask, count == 1)

@@ -70,14 +70,15 @@ class Raster:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _span(klo, khi, w, s, c):
+def _span(klo, khi, w, s, c, rs):
     """Narrow ``[klo, khi]`` to the integers k with ``w + s k >= c``, where w, s and c are exact
     integers held in float64 (an edge function at the row's first pixel, its step per pixel, and
-    the threshold): the bound from a float division, corrected by one exact test each way (the
-    division's rounding can move it by at most one where it matters, inside the row). An edge
-    parallel to the row either keeps the row or empties it."""
+    the threshold) and ``rs`` is ``1 / s``: the bound from the float product ``(c - w) rs``,
+    corrected by one exact test each way (its rounding, a few units in the last place of a
+    quotient below 2^44, can move the bound by at most one). An edge parallel to the row either
+    keeps the row or empties it."""
     if s > 0.0:
-        k = math.ceil((c - w) / s)
+        k = math.ceil((c - w) * rs)
         if w + s * (k - 1) >= c:
             k -= 1
         elif w + s * k < c:
@@ -85,7 +86,7 @@ def _span(klo, khi, w, s, c):
         if k > klo:
             klo = k
     elif s < 0.0:
-        k = math.floor((c - w) / s)
+        k = math.floor((c - w) * rs)
         if w + s * (k + 1) >= c:
             k += 1
         elif w + s * k < c:
@@ -157,15 +158,37 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
         s0 = -dy0 * sub
         s1 = -dy1 * sub
         s2 = -dy2 * sub
+        r0 = 1.0 / s0 if s0 != 0.0 else 0.0
+        r1 = 1.0 / s1 if s1 != 0.0 else 0.0
+        r2 = 1.0 / s2 if s2 != 0.0 else 0.0
+        # Rows above the middle vertex cross only the two edges from the top vertex, rows below
+        # it only the two edges to the bottom vertex: the third edge's function is then >= 1 at
+        # every point the other two accept (barycentric coordinates), so its test is skipped.
+        # A row through the middle vertex tests all three.
+        ys = (y0, y1, y2)
+        if y0 <= y1 and y0 <= y2:
+            top = 0
+        elif y1 <= y2:
+            top = 1
+        else:
+            top = 2
+        o1, o2 = (top + 1) % 3, (top + 2) % 3
+        bot = o1 if ys[o1] >= ys[o2] else o2
+        ym = ys[3 - top - bot]
         for v in range(vmin, vmax + 1):
             py = v * sub
             pu0 = umin * sub
             w0 = dx0 * (py - ay0) - dy0 * (pu0 - ax0)
             w1 = dx1 * (py - ay1) - dy1 * (pu0 - ax1)
             w2 = dx2 * (py - ay2) - dy2 * (pu0 - ax2)
-            klo, khi = _span(0, umax - umin, w0, s0, c0)
-            klo, khi = _span(klo, khi, w1, s1, c1)
-            klo, khi = _span(klo, khi, w2, s2, c2)
+            skip = top if py < ym else (bot if py > ym else -1)
+            klo, khi = 0, umax - umin
+            if skip != 0:
+                klo, khi = _span(klo, khi, w0, s0, c0, r0)
+            if skip != 1:
+                klo, khi = _span(klo, khi, w1, s1, c1, r1)
+            if skip != 2:
+                klo, khi = _span(klo, khi, w2, s2, c2, r2)
             if klo > khi:
                 continue
             w0 += s0 * klo
