@@ -4,7 +4,11 @@ optionally moved on by constant-velocity prediction, and is fitted by the silhou
 Prediction is off by default: with the per-frame fit as it is now (a fixed budget of matching
 rounds, not always converged), extrapolating fitted poses amplifies their errors; on the
 generated fast-arm-rotation motion it diverged after 35 frames, while tracking from the previous
-pose stayed within a few millimetres (measured 2026-12-15). A frame whose fit has lost the person
+pose stayed within a few millimetres (measured 2026-12-15). Measured again the same day with the
+tangent-plane matches, on the 90-frame demo (ball joints, clean): the rounds per frame fall
+(3.3 / 4.1 against 5.1 / 6.8 on the walk / the arms), but tracking is lost at frame 20 of the
+walk and frame 41 of the arms (MPJPE up to then 13.3 / 6.8 mm, against 1.8 / 1.4 mm over all 90
+frames without prediction). A frame whose fit has lost the person
 (mean match distance above ``lost_px``, or far fewer correspondences than the first frame) stops
 the run with :class:`TrackingLost`; the frames before it are kept."""
 
