@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from twistcap.camera import Camera, look_at, studio_ring
-from twistcap.synth.raster import SUBPIXEL, rasterize
+from twistcap.synth.raster import SUBPIXEL, rasterize, rasterize_projected
 
 
 def flat_camera(width=64, height=48) -> Camera:
@@ -30,6 +30,61 @@ def brute_force(
     if (P[1, 0] - P[0, 0]) * (P[2, 1] - P[0, 1]) - (P[2, 0] - P[0, 0]) * (P[1, 1] - P[0, 1]) < 0:
         w = -w
     return np.all(w > 0, axis=0), np.all(w >= 0, axis=0) & np.any(w == 0, axis=0)
+
+
+def exact_cover(
+    px: np.ndarray, tri: np.ndarray, width: int, height: int, origin: tuple[int, int] = (0, 0)
+) -> np.ndarray:
+    """The pixel centres ``origin + (0..width-1, 0..height-1)`` one triangle covers under the
+    top-left rule, from the snapped integer edge functions written out in integer numpy (an
+    independent form of the rasteriser's rule): counter-clockwise in (x right, y down) order,
+    each edge ``a -> b`` accepts ``w > 0``, and ``w == 0`` when it is a top edge
+    (``dy == 0, dx > 0``) or a left edge (``dy < 0``)."""
+    P = np.floor(px[tri] * SUBPIXEL + 0.5).astype(np.int64)
+    area = (P[1, 0] - P[0, 0]) * (P[2, 1] - P[0, 1]) - (P[2, 0] - P[0, 0]) * (P[1, 1] - P[0, 1])
+    if area == 0:
+        return np.zeros((height, width), dtype=bool)
+    if area < 0:
+        P = P[[0, 2, 1]]
+    u, v = np.meshgrid(
+        (origin[0] + np.arange(width)) * int(SUBPIXEL),
+        (origin[1] + np.arange(height)) * int(SUBPIXEL),
+    )
+    out = np.ones((height, width), dtype=bool)
+    for a, b in ((1, 2), (2, 0), (0, 1)):
+        dx, dy = P[b, 0] - P[a, 0], P[b, 1] - P[a, 1]
+        w = dx * (v - P[a, 1]) - dy * (u - P[a, 0])
+        top_left = dy < 0 or (dy == 0 and dx > 0)
+        out &= (w > 0) | ((w == 0) & top_left)
+    return out
+
+
+def test_triangles_on_fine_grids_follow_the_top_left_rule_exactly(rng):
+    """Vertices on 1/4 to 1/256 pixel grids put pixel centres exactly on edges, where only the
+    top-left rule decides, and make the row bounds exact quotients, where a rounded estimate of
+    the bound must be corrected; every pixel is compared with the integer form of the rule,
+    at large coordinates too (the crop keeps the image small)."""
+    cam = flat_camera(64, 48)
+    # edges through pixel centres at (v, u) = (1, 12) and (10, 6); the row bounds there are
+    # integers that a product with the reciprocal of the step overshoots
+    px = np.array([[30.75, 13.5], [-1.0, 20.5], [15.5, -4.25]])
+    verts = np.column_stack([px, np.ones(3)])
+    r = rasterize(cam, verts, np.array([[0, 1, 2]]))
+    np.testing.assert_array_equal(r.mask, exact_cover(px, np.array([0, 1, 2]), 64, 48))
+    assert r.mask[1, 12] and r.mask[10, 6]
+    for trial in range(600):
+        grid = (4.0, 16.0, 256.0)[trial % 3]
+        px = rng.integers(-12 * grid, 76 * grid, size=(3, 2)) / grid
+        verts = np.column_stack([px, np.ones(3)])
+        r = rasterize(cam, verts, np.array([[0, 1, 2]]))
+        np.testing.assert_array_equal(r.mask, exact_cover(px, np.array([0, 1, 2]), 64, 48))
+    for _ in range(200):  # far from the image origin (cropped: the image is 2^17 wide)
+        off = rng.integers(0, 2**17 - 100, size=2)
+        px = off + rng.integers(-40 * 256, 80 * 256, size=(3, 2)) / 256.0
+        r = rasterize_projected(px, np.ones(3), np.array([[0, 1, 2]]), (2**17, 2**17), crop=True)
+        h, w = r.face.shape
+        np.testing.assert_array_equal(r.mask, exact_cover(px, np.array([0, 1, 2]), w, h, r.origin))
+    assert r.origin[0] > 1000 or r.origin[1] > 1000
 
 
 def test_single_triangles_match_brute_force(rng):
@@ -195,9 +250,8 @@ def test_triangulations_with_vertices_on_pixel_centres_cover_each_pixel_once(rng
         count = np.zeros((cam.height, cam.width), dtype=int)
         for f in tri.simplices:
             count += rasterize(cam, verts, f[None]).mask
-        hull = Delaunay(pts[tri.convex_hull.ravel()])
-        # strictly inside the hull: inside, and not on any hull edge (distance > 0)
-        inside = hull.find_simplex(centres) >= 0
+        # strictly inside the hull: in a triangle, and not on the line of any hull edge
+        inside = tri.find_simplex(centres) >= 0
         on_hull = np.zeros(len(centres), dtype=bool)
         for a, b in tri.convex_hull:
             d = pts[b] - pts[a]

@@ -9,8 +9,8 @@ depth and index.
 
 Vertices are projected with the camera's distortion and triangles are straight in the distorted
 image: exact for undistorted cameras, an approximation of the order of the distortion's
-curvature over one triangle otherwise. Triangles with a vertex at or behind ``near``, or more
-than 2^17 pixels from the image origin, are skipped whole (no clipping): harmless for a studio
+curvature over one triangle otherwise. Triangles with a vertex at or behind ``near``, or with a
+pixel coordinate of 2^17 or more in size, are skipped whole (no clipping): harmless for a studio
 that sees the whole body, a limitation for a camera inside the mesh.
 """
 
@@ -29,7 +29,8 @@ Array = NDArray[np.float64]
 
 NEAR_M = 1e-3
 # Vertices are snapped to 1/256 pixel, so every edge function is an exact integer in float64
-# (|coordinates| < 2^20 units): the top-left rule then decides shared edges consistently.
+# (|coordinates| <= 2^25 units, see _raster_kernel): the top-left rule then decides shared edges
+# consistently.
 SUBPIXEL = 256.0
 
 
