@@ -98,7 +98,7 @@ def test_tangent_planes_fit_recovers_a_perturbed_pose_and_match_the_contour_tang
     views = [observe(rasterize(c, verts, human.mesh.faces).mask) for c in RIG]
     contours = [v.contour for v in views]
     m = match_outline(RIG[2], human.vertices(human.rest_pose()), human.mesh.faces, contours[2])
-    nearest = contours[2].tree.query(m.pixels)[1]
+    nearest = contours[2].grid.query(m.pixels)[1]
     np.testing.assert_array_equal(m.tangents, contours[2].tangents[nearest])
     assert np.all(np.abs(np.linalg.norm(m.tangents, axis=1) - 1.0) < 1e-12)
     sk = human.skeleton

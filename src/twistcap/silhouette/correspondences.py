@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from twistcap.camera import Camera
+from twistcap.silhouette.nearest import PointGrid
 from twistcap.silhouette.outline import model_outline
 from twistcap.synth.raster import Raster, rasterize
 
@@ -51,11 +51,11 @@ class MatchOptions:
 
 @dataclass(frozen=True)
 class ContourIndex:
-    """An image contour with its search tree (built once per frame and camera) and, if known,
-    its unit tangents (zero rows where unknown)."""
+    """An image contour with its nearest-point search grid (built once per frame and camera)
+    and, if known, its unit tangents (zero rows where unknown)."""
 
     pixels: Array  # (N, 2)
-    tree: cKDTree
+    grid: PointGrid
     tangents: Array | None = None  # (N, 2)
 
     @classmethod
@@ -74,7 +74,7 @@ class ContourIndex:
             if not np.all(np.isfinite(t)):
                 bad = int(np.flatnonzero(~np.all(np.isfinite(t), axis=1))[0])
                 raise ValueError(f"an image contour's tangent {bad} is NaN or infinite: {t[bad]}")
-        return cls(px, cKDTree(px), t)
+        return cls(px, PointGrid.build(px), t)
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ def match_outline(
         z = np.zeros((0, 2))
         return Matches(np.zeros(0, np.int64), z, np.zeros(0), np.zeros(0), z, np.zeros(0, np.int64))
     tangents = np.zeros_like(contour.pixels) if contour.tangents is None else contour.tangents
-    d_fw, j_fw = contour.tree.query(px)
+    d_fw, j_fw = contour.grid.query(px)
     vert = [ids]
     rows = [j_fw]
     dist = [d_fw]
@@ -142,7 +142,7 @@ def match_outline(
             back = ~_inside(raster, contour.pixels, rcam.width / camera.width)
         back_rows = np.flatnonzero(back)
         if back_rows.size:
-            d_bw, j_bw = cKDTree(px).query(contour.pixels[back_rows])
+            d_bw, j_bw = PointGrid.build(px).query(contour.pixels[back_rows])
             vert.append(ids[j_bw])
             rows.append(back_rows)
             dist.append(d_bw)

@@ -257,7 +257,7 @@ class SilhouetteFitter:
     ) -> tuple[Matches, Rays, float, float, float]:
         """Render camera ``c`` at the posed ``vertices`` and match its outline to ``contour``;
         returns the matches, the rays of their pixels, and the seconds spent rendering, matching
-        and on the rays (runs in a thread: the rasteriser and the KD-tree queries release the
+        and on the rays (runs in a thread: the rasteriser and the nearest-point queries release the
         GIL)."""
         c, verts, contour = job
         opt = self.options

@@ -1,0 +1,181 @@
+"""Exact nearest neighbours among points of the image plane, through a grid of square cells.
+
+The ICP's matches are nearest-point queries between an image contour (a few thousand pixels)
+and the model's outline (a few hundred projected vertices), a few thousand queries per camera
+and round. A uniform grid answers them in compiled code without the GIL: a query visits the
+cells in rings around its own until no unvisited cell can hold a nearer point. The distance is
+``sqrt(du^2 + dv^2)``, computed as a KD-tree computes it, and of equally near points the one
+with the lowest index is returned.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+# Contour pixels lie about 1 px apart along a curve: a 4-pixel cell holds a handful of them, and
+# a query a few pixels from the curve finds its nearest within a ring or two.
+DEFAULT_CELL = 4.0
+
+
+@dataclass(frozen=True)
+class PointGrid:
+    """The points ``(N, 2)`` sorted into square cells of side ``cell``: cell ``(i, j)`` (column
+    ``i`` from ``origin[0]``, row ``j`` from ``origin[1]``) holds ``order[start[c] : start[c +
+    1]]`` with ``c = j * shape[0] + i``."""
+
+    points: Array
+    cell: float
+    origin: Array  # (2,)
+    shape: tuple[int, int]  # (columns, rows)
+    start: NDArray[np.int64]
+    order: NDArray[np.int64]
+
+    @classmethod
+    def build(cls, points: NDArray, cell: float | None = None) -> PointGrid:
+        """The grid of ``points`` ``(N, 2)``, finite, at least one, with cells of side ``cell``
+        (default :data:`DEFAULT_CELL`; larger where the points' box would need more than
+        ``max(64 N, 4096)`` cells)."""
+        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        if p.shape[0] == 0:
+            raise ValueError("a point grid needs at least one point")
+        cell = DEFAULT_CELL if cell is None else float(cell)
+        if not cell > 0:
+            raise ValueError(f"the cell side must be positive, got {cell}")
+        bounds = _bounds_kernel(p)
+        if bounds[0] < 0:
+            bad = int(-1 - bounds[0])
+            raise ValueError(f"point {bad} of a point grid is NaN or infinite: {p[bad]}")
+        _, x0, y0, x1, y1 = bounds
+        # at most about 3 * max_cells cells: a far-flung set gets larger cells, not a huge grid
+        max_cells = max(64 * p.shape[0], 4096)
+        ex, ey = x1 - x0, y1 - y0
+        cell = max(cell, max(ex, ey) / max_cells, math.sqrt(ex * ey / max_cells))
+        nx = math.floor((x1 - x0) / cell) + 1
+        ny = math.floor((y1 - y0) / cell) + 1
+        start = np.zeros(nx * ny + 1, dtype=np.int64)
+        order = np.empty(p.shape[0], dtype=np.int64)
+        _sort_kernel(p, x0, y0, cell, nx, ny, start, order)
+        return cls(p, cell, np.array([x0, y0]), (nx, ny), start, order)
+
+    def query(self, queries: NDArray) -> tuple[Array, NDArray[np.int64]]:
+        """``(distances (M,), indices (M,))`` of each query point's ``(M, 2)`` nearest point
+        (finite queries only)."""
+        q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 2)
+        if q.shape[0] and _bounds_kernel(q)[0] < 0:
+            bad = int(-1 - _bounds_kernel(q)[0])
+            raise ValueError(f"query point {bad} is NaN or infinite: {q[bad]}")
+        d = np.empty(q.shape[0])
+        idx = np.empty(q.shape[0], dtype=np.int64)
+        _query_kernel(
+            self.points, self.origin[0], self.origin[1], self.cell, self.shape[0],
+            self.shape[1], self.start, self.order, q, d, idx,
+        )  # fmt: skip
+        return d, idx
+
+
+@numba.njit(cache=True, nogil=True)
+def _bounds_kernel(p):
+    """``(0, x_min, y_min, x_max, y_max)`` of points ``(N >= 1, 2)``, or ``(-1 - i, ...)`` for
+    the first point ``i`` that is not finite."""
+    x0, y0 = np.inf, np.inf
+    x1, y1 = -np.inf, -np.inf
+    for i in range(p.shape[0]):
+        x, y = p[i, 0], p[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return -1.0 - i, 0.0, 0.0, 0.0, 0.0
+        x0, y0, x1, y1 = min(x0, x), min(y0, y), max(x1, x), max(y1, y)
+    return 0.0, x0, y0, x1, y1
+
+
+@numba.njit(cache=True, nogil=True)
+def _sort_kernel(p, x0, y0, cell, nx, ny, start, order):
+    """Counting sort of the points into their cells (row-major; each cell's points in index
+    order): fills ``start`` ``(nx ny + 1,)`` and ``order`` ``(N,)``."""
+    n = p.shape[0]
+    cells = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        i = min(math.floor((p[k, 0] - x0) / cell), nx - 1)
+        j = min(math.floor((p[k, 1] - y0) / cell), ny - 1)
+        cells[k] = j * nx + i
+        start[cells[k] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    for k in range(n):
+        order[fill[cells[k]]] = k
+        fill[cells[k]] += 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _scan_cell(c, qx, qy, pts, start, order, best_d2, best):
+    """The nearer of ``best`` and the points of cell ``c`` (the lower index on equal distance)."""
+    for s in range(start[c], start[c + 1]):
+        p = order[s]
+        du = qx - pts[p, 0]
+        dv = qy - pts[p, 1]
+        d2 = du * du + dv * dv
+        if d2 < best_d2 or (d2 == best_d2 and p < best):
+            best_d2 = d2
+            best = p
+    return best_d2, best
+
+
+# Cell membership comes from a rounded division, so a point may sit a few units in the last place
+# across its cell's side; the stopping bound gives this much (in the points' units) away.
+_MARGIN = 1e-6
+
+
+@numba.njit(cache=True, nogil=True)
+def _query_kernel(pts, ox, oy, cell, nx, ny, start, order, q, d_out, i_out):
+    for k in range(q.shape[0]):
+        qx, qy = q[k, 0], q[k, 1]
+        # the query's cell, clamped into the grid (a query outside it starts at the border)
+        cx = int(min(max(math.floor((qx - ox) / cell), 0.0), nx - 1.0))
+        cy = int(min(max(math.floor((qy - oy) / cell), 0.0), ny - 1.0))
+        best_d2 = np.inf
+        best = -1
+        r = 0
+        while True:
+            # the cells on the border of the box of ring r (the inner ones were visited before)
+            i0, i1, j0, j1 = cx - r, cx + r, cy - r, cy + r
+            for j in range(max(j0, 0), min(j1, ny - 1) + 1):
+                if j == j0 or j == j1:
+                    for i in range(max(i0, 0), min(i1, nx - 1) + 1):
+                        best_d2, best = _scan_cell(
+                            j * nx + i, qx, qy, pts, start, order, best_d2, best
+                        )
+                else:
+                    if i0 >= 0:
+                        best_d2, best = _scan_cell(
+                            j * nx + i0, qx, qy, pts, start, order, best_d2, best
+                        )
+                    if i1 <= nx - 1:
+                        best_d2, best = _scan_cell(
+                            j * nx + i1, qx, qy, pts, start, order, best_d2, best
+                        )
+            # every unvisited cell lies beyond a side of the box that has grid cells beyond it;
+            # the nearest such side bounds the distance of every unvisited point
+            lb = np.inf
+            if i0 > 0:
+                lb = min(lb, max(0.0, qx - (ox + i0 * cell)))
+            if i1 < nx - 1:
+                lb = min(lb, max(0.0, (ox + (i1 + 1) * cell) - qx))
+            if j0 > 0:
+                lb = min(lb, max(0.0, qy - (oy + j0 * cell)))
+            if j1 < ny - 1:
+                lb = min(lb, max(0.0, (oy + (j1 + 1) * cell) - qy))
+            if lb == np.inf:
+                break  # the box covers the grid
+            lb -= _MARGIN
+            if best >= 0 and lb > 0.0 and lb * lb > best_d2:
+                break
+            r += 1
+        d_out[k] = math.sqrt(best_d2)
+        i_out[k] = best
