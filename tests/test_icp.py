@@ -208,3 +208,29 @@ def test_a_contour_with_non_finite_pixels_is_named():
         ContourIndex.build([[1.0, 2.0], [3.0, 4.0], [np.nan, 5.0]])
     with pytest.raises(ValueError, match=r"tangent 1 is NaN or infinite"):
         ContourIndex.build([[1.0, 2.0], [3.0, 4.0]], [[1.0, 0.0], [np.inf, 0.0]])
+
+
+def test_inside_test_is_the_nearest_raster_pixel_at_the_raster_scale(rng):
+    """Which image pixels fall on a rendered silhouette, against the rule written out in numpy:
+    the raster pixel nearest to ``scale (p + 0.5) - 0.5`` (halves to even), offset by the
+    crop's origin, inside the crop and covered; at full, half and quarter resolution."""
+    from twistcap.silhouette.correspondences import _inside
+    from twistcap.synth.raster import Raster
+
+    def reference(raster, pixels, scale):
+        q = np.rint(scale * (pixels + 0.5) - 0.5).astype(np.int64) - np.asarray(raster.origin)
+        h, w = raster.face.shape
+        ok = (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
+        out = np.zeros(len(pixels), dtype=bool)
+        out[ok] = raster.face[q[ok, 1], q[ok, 0]] >= 0
+        return out
+
+    for _ in range(200):
+        h, w = rng.integers(1, 40, 2)
+        face = np.where(rng.random((h, w)) < 0.5, -1, rng.integers(0, 100, (h, w)))
+        origin = (int(rng.integers(0, 50)), int(rng.integers(0, 50)))
+        raster = Raster(np.zeros((h, w)), face.astype(np.int32), origin, (200, 200))
+        # pixel centres, halves (where rounding to even decides) and quarters
+        px = rng.integers(-10, 120, size=(300, 2)) + rng.choice([0, 0.5, 0.25], size=(300, 2))
+        for scale in (1.0, 0.5, 0.25):
+            np.testing.assert_array_equal(_inside(raster, px, scale), reference(raster, px, scale))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -99,13 +100,23 @@ def _huber(d: Array, k: float) -> Array:
 
 def _inside(raster: Raster, pixels: Array, scale: float) -> NDArray[np.bool_]:
     """``(N,)`` whether image pixels ``(N, 2)`` fall on the rendered silhouette (a raster made
-    at ``scale`` times the image's resolution)."""
-    q = np.rint(scale * (pixels + 0.5) - 0.5).astype(np.int64) - np.asarray(raster.origin)
-    h, w = raster.face.shape
-    ok = (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
-    out = np.zeros(pixels.shape[0], dtype=bool)
-    out[ok] = raster.face[q[ok, 1], q[ok, 0]] >= 0
+    at ``scale`` times the image's resolution): the raster pixel nearest to
+    ``scale (p + 0.5) - 0.5`` (halves to even) is covered."""
+    out = np.empty(pixels.shape[0], dtype=np.bool_)
+    u0, v0 = raster.origin
+    _inside_kernel(
+        raster.face, np.ascontiguousarray(pixels, dtype=np.float64), float(scale), u0, v0, out
+    )
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _inside_kernel(face, px, scale, u0, v0, out):
+    h, w = face.shape
+    for k in range(px.shape[0]):
+        u = np.rint(scale * (px[k, 0] + 0.5) - 0.5) - u0
+        v = np.rint(scale * (px[k, 1] + 0.5) - 0.5) - v0
+        out[k] = 0 <= u < w and 0 <= v < h and face[int(v), int(u)] >= 0
 
 
 def match_outline(
