@@ -78,3 +78,17 @@ def test_bad_points_and_queries_are_named():
         grid.query(np.array([[0.0, 0.0], [np.inf, 0.0]]))
     d, i = grid.query(np.zeros((0, 2)))
     assert d.shape == (0,) and i.shape == (0,)
+
+
+def test_a_search_radius_leaves_out_exactly_the_points_beyond_it(rng):
+    pts = rng.uniform(0, 200, size=(300, 2))
+    queries = rng.uniform(-300, 500, size=(500, 2))
+    grid = PointGrid.build(pts)
+    d_ref, i_ref = brute_nearest(pts, queries)
+    for radius in (0.0, 3.0, 40.0, float(np.median(d_ref)), np.inf):
+        d, i = grid.query(queries, radius)
+        within = d_ref <= radius
+        np.testing.assert_array_equal(d[within], d_ref[within])
+        np.testing.assert_array_equal(i[within], i_ref[within])
+        assert np.all(np.isinf(d[~within])) and np.all(i[~within] == -1)
+    assert 0 < (d_ref <= 40.0).sum() < len(queries)  # points within and beyond 40 both occur

@@ -143,7 +143,7 @@ def match_outline(
         z = np.zeros((0, 2))
         return Matches(np.zeros(0, np.int64), z, np.zeros(0), np.zeros(0), z, np.zeros(0, np.int64))
     tangents = np.zeros_like(contour.pixels) if contour.tangents is None else contour.tangents
-    d_fw, j_fw = contour.grid.query(px)
+    d_fw, j_fw = contour.grid.query(px, opt.max_px)  # farther ones are dropped below
     vert = [ids]
     rows = [j_fw]
     dist = [d_fw]
@@ -153,7 +153,8 @@ def match_outline(
             back = ~_inside(raster, contour.pixels, rcam.width / camera.width)
         back_rows = np.flatnonzero(back)
         if back_rows.size:
-            d_bw, j_bw = PointGrid.build(px).query(contour.pixels[back_rows])
+            # (-1 and inf where no outline vertex lies within max_px: dropped below)
+            d_bw, j_bw = PointGrid.build(px).query(contour.pixels[back_rows], opt.max_px)
             vert.append(ids[j_bw])
             rows.append(back_rows)
             dist.append(d_bw)

@@ -64,9 +64,13 @@ class PointGrid:
         _sort_kernel(p, x0, y0, cell, nx, ny, start, order)
         return cls(p, cell, np.array([x0, y0]), (nx, ny), start, order)
 
-    def query(self, queries: NDArray) -> tuple[Array, NDArray[np.int64]]:
+    def query(
+        self, queries: NDArray, max_distance: float = np.inf
+    ) -> tuple[Array, NDArray[np.int64]]:
         """``(distances (M,), indices (M,))`` of each query point's ``(M, 2)`` nearest point
-        (finite queries only)."""
+        (finite queries only); where none lies within ``max_distance``, ``inf`` and ``-1`` (the
+        search then stops there: a query far from every point costs no more than one at that
+        distance)."""
         q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 2)
         if q.shape[0] and _bounds_kernel(q)[0] < 0:
             bad = int(-1 - _bounds_kernel(q)[0])
@@ -75,7 +79,7 @@ class PointGrid:
         idx = np.empty(q.shape[0], dtype=np.int64)
         _query_kernel(
             self.points, self.origin[0], self.origin[1], self.cell, self.shape[0],
-            self.shape[1], self.start, self.order, q, d, idx,
+            self.shape[1], self.start, self.order, q, float(max_distance), d, idx,
         )  # fmt: skip
         return d, idx
 
@@ -133,7 +137,7 @@ _MARGIN = 1e-6
 
 
 @numba.njit(cache=True, nogil=True)
-def _query_kernel(pts, ox, oy, cell, nx, ny, start, order, q, d_out, i_out):
+def _query_kernel(pts, ox, oy, cell, nx, ny, start, order, q, max_d, d_out, i_out):
     for k in range(q.shape[0]):
         qx, qy = q[k, 0], q[k, 1]
         # the query's cell, clamped into the grid (a query outside it starts at the border)
@@ -174,8 +178,13 @@ def _query_kernel(pts, ox, oy, cell, nx, ny, start, order, q, d_out, i_out):
             if lb == np.inf:
                 break  # the box covers the grid
             lb -= _MARGIN
-            if best >= 0 and lb > 0.0 and lb * lb > best_d2:
+            if (best >= 0 and lb > 0.0 and lb * lb > best_d2) or lb > max_d:
                 break
             r += 1
-        d_out[k] = math.sqrt(best_d2)
-        i_out[k] = best
+        d = math.sqrt(best_d2)
+        if d > max_d:
+            d_out[k] = np.inf
+            i_out[k] = -1
+        else:
+            d_out[k] = d
+            i_out[k] = best
