@@ -76,6 +76,10 @@ def test_bad_points_and_queries_are_named():
     grid = PointGrid.build(np.array([[0.0, 0.0], [1.0, 1.0]]))
     with pytest.raises(ValueError, match="query point 1 is NaN or infinite"):
         grid.query(np.array([[0.0, 0.0], [np.inf, 0.0]]))
+    with pytest.raises(ValueError, match="max_distance is NaN"):
+        grid.query(np.zeros((1, 2)), np.nan)
+    with pytest.raises(ValueError, match="spread too far"):
+        PointGrid.build(np.array([[-1e308, 0.0], [1e308, 0.0]]))
     d, i = grid.query(np.zeros((0, 2)))
     assert d.shape == (0,) and i.shape == (0,)
 
@@ -92,3 +96,95 @@ def test_a_search_radius_leaves_out_exactly_the_points_beyond_it(rng):
         np.testing.assert_array_equal(i[within], i_ref[within])
         assert np.all(np.isinf(d[~within])) and np.all(i[~within] == -1)
     assert 0 < (d_ref <= 40.0).sum() < len(queries)  # points within and beyond 40 both occur
+
+
+@pytest.mark.parametrize(
+    ("points", "query", "cell"),
+    [
+        # a point a few units in the last place across its cell's side (pixel scale)
+        (
+            [[-658.793903241294, 0], [870.342322381395, 1307.7006736338294],
+             [70.34660747362972, 0], [70.34660747360128, 0]],
+            [70.3466074736155, 0], None,
+        ),
+        # the same at coordinates of 1e10, where the rounding is larger than 1e-6
+        (
+            [[-7772970009.908338, 0.0], [7308107422.720629, 10625999238.963572],
+             [6270662287.693163, 0.0], [6270662287.691255, 0.0]],
+            [6270662287.692209, 0.0], None,
+        ),
+        (
+            [[-3072782902.7545075, 0], [3237153696.278905, 0],
+             [3200073785.4744864, 0], [3200073785.4735327, 0]],
+            [3200073785.4740095, 0], 2614779.778336388,
+        ),
+    ],
+)  # fmt: skip
+def test_points_near_cell_sides_are_found_exactly(points, query, cell):
+    """Inputs where a cell membership decided by a rounded division alone put the nearest
+    point beyond the bound that lets the search skip its cell (a reviewer's cases)."""
+    pts, q = np.array(points, dtype=float), np.array([query], dtype=float)
+    d_ref, i_ref = brute_nearest(pts, q)
+    grid = PointGrid.build(pts, cell)
+    np.testing.assert_array_equal(grid.query(q), (d_ref, i_ref))
+    # a search radius of exactly that distance keeps it
+    np.testing.assert_array_equal(grid.query(q, float(d_ref[0])), (d_ref, i_ref))
+
+
+def test_radii_equal_to_a_distance_keep_the_point_and_just_below_drop_it(rng):
+    pts = rng.uniform(0, 100, size=(200, 2))
+    queries = rng.uniform(-20, 120, size=(50, 2))
+    grid = PointGrid.build(pts)
+    d_ref, i_ref = brute_nearest(pts, queries)
+    for k in range(len(queries)):
+        d, i = grid.query(queries[k : k + 1], float(d_ref[k]))
+        assert (d[0], i[0]) == (d_ref[k], i_ref[k])
+        d, i = grid.query(queries[k : k + 1], float(np.nextafter(d_ref[k], 0)))
+        assert np.isinf(d[0]) and i[0] == -1
+
+
+def test_queries_on_cell_sides_strips_duplicates_and_large_sets(rng):
+    cases = [
+        # queries exactly on the default cells' sides (origin + 4 k)
+        (rng.uniform(0, 60, size=(150, 2)), None, "sides"),
+        # one row of cells
+        (np.column_stack([rng.uniform(0, 500, 80), np.full(80, 7.0)]), None, "strip"),
+        # every point the same: the lowest index among them
+        (np.full((40, 2), 3.25), None, "duplicates"),
+        # many points, a cell that is not a power of two
+        (rng.uniform(-50, 50, size=(3000, 2)), 0.37, "large"),
+    ]
+    for pts, cell, kind in cases:
+        grid = PointGrid.build(pts, cell)
+        lo = grid.origin
+        if kind == "sides":
+            k = rng.integers(-3, 20, size=(300, 2))
+            queries = lo + k * grid.cell + rng.choice([0.0, 0.5], size=(300, 2)) * grid.cell
+        else:
+            queries = rng.uniform(pts.min(axis=0) - 30, pts.max(axis=0) + 30, size=(300, 2))
+        queries = np.vstack([queries, [[1e7, -1e7]]])  # and one very far away
+        d, i = grid.query(queries)
+        d_ref, i_ref = brute_nearest(pts, queries)
+        np.testing.assert_array_equal(i, i_ref, err_msg=kind)
+        np.testing.assert_array_equal(d, d_ref, err_msg=kind)
+        if kind == "duplicates":
+            assert np.all(i == 0)  # the first of the 40 equal points, for every query
+
+
+def test_a_query_beyond_the_integer_range_of_cells_is_answered(rng):
+    pts = rng.uniform(0, 100, size=(50, 2))
+    q = np.array([[1e300, 5.0], [-1e300, -1e300]])
+    grid = PointGrid.build(pts)
+    d, i = grid.query(q, 40.0)
+    assert np.all(np.isinf(d)) and np.all(i == -1)
+    d, i = grid.query(q[:1] * 1e-290)  # 1e10 away: the nearest still found
+    np.testing.assert_array_equal((d, i), brute_nearest(pts, q[:1] * 1e-290))
+
+
+def test_an_equally_near_point_in_the_next_ring_of_cells_still_wins_on_its_lower_index():
+    """Point 1 is in the query's own cell, point 0 exactly on the side of that cell, as near:
+    the search must not stop at a bound equal to the best distance."""
+    pts = np.array([[3.0, 2.5], [2.5, 2.0], [0.0, 0.0], [5.0, 5.0]])  # cells of 1 from (0, 0)
+    grid = PointGrid.build(pts, 1.0)
+    d, i = grid.query(np.array([[2.5, 2.5]]))
+    assert (d[0], i[0]) == (0.5, 0)

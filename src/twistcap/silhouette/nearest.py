@@ -53,12 +53,17 @@ class PointGrid:
             bad = int(-1 - bounds[0])
             raise ValueError(f"point {bad} of a point grid is NaN or infinite: {p[bad]}")
         _, x0, y0, x1, y1 = bounds
-        # at most about 3 * max_cells cells: a far-flung set gets larger cells, not a huge grid
-        max_cells = max(64 * p.shape[0], 4096)
         ex, ey = x1 - x0, y1 - y0
-        cell = max(cell, max(ex, ey) / max_cells, math.sqrt(ex * ey / max_cells))
-        nx = math.floor((x1 - x0) / cell) + 1
-        ny = math.floor((y1 - y0) / cell) + 1
+        if not (math.isfinite(ex) and math.isfinite(ey)):
+            raise ValueError(
+                f"the points of a point grid spread too far to hold in float64: {ex}, {ey}"
+            )
+        # at most about 3 * max_cells cells: a far-flung set gets larger cells, not a huge grid
+        # (the square root taken of each factor: the product of small extents could underflow)
+        max_cells = max(64 * p.shape[0], 4096)
+        cell = max(cell, max(ex, ey) / max_cells, math.sqrt(ex) * math.sqrt(ey / max_cells))
+        nx = math.floor(ex / cell) + 1
+        ny = math.floor(ey / cell) + 1
         start = np.zeros(nx * ny + 1, dtype=np.int64)
         order = np.empty(p.shape[0], dtype=np.int64)
         _sort_kernel(p, x0, y0, cell, nx, ny, start, order)
@@ -68,9 +73,11 @@ class PointGrid:
         self, queries: NDArray, max_distance: float = np.inf
     ) -> tuple[Array, NDArray[np.int64]]:
         """``(distances (M,), indices (M,))`` of each query point's ``(M, 2)`` nearest point
-        (finite queries only); where none lies within ``max_distance``, ``inf`` and ``-1`` (the
-        search then stops there: a query far from every point costs no more than one at that
-        distance)."""
+        (finite queries only); where none lies within ``max_distance``, ``inf`` and ``-1`` (also
+        where a squared distance overflows float64). The search stops at ``max_distance``; without
+        one, a query far outside the points' box visits most of the grid's cells."""
+        if math.isnan(max_distance):
+            raise ValueError("max_distance is NaN")
         q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 2)
         if q.shape[0] and _bounds_kernel(q)[0] < 0:
             bad = int(-1 - _bounds_kernel(q)[0])
@@ -101,12 +108,24 @@ def _bounds_kernel(p):
 @numba.njit(cache=True, nogil=True)
 def _sort_kernel(p, x0, y0, cell, nx, ny, start, order):
     """Counting sort of the points into their cells (row-major; each cell's points in index
-    order): fills ``start`` ``(nx ny + 1,)`` and ``order`` ``(N,)``."""
+    order): fills ``start`` ``(nx ny + 1,)`` and ``order`` ``(N,)``. A point is in column ``i``
+    when ``x0 + i cell <= x < x0 + (i + 1) cell`` as evaluated in float64, the expression the
+    queries' stopping bound uses (a rounded division alone can put a point a few units in the
+    last place across the side; the last column and row take what lies beyond)."""
     n = p.shape[0]
     cells = np.empty(n, dtype=np.int64)
     for k in range(n):
-        i = min(math.floor((p[k, 0] - x0) / cell), nx - 1)
-        j = min(math.floor((p[k, 1] - y0) / cell), ny - 1)
+        x, y = p[k, 0], p[k, 1]
+        i = min(math.floor((x - x0) / cell), nx - 1)
+        while i > 0 and x < x0 + i * cell:
+            i -= 1
+        while i < nx - 1 and x >= x0 + (i + 1) * cell:
+            i += 1
+        j = min(math.floor((y - y0) / cell), ny - 1)
+        while j > 0 and y < y0 + j * cell:
+            j -= 1
+        while j < ny - 1 and y >= y0 + (j + 1) * cell:
+            j += 1
         cells[k] = j * nx + i
         start[cells[k] + 1] += 1
     for c in range(nx * ny):
@@ -131,18 +150,14 @@ def _scan_cell(c, qx, qy, pts, start, order, best_d2, best):
     return best_d2, best
 
 
-# Cell membership comes from a rounded division, so a point may sit a few units in the last place
-# across its cell's side; the stopping bound gives this much (in the points' units) away.
-_MARGIN = 1e-6
-
-
 @numba.njit(cache=True, nogil=True)
 def _query_kernel(pts, ox, oy, cell, nx, ny, start, order, q, max_d, d_out, i_out):
     for k in range(q.shape[0]):
         qx, qy = q[k, 0], q[k, 1]
-        # the query's cell, clamped into the grid (a query outside it starts at the border)
-        cx = int(min(max(math.floor((qx - ox) / cell), 0.0), nx - 1.0))
-        cy = int(min(max(math.floor((qy - oy) / cell), 0.0), ny - 1.0))
+        # the query's cell, clamped into the grid (a query outside it starts at the border;
+        # clamped as floats first, so that a far query cannot overflow the integer)
+        cx = math.floor(min(max((qx - ox) / cell, 0.0), nx - 1.0))
+        cy = math.floor(min(max((qy - oy) / cell, 0.0), ny - 1.0))
         best_d2 = np.inf
         best = -1
         r = 0
@@ -165,7 +180,10 @@ def _query_kernel(pts, ox, oy, cell, nx, ny, start, order, q, max_d, d_out, i_ou
                             j * nx + i1, qx, qy, pts, start, order, best_d2, best
                         )
             # every unvisited cell lies beyond a side of the box that has grid cells beyond it;
-            # the nearest such side bounds the distance of every unvisited point
+            # the nearest such side bounds the distance of every unvisited point. The side is
+            # the float expression cell membership was decided by, and rounding keeps order,
+            # so an unvisited point's du (or dv) is >= lb and its d2 >= lb^2 as computed: the
+            # stops below are exact, ties included
             lb = np.inf
             if i0 > 0:
                 lb = min(lb, max(0.0, qx - (ox + i0 * cell)))
@@ -177,8 +195,7 @@ def _query_kernel(pts, ox, oy, cell, nx, ny, start, order, q, max_d, d_out, i_ou
                 lb = min(lb, max(0.0, (oy + (j1 + 1) * cell) - qy))
             if lb == np.inf:
                 break  # the box covers the grid
-            lb -= _MARGIN
-            if (best >= 0 and lb > 0.0 and lb * lb > best_d2) or lb > max_d:
+            if (best >= 0 and lb * lb > best_d2) or lb > max_d:
                 break
             r += 1
         d = math.sqrt(best_d2)
