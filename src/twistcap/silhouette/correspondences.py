@@ -112,6 +112,8 @@ def _inside(raster: Raster, pixels: Array, scale: float) -> NDArray[np.bool_]:
 
 @numba.njit(cache=True, nogil=True)
 def _inside_kernel(face, px, scale, u0, v0, out):
+    """``out[k]``: pixel ``px[k]`` falls on a covered pixel of ``face`` (a crop at ``(u0, v0)``
+    of a raster at ``scale``); see :func:`_inside`."""
     h, w = face.shape
     for k in range(px.shape[0]):
         u = np.rint(scale * (px[k, 0] + 0.5) - 0.5) - u0
