@@ -225,6 +225,40 @@ def bench_raster() -> None:
     )  # fmt: skip
 
 
+def bench_nearest() -> None:
+    """The matches' nearest-point queries on one camera's real sizes (a studio contour and the
+    model's outline at the next frame), against scipy's KD-tree in the same run."""
+    from scipy.spatial import cKDTree
+
+    from twistcap.camera import studio_ring
+    from twistcap.silhouette.nearest import PointGrid
+    from twistcap.silhouette.outline import model_outline
+    from twistcap.synth.motions import fast_arm_rotations
+
+    model = load_default_human_cached()
+    cam = studio_ring()[0]
+    poses = fast_arm_rotations(model, 12)
+    contour = _studio_views(model, [cam], poses[10:11])[0][0]
+    verts = model.vertices(poses[9])
+    _, outline = model_outline(cam, verts, model.mesh.faces)
+    grid, tree = contour.grid, cKDTree(contour.pixels)
+    d_grid, _ = grid.query(outline)
+    assert np.array_equal(d_grid, tree.query(outline)[0])  # the same distances, bit for bit
+    n_q, n_c = len(outline), len(contour.pixels)
+    b_tree, _ = measure(lambda: tree.query(outline), repeat=200)
+    report(
+        f"nearest contour pixel of {n_q} outline vertices ({n_c} contour pixels), grid",
+        *measure(lambda: grid.query(outline), repeat=200), "", b_tree,
+        note="baseline: scipy cKDTree.query; the same distances",
+    )  # fmt: skip
+    b_build, _ = measure(lambda: cKDTree(outline), repeat=200)
+    report(
+        f"search structure over the {n_q} outline vertices (built every round), grid",
+        *measure(lambda: PointGrid.build(outline), repeat=200), "", b_build,
+        note="baseline: scipy cKDTree",
+    )  # fmt: skip
+
+
 def _studio_views(model, rig, poses):
     from twistcap.synth.studio import StudioSource
 
@@ -392,7 +426,7 @@ def main() -> int:
                     help="also time the grid without hinge limits (about 8 minutes more)")  # fmt: skip
     ap.add_argument("--only", default="",
                     help="comma-separated benchmarks to run (lie, model_load, body, solver, "
-                    "raster, icp_round, tracking, recording, grid); default: all")  # fmt: skip
+                    "raster, nearest, icp_round, tracking, recording, grid); default: all")  # fmt: skip
     args = ap.parse_args()
     print(
         f"twistcap benchmarks on {platform.machine()}, Python {platform.python_version()}, "
@@ -400,7 +434,8 @@ def main() -> int:
     )
     benches: dict[str, Callable[[], None]] = {
         "lie": bench_lie, "model_load": bench_model_load, "body": bench_body,
-        "solver": bench_solver, "raster": bench_raster, "icp_round": bench_icp_round,
+        "solver": bench_solver, "raster": bench_raster, "nearest": bench_nearest,
+        "icp_round": bench_icp_round,
         "tracking": bench_tracking, "recording": bench_recording,
         "grid": lambda: bench_grid(args.workers, args.grid_both),
     }  # fmt: skip
