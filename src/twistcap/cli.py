@@ -178,6 +178,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         fit_subject=args.fit_subject,
         recover_limbs=args.recover_limbs,
         tangent_planes=args.tangent_planes,
+        cull_back_faces=args.cull_back_faces,
         refine_cameras=args.refine_cameras,
     )
     t0 = time.perf_counter()
@@ -433,6 +434,12 @@ def build_parser() -> argparse.ArgumentParser:
         "the point to the plane through the camera centre and the contour's tangent line "
         "(the default); --no-tangent-planes holds it to the ray through the matched pixel, as "
         "in the paper",
+    )
+    demo.add_argument(
+        "--cull-back-faces",
+        action="store_true",
+        help="render the model's outline without the triangles that face away from the camera "
+        "(about half the rasterising; default: off, see the README's noise table)",
     )
     demo.add_argument(
         "--refine-cameras",

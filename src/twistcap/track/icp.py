@@ -110,8 +110,10 @@ class IcpOptions:
     # cheaper and both are off by default: at half resolution the gap between walking legs
     # closes (CMU 131_01 frames 60-100: worst joint 216 mm against 30 mm at full resolution);
     # culling is exact for a closed mesh, but skinning folds the mesh at the shoulders in fast arm
-    # rotations and culled folds open holes (worst joint 268 mm against 86 mm). Measured
-    # 2026-12-15.
+    # rotations and culled folds open holes (with the rays: worst joint 268 mm against 86 mm).
+    # Measured 2026-12-15; again that day with the tangent planes: 13-30 % faster and, for the
+    # ball joints, as accurate at ten of the README's eleven noise levels, but with 2 px of
+    # erosion the fast arms lose a hand (18.5 mm, 19 frames over 100 mm, against 7.7 mm, none).
     outline_scale: float = 1.0
     cull_back_faces: bool = False
     min_rounds: int = 3
