@@ -297,13 +297,15 @@ def bench_tracking() -> None:
 
     walls = {}
     # cameras in turn (the baseline, with the breakdown), then in threads; then the paper's rays
-    # instead of the default tangent planes, in threads
-    for threads, planes in ((1, True), (0, True), (0, False)):
-        opts = IcpOptions(threads=threads, match=MatchOptions(tangent_planes=planes))
+    # instead of the default tangent planes, and the outline at half resolution, in threads
+    for threads, planes, scale in ((1, True, 1.0), (0, True, 1.0), (0, False, 1.0), (0, True, 0.5)):
+        opts = IcpOptions(
+            threads=threads, match=MatchOptions(tangent_planes=planes), outline_scale=scale
+        )
         fitter = SilhouetteFitter(model, rig, opts)
         t0 = time.perf_counter()
         result = track_sequence(fitter, frames, poses[0])
-        wall = walls[threads, planes] = time.perf_counter() - t0
+        wall = walls[threads, planes, scale] = time.perf_counter() - t0
         fitter.close()
         rounds = np.mean([f.rounds for f in result.fits])
         note = f"{len(frames) / wall:.2f} frames/s, {rounds:.1f} ICP rounds per frame"
@@ -312,12 +314,15 @@ def bench_tracking() -> None:
             note = f"{note}; {parts}"
             label = "cameras in turn"
             base = None
+        elif scale != 1.0:
+            label = "outline at half resolution, cameras in threads (against full resolution)"
+            base = walls[0, True, 1.0] / len(frames)
         elif planes:
             label = "cameras in threads, one per core"
-            base = walls[1, True] / len(frames)
+            base = walls[1, True, 1.0] / len(frames)
         else:
             label = "rays instead of tangent planes, cameras in threads (against the planes)"
-            base = walls[0, True] / len(frames)
+            base = walls[0, True, 1.0] / len(frames)
         report(
             f"silhouette tracking, 8 cameras, {len(frames)} frames of fast arm rotations, "
             f"{label}, per frame",

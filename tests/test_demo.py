@@ -42,7 +42,8 @@ def test_demo_passes_the_matching_and_camera_options_on(tmp_path):
     out = tmp_path / "demo"
     rc = main(["demo", "--out", str(out), "--frames", "2", "--cameras", "4", "--workers", "1",
                "--motion", str(CLIP), "--models", "ball", "--no-tangent-planes",
-               "--cull-back-faces", "--refine-cameras", "--no-video", "--quiet"])  # fmt: skip
+               "--cull-back-faces", "--outline-scale", "0.5", "--refine-cameras", "--no-video",
+               "--quiet"])  # fmt: skip
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["settings"]["tangent_planes"] is False
@@ -51,6 +52,7 @@ def test_demo_passes_the_matching_and_camera_options_on(tmp_path):
     per = json.loads((out / "ball" / "fast_arm_rotations" / "summary.json").read_text())
     assert per["settings"]["icp"]["match"]["tangent_planes"] is False
     assert per["settings"]["icp"]["cull_back_faces"] is True
+    assert per["settings"]["icp"]["outline_scale"] == 0.5
     refined = per["settings"]["cameras_refined"]
     assert refined["frames"] == 2 and refined["rounds"] == 4
     assert len(refined["turns_deg"]) == 4
@@ -62,6 +64,9 @@ def test_demo_rejects_bad_options(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--models", "hinge"]) == 2
     assert "unknown model(s) ['hinge']" in capsys.readouterr().err
     assert main(["demo", "--out", str(tmp_path), "--noise", "mask_px=abc"]) == 2
+    capsys.readouterr()
+    assert main(["demo", "--out", str(tmp_path), "--outline-scale", "0"]) == 2
+    assert "--outline-scale must lie in (0, 1], got 0.0" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(("noise", "thicker"), [("dilation", True), ("erosion", False)])

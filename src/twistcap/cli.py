@@ -179,6 +179,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         recover_limbs=args.recover_limbs,
         tangent_planes=args.tangent_planes,
         cull_back_faces=args.cull_back_faces,
+        outline_scale=args.outline_scale,
         refine_cameras=args.refine_cameras,
     )
     t0 = time.perf_counter()
@@ -440,6 +441,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="render the model's outline without the triangles that face away from the camera "
         "(about half the rasterising; default: off, see the README's noise table)",
+    )
+    demo.add_argument(
+        "--outline-scale",
+        type=float,
+        default=1.0,
+        help="render the model's outline at this fraction of the images' resolution, e.g. 0.5 "
+        "(the matches and lines stay at full resolution; default: 1, see the README's noise "
+        "table)",
     )
     demo.add_argument(
         "--refine-cameras",

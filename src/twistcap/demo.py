@@ -274,6 +274,8 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
         raise ValueError(f"--frames must be at least 1, got {opts.frames}")
     if opts.cameras < 1:
         raise ValueError(f"--cameras must be at least 1, got {opts.cameras}")
+    if not 0 < opts.outline_scale <= 1:
+        raise ValueError(f"--outline-scale must lie in (0, 1], got {opts.outline_scale}")
     opts.out.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, Any]] = {}
     if opts.workers >= 2 and len(opts.models) > 1:

@@ -108,7 +108,9 @@ class IcpOptions:
     # The model's outline may be rendered at a fraction of the images' resolution (the matched
     # pixels and the lines stay at full resolution), and back faces may be skipped. Both are
     # cheaper and both are off by default: at half resolution the gap between walking legs
-    # closes (CMU 131_01 frames 60-100: worst joint 216 mm against 30 mm at full resolution);
+    # closes (with the rays, CMU 131_01 frames 60-100: worst joint 216 mm against 30 mm at full
+    # resolution; with the tangent planes no clean frame goes over 100 mm, and the README's
+    # noise table shows what it gains and loses);
     # culling is exact for a closed mesh, but skinning folds the mesh at the shoulders in fast arm
     # rotations and culled folds open holes (with the rays: worst joint 268 mm against 86 mm).
     # Measured 2026-12-15; again that day with the tangent planes: 13-30 % faster and, for the
