@@ -54,7 +54,9 @@ def local_rotations(skeleton: Skeleton, pose: Pose) -> Array:
     return R
 
 
-_BALL, _SADDLE, _REVOLUTE = int(JointKind.BALL), int(JointKind.SADDLE), int(JointKind.REVOLUTE)
+# the joint kinds as plain integers for the compiled kernels
+_ROOT, _BALL = int(JointKind.ROOT), int(JointKind.BALL)
+_SADDLE, _REVOLUTE = int(JointKind.SADDLE), int(JointKind.REVOLUTE)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -176,9 +178,6 @@ def apply_update(
         root, rot, ang,
     )  # fmt: skip
     return Pose(root, rot, ang)
-
-
-_ROOT = int(JointKind.ROOT)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -77,6 +77,10 @@ class ContourIndex:
                 raise ValueError(f"an image contour's tangent {bad} is NaN or infinite: {t[bad]}")
         return cls(px, PointGrid.build(px), t)
 
+    def tangents_or_zeros(self) -> Array:
+        """``(N, 2)``: the tangents, or zero rows for a contour without them."""
+        return np.zeros_like(self.pixels) if self.tangents is None else self.tangents
+
 
 @dataclass(frozen=True)
 class Matches:
@@ -144,7 +148,7 @@ def match_outline(
     if ids.size == 0:
         z = np.zeros((0, 2))
         return Matches(np.zeros(0, np.int64), z, np.zeros(0), np.zeros(0), z, np.zeros(0, np.int64))
-    tangents = np.zeros_like(contour.pixels) if contour.tangents is None else contour.tangents
+    tangents = contour.tangents_or_zeros()
     d_fw, j_fw = contour.grid.query(px, opt.max_px)  # farther ones are dropped below
     vert = [ids]
     rows = [j_fw]

@@ -248,10 +248,7 @@ class SilhouetteFitter:
             and cached[2] == planes
         ):
             return cached[3]
-        tangents = None
-        if planes:
-            px = contour.pixels
-            tangents = np.zeros_like(px) if contour.tangents is None else contour.tangents
+        tangents = contour.tangents_or_zeros() if planes else None
         rays = pixel_rays(camera, contour.pixels, tangents)
         self._rays[c] = (contour, camera, planes, rays)
         return rays
