@@ -151,39 +151,57 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
         iz0, iz1, iz2 = 1.0 / z0, 1.0 / z1, 1.0 / z2
         inv_area = 1.0 / area
         # The edge functions are affine in (u, v) and exact integers here, so "w > 0, or w == 0
-        # on a top-left edge" is w >= c with c = 0 or 1. Each row's run of covered pixels is
-        # found exactly from the three edges (no test per pixel).
+        # on a top-left edge" is w >= c with c = 0 or 1. Each line's run of covered pixels is
+        # found exactly from the three edges (no test per pixel). The lines run along the
+        # bounding box's longer side (rows, or columns for a triangle taller than it is wide):
+        # the work per line is what costs for the mesh's small triangles. Every pixel's edge
+        # values are the same exact integers either way, so are its depth and the winner.
         c0 = 0.0 if tl0 else 1.0
         c1 = 0.0 if tl1 else 1.0
         c2 = 0.0 if tl2 else 1.0
-        s0 = -dy0 * sub
-        s1 = -dy1 * sub
-        s2 = -dy2 * sub
+        # w_k = A_k (l sub - P_k) - B_k (k sub - Q_k) over lines l (rows v, or columns u) and
+        # pixels k along them (u, or v); (lorg, korg) is the region's origin in the same order
+        columns = umax - umin < vmax - vmin
+        if columns:  # w_k = -dy_k (u sub - ax_k) + dx_k (v sub - ay_k)
+            lmin, lmax, kmin, kmax, lorg, korg = umin, umax, vmin, vmax, u0, v0
+            l0, l1, l2 = x0, x1, x2
+            A0, B0, P0, Q0 = -dy0, -dx0, ax0, ay0
+            A1, B1, P1, Q1 = -dy1, -dx1, ax1, ay1
+            A2, B2, P2, Q2 = -dy2, -dx2, ax2, ay2
+        else:
+            lmin, lmax, kmin, kmax, lorg, korg = vmin, vmax, umin, umax, v0, u0
+            l0, l1, l2 = y0, y1, y2
+            A0, B0, P0, Q0 = dx0, dy0, ay0, ax0
+            A1, B1, P1, Q1 = dx1, dy1, ay1, ax1
+            A2, B2, P2, Q2 = dx2, dy2, ay2, ax2
+        s0 = -B0 * sub
+        s1 = -B1 * sub
+        s2 = -B2 * sub
         r0 = 1.0 / s0 if s0 != 0.0 else 0.0
         r1 = 1.0 / s1 if s1 != 0.0 else 0.0
         r2 = 1.0 / s2 if s2 != 0.0 else 0.0
-        # Rows above the middle vertex cross only the two edges from the top vertex, rows below
-        # it only the two edges to the bottom vertex: the third edge's function is then >= 1 at
-        # every point the other two accept (barycentric coordinates), so its test is skipped.
-        # A row through the middle vertex tests all three.
-        ys = (y0, y1, y2)
-        if y0 <= y1 and y0 <= y2:
+        # Lines before the middle vertex cross only the two edges from the first vertex, lines
+        # after it only the two edges to the last one: the third edge's function is then >= 1 at
+        # every point the other two accept (barycentric coordinates), so its test is skipped. A
+        # line through the middle vertex tests all three.
+        ls = (l0, l1, l2)
+        if l0 <= l1 and l0 <= l2:
             top = 0
-        elif y1 <= y2:
+        elif l1 <= l2:
             top = 1
         else:
             top = 2
         o1, o2 = (top + 1) % 3, (top + 2) % 3
-        bot = o1 if ys[o1] >= ys[o2] else o2
-        ym = ys[3 - top - bot]
-        for v in range(vmin, vmax + 1):
-            py = v * sub
-            pu0 = umin * sub
-            w0 = dx0 * (py - ay0) - dy0 * (pu0 - ax0)
-            w1 = dx1 * (py - ay1) - dy1 * (pu0 - ax1)
-            w2 = dx2 * (py - ay2) - dy2 * (pu0 - ax2)
-            skip = top if py < ym else (bot if py > ym else -1)
-            klo, khi = 0, umax - umin
+        bot = o1 if ls[o1] >= ls[o2] else o2
+        lm = ls[3 - top - bot]
+        pk0 = kmin * sub
+        for line in range(lmin, lmax + 1):
+            pl = line * sub
+            w0 = A0 * (pl - P0) - B0 * (pk0 - Q0)
+            w1 = A1 * (pl - P1) - B1 * (pk0 - Q1)
+            w2 = A2 * (pl - P2) - B2 * (pk0 - Q2)
+            skip = top if pl < lm else (bot if pl > lm else -1)
+            klo, khi = 0, kmax - kmin
             if skip != 0:
                 klo, khi = _span(klo, khi, w0, s0, c0, r0)
             if skip != 1:
@@ -195,12 +213,16 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
             w0 += s0 * klo
             w1 += s1 * klo
             w2 += s2 * klo
-            r = v - v0
-            for u in range(umin + klo - u0, umin + khi - u0 + 1):
+            a = line - lorg
+            for k in range(kmin + klo - korg, kmin + khi - korg + 1):
                 inv_z = (w0 * iz0 + w1 * iz1 + w2 * iz2) * inv_area
-                if inv_z > inv_depth[r, u]:  # nearer (1/z is larger)
-                    inv_depth[r, u] = inv_z
-                    face_out[r, u] = f
+                if columns:
+                    if inv_z > inv_depth[k, a]:  # nearer (1/z is larger)
+                        inv_depth[k, a] = inv_z
+                        face_out[k, a] = f
+                elif inv_z > inv_depth[a, k]:
+                    inv_depth[a, k] = inv_z
+                    face_out[a, k] = f
                 w0 += s0
                 w1 += s1
                 w2 += s2
