@@ -353,6 +353,40 @@ def test_bad_correspondences_give_clear_errors(human):
         solve_pose(human.skeleton, Pose.identity(human.skeleton), lines)
 
 
+def test_constraints_are_grouped_per_point_as_np_unique_groups_them(human, rng):
+    from twistcap.solve.system import _unique_points, group_lines
+
+    for n_points, M in ((1, 1), (5, 40), (4001, 9000), (4001, 3)):
+        idx = rng.integers(0, n_points, size=M)
+        uid, slot = _unique_points(idx, n_points)
+        ref_uid, ref_slot = np.unique(idx, return_inverse=True)
+        np.testing.assert_array_equal(uid, ref_uid)
+        np.testing.assert_array_equal(slot, ref_slot)
+        assert uid.dtype == slot.dtype == np.int64
+    # the sums per point against a plain loop
+    pts = ModelPoints.joint_centres(human.skeleton)
+    lines = lines_through_points(RIG, pts, pts.points_rest + 0.01)
+    lines = lines.subset(rng.permutation(len(lines))[: len(lines) // 2])
+    g = group_lines(lines)
+    for u, p in enumerate(g.point_ids):
+        rows = lines.point_index == p
+        n, w = lines.n[rows], lines.weights[rows]
+        P = (w[:, None, None] * (np.eye(3) - n[:, :, None] * n[:, None, :])).sum(axis=0)
+        np.testing.assert_allclose(g.Pbar[u], P, atol=1e-12)
+        np.testing.assert_allclose(
+            g.cbar[u], (w[:, None] * np.cross(n, lines.m[rows])).sum(axis=0), atol=1e-12
+        )
+    # a constraint about a point the model does not have is named, not read out of bounds
+    bad = type(lines)(
+        lines.points, np.r_[lines.point_index[:-1], len(pts)], lines.n, lines.m,
+        lines.weights, lines.camera,
+    )  # fmt: skip
+    with pytest.raises(
+        CorrespondenceError, match=rf"constraint {len(lines) - 1} is about model point {len(pts)}"
+    ):
+        group_lines(bad)
+
+
 def test_rigid_points_follow_transform_rest_points(human, rng):
     sk = human.skeleton
     pose = random_pose(sk, rng)

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from twistcap.body.kinematics import Kinematics
 from twistcap.body.skeleton import JointKind, Skeleton
 from twistcap.lie import hat_so3
-from twistcap.solve.constraints import LineConstraints
+from twistcap.solve.constraints import CorrespondenceError, LineConstraints
 
 Array = NDArray[np.float64]
 _ROOT, _BALL, _SADDLE = int(JointKind.ROOT), int(JointKind.BALL), int(JointKind.SADDLE)
@@ -243,15 +243,33 @@ class GroupedLines:
     slot: NDArray[np.int64]  # (M,) index into point_ids of each constraint
 
 
+def _unique_points(
+    point_index: NDArray[np.int64], n_points: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``np.unique(point_index, return_inverse=True)`` for indices into ``n_points`` points, by a
+    table over the points instead of a sort: ``(uid (U,), slot (M,))``, ``uid`` sorted and
+    ``uid[slot] == point_index``."""
+    idx = np.asarray(point_index, dtype=np.int64)
+    if idx.size and (idx.min() < 0 or idx.max() >= n_points):
+        bad = int(np.flatnonzero((idx < 0) | (idx >= n_points))[0])
+        raise CorrespondenceError(
+            f"constraint {bad} is about model point {idx[bad]}, outside [0, {n_points})"
+        )
+    used = np.zeros(n_points, dtype=np.bool_)
+    used[idx] = True
+    uid = np.flatnonzero(used)
+    rank = np.cumsum(used, dtype=np.int64) - 1  # rank[p]: where point p sits in uid
+    return uid.astype(np.int64), rank[idx]
+
+
 def group_lines(lines: LineConstraints) -> GroupedLines:
     """Sum the constraints of each model point; cached on ``lines``."""
     cached = lines.__dict__.get("_grouped")
     if cached is not None:
         return cached
-    uid, slot = np.unique(lines.point_index, return_inverse=True)
+    uid, slot = _unique_points(lines.point_index, len(lines.points))
     Pbar = np.zeros((uid.size, 3, 3))
     cbar = np.zeros((uid.size, 3))
-    slot = slot.astype(np.int64)
     if lines.tangent is None:  # plain lines: the experiments' path
         _group_kernel(lines.point_index, lines.n, lines.m, lines.weights, slot, Pbar, cbar)
     else:

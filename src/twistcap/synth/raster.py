@@ -104,24 +104,29 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
     # the region rendered: pixels u0..u0 + W - 1, v0..v0 + H - 1 of the image; inv_depth holds
     # 1 / z of the nearest triangle (0: nothing)
     H, W = inv_depth.shape
-    limit = 2.0**25  # snapped units: products of differences stay below 2^53
+    # per vertex, once (a vertex is shared by about six triangles): usable?, snapped, 1 / z
+    n = px.shape[0]
+    usable = np.empty(n, dtype=np.bool_)
+    snapped = np.zeros((n, 2), dtype=np.int64)
+    recip_z = np.empty(n)
+    lim_px = 2.0**25 / sub  # snapped units: products of differences stay below 2^53
+    for i in range(n):
+        # in front of near, and the floats compared first (this also rejects NaN): beyond
+        # lim_px exact integer arithmetic is not guaranteed, and the conversion below could
+        # overflow (a vertex far outside the image, see rasterize())
+        usable[i] = z[i] > near and abs(px[i, 0]) < lim_px and abs(px[i, 1]) < lim_px
+        if usable[i]:
+            snapped[i, 0] = math.floor(px[i, 0] * sub + 0.5)
+            snapped[i, 1] = math.floor(px[i, 1] * sub + 0.5)
+            recip_z[i] = 1.0 / z[i]
     for f in range(faces.shape[0]):
         i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
-        z0, z1, z2 = z[i0], z[i1], z[i2]
-        if z0 <= near or z1 <= near or z2 <= near:
+        if not (usable[i0] and usable[i1] and usable[i2]):
             continue
-        lim_px = limit / sub
-        ok = True
-        for i in (i0, i1, i2):
-            # compare the floats first (this also rejects NaN): beyond lim_px exact integer
-            # arithmetic is not guaranteed, and the conversion below could overflow
-            if not (abs(px[i, 0]) < lim_px and abs(px[i, 1]) < lim_px):
-                ok = False
-        if not ok:
-            continue  # a vertex far outside the image; see rasterize()
-        x0, y0 = math.floor(px[i0, 0] * sub + 0.5), math.floor(px[i0, 1] * sub + 0.5)
-        x1, y1 = math.floor(px[i1, 0] * sub + 0.5), math.floor(px[i1, 1] * sub + 0.5)
-        x2, y2 = math.floor(px[i2, 0] * sub + 0.5), math.floor(px[i2, 1] * sub + 0.5)
+        x0, y0 = snapped[i0, 0], snapped[i0, 1]
+        x1, y1 = snapped[i1, 0], snapped[i1, 1]
+        x2, y2 = snapped[i2, 0], snapped[i2, 1]
+        iz0, iz1, iz2 = recip_z[i0], recip_z[i1], recip_z[i2]
         area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
         if area == 0.0 or not math.isfinite(area):
             continue
@@ -129,7 +134,7 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
             continue  # back-facing (faces are counter-clockwise seen from outside)
         if area < 0.0:  # make the triangle counter-clockwise in (x right, y down) terms
             x1, y1, x2, y2 = x2, y2, x1, y1
-            z1, z2 = z2, z1
+            iz1, iz2 = iz2, iz1
             area = -area
         umin = max(u0, math.ceil(min(x0, x1, x2) / sub))
         umax = min(u0 + W - 1, math.floor(max(x0, x1, x2) / sub))
@@ -148,7 +153,6 @@ def _raster_kernel(px, z, faces, near, sub, u0, v0, cull, inv_depth, face_out):
         tl0 = (dy0 < 0.0) or (dy0 == 0.0 and dx0 > 0.0)
         tl1 = (dy1 < 0.0) or (dy1 == 0.0 and dx1 > 0.0)
         tl2 = (dy2 < 0.0) or (dy2 == 0.0 and dx2 > 0.0)
-        iz0, iz1, iz2 = 1.0 / z0, 1.0 / z1, 1.0 / z2
         inv_area = 1.0 / area
         # The edge functions are affine in (u, v) and exact integers here, so "w > 0, or w == 0
         # on a top-left edge" is w >= c with c = 0 or 1. Each line's run of covered pixels is
