@@ -295,6 +295,10 @@ def bench_tracking() -> None:
     frames = _studio_views(model, rig, poses)
     from twistcap.silhouette.correspondences import MatchOptions
 
+    # warm-up: the compiled kernels are built (or loaded from numba's cache) outside the timings
+    warm = SilhouetteFitter(model, rig, IcpOptions(threads=1))
+    track_sequence(warm, frames[:2], poses[0])
+    warm.close()
     walls = {}
     # cameras in turn (the baseline, with the breakdown), then in threads; then the paper's rays
     # instead of the default tangent planes, and the outline at half resolution, in threads
