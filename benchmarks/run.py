@@ -3,6 +3,8 @@
 Each line reports the best and median wall time over repeats, with the goal beside it, and, where
 one exists, a baseline measured in the same run (so that machine noise affects both alike).
 Results are also written to ``twistcap-out/bench.json``. Timings are never asserted in tests.
+On Linux each group of lines is followed by the share of CPU time the host took from this machine
+meanwhile (steal): on a shared virtual machine, a high share means slow figures.
 """
 
 from __future__ import annotations
@@ -424,6 +426,25 @@ def bench_grid(workers: int, both: bool) -> None:
         )  # fmt: skip
 
 
+def cpu_jiffies() -> tuple[int, int] | None:
+    """``(all, steal)`` CPU time since boot from ``/proc/stat`` (Linux), or ``None``: steal is the
+    time this virtual machine's CPUs were ready to run but the host ran something else."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return sum(fields[:8]), fields[7] if len(fields) > 7 else 0
+
+
+def steal_note(before: tuple[int, int] | None, after: tuple[int, int] | None) -> str:
+    """The share of CPU time stolen by the host between two :func:`cpu_jiffies` readings."""
+    if before is None or after is None or after[0] <= before[0]:
+        return ""
+    share = (after[1] - before[1]) / (after[0] - before[0])
+    return f"  [host took {100 * share:.1f} % of the CPU time (steal) during these lines]"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="twistcap-out/bench.json")
@@ -455,7 +476,13 @@ def main() -> int:
     for name in only:
         if name == "grid" and args.skip_grid:
             continue
+        before, first = cpu_jiffies(), len(RESULTS)
         benches[name]()
+        note = steal_note(before, cpu_jiffies())
+        if note:  # machine noise beside the figures it affects
+            print(note)
+            for r in RESULTS[first:]:
+                r["steal_note"] = note.strip()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"results": RESULTS}, indent=2))
