@@ -273,6 +273,31 @@ def test_levenberg_marquardt_never_increases_the_objective(revolute, rng):
     assert np.all(np.diff(sse) <= 0)
 
 
+def test_every_reported_error_is_the_error_at_that_iterates_pose(human, rng):
+    """The errors, the last one included (which is measured without the normal equations, as no
+    linearisation follows it), are the mean distances at the recorded poses, bit for bit; and
+    a solve cut off after k steps takes the same first k steps as a longer one."""
+    from twistcap.solve.system import point_line_distances
+
+    sk = human.skeleton
+    pts = ModelPoints.from_mesh(human.mesh, np.arange(0, human.mesh.n_vertices, 7))
+    target = random_pose(sk, rng, max_angle=0.8)
+    lines = lines_through_points(RIG, pts, pts.positions(forward_kinematics(sk, target)))
+    start = perturbed(sk, target, rng, 0.5)
+    for step in ("levenberg-marquardt", "gauss-newton"):
+        for cap in (1, 2, 3, 50):
+            opts = SolverOptions(step=step, max_iterations=cap, record_poses=True)
+            res = solve_pose(sk, start, lines, opts)
+            assert res.iterations <= cap and len(res.poses) == res.iterations + 1
+            for p, e in zip(res.poses, res.errors, strict=True):
+                d = point_line_distances(forward_kinematics(sk, p), lines)
+                assert e == float(d.mean()), (step, cap)
+            if cap < 50:
+                assert res.iterations == cap, (step, cap)
+                longer = solve_pose(sk, start, lines, SolverOptions(step=step, max_iterations=50))
+                np.testing.assert_array_equal(res.errors, longer.errors[: cap + 1])
+
+
 def test_levenberg_marquardt_stops_at_a_stationary_point_with_noisy_data(human, rng):
     """With noise and outliers the mean distance and the sum of squares disagree; LM must stop
     where the gradient of the sum of squares vanishes, as plain Gauss-Newton does."""

@@ -206,6 +206,9 @@ def _iterate(
     iterations = 0
     free_sel = np.arange(skeleton.n_dof) if free is None else np.flatnonzero(free)
     while not converged and iterations < max_iterations:
+        # The last allowed step needs the error at its pose, not the normal equations there
+        # (the same distances bit for bit, without the moments).
+        last = iterations + 1 == max_iterations
         sel = free_sel
         if opt.joint_limits:
             # active set: a limited angle at its bound that the unconstrained (lightly damped)
@@ -237,8 +240,11 @@ def _iterate(
                 new_pose = clamp_to_limits(skeleton, new_pose)
                 delta = _effective_step(skeleton, pose, new_pose, delta)
             new_kin = forward_kinematics(skeleton, new_pose)
-            ne = normal_equations(skeleton, new_kin, lines)  # the next linearisation, and the error
-            new_err = _mean(ne.distances, w)
+            if last:  # only the error: no linearisation follows
+                new_err = _mean(point_line_distances(new_kin, lines), w)
+            else:
+                ne = normal_equations(skeleton, new_kin, lines)  # the next linearisation
+                new_err = _mean(ne.distances, w)
         else:
             cond = _condition(AtA)
             diag = np.diag(AtA)
@@ -263,11 +269,16 @@ def _iterate(
                 if opt.joint_limits:
                     new_pose = clamp_to_limits(skeleton, new_pose)
                 new_kin = forward_kinematics(skeleton, new_pose)
-                new_ne = normal_equations(skeleton, new_kin, lines)
-                if _sse(new_ne.distances, w) <= sse:
+                if last:  # only the distances: no linearisation follows
+                    new_ne, new_d = None, point_line_distances(new_kin, lines)
+                else:
+                    new_ne = normal_equations(skeleton, new_kin, lines)
+                    new_d = new_ne.distances
+                if _sse(new_d, w) <= sse:
                     lam = max(lam / opt.lm_down, 1e-12)
-                    ne = new_ne
-                    new_err = _mean(ne.distances, w)
+                    if new_ne is not None:
+                        ne = new_ne
+                    new_err = _mean(new_d, w)
                     accepted = True
                     break
                 lam *= opt.lm_up
