@@ -4,7 +4,9 @@ after an interruption, cameras that sit frames out."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
+import threading
 
 import cv2
 import numpy as np
@@ -221,6 +223,59 @@ def test_resume_gives_the_uninterrupted_result(human, motion, tmp_path):
     for name in ("joints.csv", "joints.trc", "motion.bvh"):
         assert (tmp_path / "whole" / name).read_text() == (tmp_path / "part" / name).read_text()
     assert again["mpjpe_mm"] == whole["mpjpe_mm"]
+
+
+class _Logged:
+    """A source that logs which frames are read, in which thread, and fails at frame ``bad``."""
+
+    def __init__(self, source, bad=None):
+        self.source, self.bad, self.reads = source, bad, []
+
+    def __len__(self):
+        return len(self.source)
+
+    def views(self, k):
+        self.reads.append((k, threading.current_thread().name))
+        if k == self.bad:
+            raise ValueError(f"frame {k} cannot be decoded")
+        return self.source.views(k)
+
+    def image(self, k, c):
+        return None
+
+    def truth(self):
+        return self.source.truth()
+
+
+def test_reading_ahead_gives_the_same_run_and_reads_each_frame_once_in_order(
+    human, motion, tmp_path
+):
+    runs = {}
+    for ahead in (False, True):
+        src = _Logged(StudioSource(human, RIG, motion))
+        opts = dataclasses.replace(FAST, read_ahead=ahead)
+        runs[ahead] = _run(human, motion, tmp_path / str(ahead), src, options=opts)
+        tracked = src.reads[: len(motion)]  # (the overlays read some frames again after)
+        assert [k for k, _ in tracked] == list(range(len(motion)))
+        threads = {name for k, name in tracked if k > 0}
+        assert (threads == {"MainThread"}) != ahead, threads  # read ahead: not in the main one
+    with (
+        np.load(tmp_path / "False" / "poses.npz") as a,
+        np.load(tmp_path / "True" / "poses.npz") as b,
+    ):
+        for key in ("root", "rotations", "angles", "params", "joint_error_mm", "iou"):
+            np.testing.assert_array_equal(a[key], b[key])
+    assert runs[True]["mpjpe_mm"] == runs[False]["mpjpe_mm"]
+    # a frame that cannot be read ends the run there, with what was done before it kept
+    for ahead in (False, True):
+        src = _Logged(StudioSource(human, RIG, motion), bad=3)
+        opts = dataclasses.replace(FAST, read_ahead=ahead)
+        with pytest.raises(ValueError, match="frame 3 cannot be decoded"):
+            _run(human, motion, tmp_path / f"bad{ahead}", src, options=opts)
+        part = json.loads((tmp_path / f"bad{ahead}" / "summary.json").read_text())
+        assert part["status"] == "failed" and part["frames"] == 3
+        assert "frame 3 cannot be decoded" in part["error"]
+        assert [k for k, _ in src.reads] == [0, 1, 2, 3]
 
 
 def test_revolute_runs_export_the_ball_joint_form(human, motion, tmp_path):

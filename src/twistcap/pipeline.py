@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -85,6 +86,43 @@ class RunOptions:
     progress: bool = True
     progress_position: int = 0  # the progress bar's line (parallel runs use one each)
     recovery: RecoveryOptions = field(default_factory=RecoveryOptions)  # lost-limb restarts
+    # Read frame k + 1 (views and keypoints) in a background thread while frame k is tracked
+    # (see _FramesAhead); the result is the same either way.
+    read_ahead: bool = True
+
+
+Loaded = tuple[list[CameraView], NDArray[np.float64] | None]
+
+
+class _FramesAhead:
+    """Frames read one ahead: while frame k is tracked, a background thread reads frame k + 1
+    (its views and keypoints). Reading — decoding, background subtraction, cleaning and contours,
+    or the studio's rendering — runs mostly outside the GIL, so it fills the core that waits while
+    the main thread solves. Frames are read in order, one at a time, so a source that reads its
+    videos sequentially reads them as before; an error in reading a frame (Ctrl-C included) is
+    raised when that frame is taken, as without read-ahead."""
+
+    def __init__(self, load: Callable[[int], Loaded], end: int, enabled: bool) -> None:
+        self._load, self._end = load, end
+        self._pool = ThreadPoolExecutor(1, "twistcap-read") if enabled else None
+        self._next: tuple[int, Future[Loaded]] | None = None
+
+    def take(self, k: int) -> Loaded:
+        """Frame ``k``'s views and keypoints; starts reading frame ``k + 1``."""
+        if self._pool is None:
+            return self._load(k)
+        pending = self._next
+        self._next = None
+        got = pending[1].result() if pending is not None and pending[0] == k else self._load(k)
+        if k + 1 < self._end:
+            self._next = (k + 1, self._pool.submit(self._load, k + 1))
+        return got
+
+    def close(self) -> None:
+        """Stop reading ahead (waits for a frame being read)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
 
 def _model_mask(rig: CameraRig, c: int, vertices: Array, faces: NDArray[np.int64]) -> CroppedMask:
@@ -173,14 +211,19 @@ def run_tracking(
         total=n_frames, initial=start, disable=not opt.progress, desc=label or "tracking",
         unit="frame", leave=False, position=opt.progress_position,
     )  # fmt: skip
+
+    def load(k: int) -> Loaded:
+        views = source.views(k)
+        if len(views) != len(rig):
+            raise ValueError(f"frame {k}: {len(views)} camera views, the rig has {len(rig)}")
+        return views, source_keypoints(source, k, len(rig))
+
+    frames = _FramesAhead(load, n_frames, opt.read_ahead)
     try:
         for k in range(start, n_frames):
             t0 = time.perf_counter()
-            views = source.views(k)
-            if len(views) != len(rig):
-                raise ValueError(f"frame {k}: {len(views)} camera views, the rig has {len(rig)}")
+            views, detections = frames.take(k)
             notes = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
-            detections = source_keypoints(source, k, len(rig))
             try:
                 fit = fitter.fit([v.contour for v in views], pose, detections)
             except NoCorrespondences as e:  # no camera gave a match: keep the pose, say why
@@ -248,6 +291,7 @@ def run_tracking(
     except Exception as e:  # keep what is done, say so, then let the error through
         status, failure = "failed", e
     finally:
+        frames.close()
         bar.close()
         fitter.close()
     wall = time.perf_counter() - t_start
