@@ -297,10 +297,6 @@ def bench_tracking() -> None:
     frames = _studio_views(model, rig, poses)
     from twistcap.silhouette.correspondences import MatchOptions
 
-    # warm-up: the compiled kernels are built (or loaded from numba's cache) outside the timings
-    warm = SilhouetteFitter(model, rig, IcpOptions(threads=1))
-    track_sequence(warm, frames[:2], poses[0])
-    warm.close()
     walls = {}
     # cameras in turn (the baseline, with the breakdown), then in threads; then the paper's rays
     # instead of the default tangent planes, and the outline at half resolution, in threads
@@ -308,6 +304,11 @@ def bench_tracking() -> None:
         opts = IcpOptions(
             threads=threads, match=MatchOptions(tangent_planes=planes), outline_scale=scale
         )
+        # warm-up: this configuration's compiled kernels are built (or loaded from numba's
+        # cache) outside its timing
+        fitter = SilhouetteFitter(model, rig, opts)
+        track_sequence(fitter, frames[:2], poses[0])
+        fitter.close()
         fitter = SilhouetteFitter(model, rig, opts)
         t0 = time.perf_counter()
         result = track_sequence(fitter, frames, poses[0])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import signal
 import threading
 
 import cv2
@@ -276,6 +277,51 @@ def test_reading_ahead_gives_the_same_run_and_reads_each_frame_once_in_order(
         assert part["status"] == "failed" and part["frames"] == 3
         assert "frame 3 cannot be decoded" in part["error"]
         assert [k for k, _ in src.reads] == [0, 1, 2, 3]
+
+
+class _StuckAt(_Logged):
+    """A source whose frame ``at`` is not read until ``release`` is set."""
+
+    def __init__(self, source, at):
+        super().__init__(source)
+        self.at, self.entered, self.release = at, threading.Event(), threading.Event()
+
+    def views(self, k):
+        if k == self.at:
+            self.entered.set()
+            self.release.wait(120)
+        return super().views(k)
+
+
+def test_ctrl_c_does_not_wait_for_the_frame_being_read_ahead(human, motion, tmp_path):
+    """A Ctrl-C while frame 2 is being read (slowly: a detector replaying, a stalled disk) ends
+    the run at once with what is done, its exports and plots; the overlays, which would read
+    the source again, are left out and the summary says so."""
+    src = _StuckAt(StudioSource(human, RIG, motion), at=2)
+    main = threading.main_thread().ident
+
+    def ctrl_c():  # as the terminal's Ctrl-C: SIGINT to the main thread
+        src.entered.wait(120)
+        signal.pthread_kill(main, signal.SIGINT)
+
+    sender = threading.Thread(target=ctrl_c, daemon=True)
+    sender.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _run(human, motion, tmp_path / "run", src)
+        reader = [t for t in threading.enumerate() if t.name == "twistcap-read-2"]
+        assert reader and reader[0].is_alive()  # returned without waiting for the read
+    finally:
+        src.release.set()
+        sender.join(10)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["frames"] in (1, 2)
+    assert summary["overlays_skipped"] == "interrupted while the next frame was being read"
+    assert (tmp_path / "run" / "motion.bvh").exists()
+    assert (tmp_path / "run" / "plots").is_dir()
+    assert not list((tmp_path / "run").glob("overlays/*.png"))
+    rows = _read_csv(tmp_path / "run" / "joints.csv")
+    assert len({r["frame"] for r in rows}) == summary["frames"]
 
 
 def test_revolute_runs_export_the_ball_joint_form(human, motion, tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from twistcap.camera import Camera, look_at, studio_ring
 from twistcap.synth.raster import SUBPIXEL, rasterize, rasterize_projected
@@ -143,6 +144,45 @@ def test_depth_is_exact_and_the_nearer_surface_wins():
     only_far = rasterize(cam, verts, np.array([[0, 1, 2]])).mask
     only_near = rasterize(cam, verts, np.array([[3, 4, 5]])).mask
     assert np.all(r.face[only_near & only_far] == 1)
+
+
+def test_tall_triangles_drawn_by_columns_have_exact_depths_and_the_nearer_wins():
+    """Triangles taller than wide are filled column by column: the same checks as above on two
+    tall slivers, one in front of the other, and their cover against the top-left rule."""
+    R, t = look_at([0.3, -3.0, 0.5], [0.0, 0.0, 0.0])
+    K = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
+    cam = Camera("c", K, np.zeros(5), R, t, 160, 120)
+    far = np.array([[-0.12, 0.5, -1.2], [0.1, 0.5, -1.1], [0.02, 0.5, 1.2]])
+    near = far + [0.0, -0.4, 0.0]
+    verts = np.concatenate([far, near * [0.5, 1, 0.8]])
+    faces = np.array([[0, 1, 2], [3, 4, 5]])
+    px, _ = cam.project(verts)
+    for tri in faces:  # taller than wide: the column path
+        extent = px[tri].max(axis=0) - px[tri].min(axis=0)
+        assert extent[1] > 3 * extent[0]
+    r = rasterize(cam, verts, faces)
+    v, u = np.nonzero(r.mask)
+    n, _m = cam.backproject(np.stack([u, v], axis=1).astype(float))
+    c = cam.centre_world
+    for face, plane_y in ((0, 0.5), (1, 0.1)):
+        sel = r.face[v, u] == face
+        assert sel.sum() > 20
+        s = (plane_y - c[1]) / n[sel, 1]
+        np.testing.assert_allclose(
+            r.depth[v[sel], u[sel]], s * (n[sel] @ cam.R_cam_world[2]), rtol=1e-5
+        )
+    covers = [exact_cover(px, tri, cam.width, cam.height) for tri in faces]
+    np.testing.assert_array_equal(r.mask, covers[0] | covers[1])
+    assert np.all(r.face[covers[1]] == 1)  # the near sliver wherever it covers
+
+
+def test_a_near_plane_behind_the_camera_is_refused():
+    px = np.array([[0.0, 0.0], [8.0, 0.0], [0.0, 8.0], [50.0, 50.0]])
+    z = np.array([1.0, 1.0, 1.0, 0.0])
+    for near in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="near must be a finite depth >= 0"):
+            rasterize_projected(px, z, np.array([[0, 2, 1]]), (16, 16), near=near)
+    assert rasterize_projected(px, z, np.array([[0, 2, 1]]), (16, 16), near=0.0).mask.sum() > 0
 
 
 def test_body_silhouette_matches_the_union_of_brute_force_triangles(human):

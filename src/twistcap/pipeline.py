@@ -19,9 +19,10 @@ status ``failed`` (and its ``error``) after writing what was done, then propagat
 from __future__ import annotations
 
 import json
+import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -100,29 +101,57 @@ class _FramesAhead:
     or the studio's rendering — runs mostly outside the GIL, so it fills the core that waits while
     the main thread solves. Frames are read in order, one at a time, so a source that reads its
     videos sequentially reads them as before; an error in reading a frame (Ctrl-C included) is
-    raised when that frame is taken, as without read-ahead."""
+    raised when that frame is taken, as without read-ahead.
+
+    A run that stops early leaves one frame being read. The reader is a daemon thread, so that
+    Ctrl-C need not wait for it (a source that must replay a detector over earlier frames can
+    take long); :meth:`settle` says whether the source is free again for the overlays."""
 
     def __init__(self, load: Callable[[int], Loaded], end: int, enabled: bool) -> None:
-        self._load, self._end = load, end
-        self._pool = ThreadPoolExecutor(1, "twistcap-read") if enabled else None
+        self._load, self._end, self._enabled = load, end, enabled
         self._next: tuple[int, Future[Loaded]] | None = None
+        self.interrupted = False  # Ctrl-C came while settle() waited
+
+    def _start(self, k: int) -> None:
+        future: Future[Loaded] = Future()
+
+        def read() -> None:
+            future.set_running_or_notify_cancel()
+            try:
+                future.set_result(self._load(k))
+            except BaseException as e:  # raised when frame k is taken
+                future.set_exception(e)
+
+        threading.Thread(target=read, name=f"twistcap-read-{k}", daemon=True).start()
+        self._next = (k, future)
 
     def take(self, k: int) -> Loaded:
         """Frame ``k``'s views and keypoints; starts reading frame ``k + 1``."""
-        if self._pool is None:
+        if not self._enabled:
             return self._load(k)
         pending = self._next
+        if pending is not None and pending[0] == k:
+            got = pending[1].result()  # (kept in _next until then: Ctrl-C may come meanwhile)
+        else:
+            got = self._load(k)
         self._next = None
-        got = pending[1].result() if pending is not None and pending[0] == k else self._load(k)
         if k + 1 < self._end:
-            self._next = (k + 1, self._pool.submit(self._load, k + 1))
+            self._start(k + 1)
         return got
 
-    def close(self) -> None:
-        """Stop reading ahead (waits for a frame being read)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+    def settle(self, wait: bool) -> bool:
+        """Whether no frame is being read any more; with ``wait``, wait for one that is (a
+        frame not taken: its views and its error are dropped). A Ctrl-C during the wait ends
+        it and sets :attr:`interrupted`."""
+        if self._next is None:
+            return True
+        future = self._next[1]
+        if wait:
+            try:
+                future.exception()  # waits, raising nothing of the frame's own
+            except KeyboardInterrupt:
+                self.interrupted = True
+        return future.done()
 
 
 def _model_mask(rig: CameraRig, c: int, vertices: Array, faces: NDArray[np.int64]) -> CroppedMask:
@@ -291,9 +320,12 @@ def run_tracking(
     except Exception as e:  # keep what is done, say so, then let the error through
         status, failure = "failed", e
     finally:
-        frames.close()
         bar.close()
         fitter.close()
+    # The overlays read the source again: wait for a frame still being read, except after Ctrl-C
+    source_free = frames.settle(wait=status != "interrupted")
+    if frames.interrupted and failure is None:
+        status, failure = "interrupted", KeyboardInterrupt()
     wall = time.perf_counter() - t_start
     exports_skipped = folder.write_motion()
     recs = folder.records
@@ -306,6 +338,11 @@ def run_tracking(
         "fps": len(recs) / fit_s if fit_s > 0 else None,
         "cameras_sat_out": {str(r.frame): json.loads(r.notes) for r in recs if r.notes},
         **({"exports_skipped": exports_skipped} if exports_skipped else {}),
+        **(
+            {"overlays_skipped": "interrupted while the next frame was being read"}
+            if not source_free and status != "failed"
+            else {}
+        ),
         **(
             {
                 "limb_recoveries_this_session": recoveries,
@@ -324,7 +361,7 @@ def run_tracking(
     }
     folder.write_summary(summary)
     if status != "failed":
-        _figures(folder, model, rig, source, opt, label)
+        _figures(folder, model, rig, source, opt, label, overlays=source_free)
     if failure is not None:
         raise failure
     return summary
@@ -441,7 +478,10 @@ def _figures(
     source: FrameSource,
     opt: RunOptions,
     label: str,
+    overlays: bool = True,
 ) -> None:
+    """The per-frame plots and, with ``overlays``, the overlay pictures and videos (they read
+    the source's frames again)."""
     import cv2
 
     from twistcap.io.figures import VideoWriter, overlay_view, plot_per_frame, side_by_side, tile
@@ -464,6 +504,8 @@ def _figures(
         None if E is None else E.max(axis=1),
         label,
     )
+    if not overlays:
+        return
     cams = list(range(min(opt.overlay_cameras, len(rig))))
     small = [rig[c].scaled(0.5) for c in cams]
     worst = int(np.argmax(E.max(axis=1))) if E is not None else int(np.nanargmax(

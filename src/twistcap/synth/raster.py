@@ -302,6 +302,8 @@ def rasterize_projected(
         raise ValueError(f"faces must be (F, 3), got {F.shape}")
     if F.size and (F.min() < 0 or F.max() >= px.shape[0]):
         raise ValueError(f"faces index vertices outside [0, {px.shape[0]})")
+    if not (math.isfinite(near) and near >= 0.0):
+        raise ValueError(f"near must be a finite depth >= 0 (in front of the camera), got {near}")
     W, H = image_size
     u0, v0, u1, v1 = 0, 0, W, H
     if crop:
