@@ -8,11 +8,13 @@ import dataclasses
 import json
 import signal
 import threading
+import time
 
 import cv2
 import numpy as np
 import pytest
 
+from twistcap import pipeline
 from twistcap.body import three_revolute_variant
 from twistcap.camera import studio_ring
 from twistcap.io.bvh_export import BVH_FROM_OURS
@@ -293,16 +295,26 @@ class _StuckAt(_Logged):
         return super().views(k)
 
 
-def test_ctrl_c_does_not_wait_for_the_frame_being_read_ahead(human, motion, tmp_path):
+def test_ctrl_c_does_not_wait_for_the_frame_being_read_ahead(human, motion, tmp_path, monkeypatch):
     """A Ctrl-C while frame 2 is being read (slowly: a detector replaying, a stalled disk) ends
     the run at once with what is done, its exports and plots; the overlays, which would read
     the source again, are left out and the summary says so."""
     src = _StuckAt(StudioSource(human, RIG, motion), at=2)
     main = threading.main_thread().ident
+    waiting = threading.Event()  # the run asks for frame 2, which is still being read
+    take = pipeline._FramesAhead.take
+
+    def logged_take(self, k):
+        if k == 2:
+            waiting.set()
+        return take(self, k)
+
+    monkeypatch.setattr(pipeline._FramesAhead, "take", logged_take)
 
     def ctrl_c():  # as the terminal's Ctrl-C: SIGINT to the main thread
-        src.entered.wait(120)
-        signal.pthread_kill(main, signal.SIGINT)
+        if src.entered.wait(120) and waiting.wait(120):
+            time.sleep(0.2)  # into the wait
+            signal.pthread_kill(main, signal.SIGINT)
 
     sender = threading.Thread(target=ctrl_c, daemon=True)
     sender.start()
@@ -315,7 +327,7 @@ def test_ctrl_c_does_not_wait_for_the_frame_being_read_ahead(human, motion, tmp_
         src.release.set()
         sender.join(10)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and summary["frames"] in (1, 2)
+    assert summary["status"] == "interrupted" and summary["frames"] == 2
     assert summary["overlays_skipped"] == "interrupted while the next frame was being read"
     assert (tmp_path / "run" / "motion.bvh").exists()
     assert (tmp_path / "run" / "plots").is_dir()

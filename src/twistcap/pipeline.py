@@ -22,7 +22,7 @@ import json
 import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future
+from concurrent.futures import CancelledError, Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -116,14 +116,19 @@ class _FramesAhead:
         future: Future[Loaded] = Future()
 
         def read() -> None:
-            future.set_running_or_notify_cancel()
+            if not future.set_running_or_notify_cancel():
+                return  # cancelled before it started
             try:
                 future.set_result(self._load(k))
             except BaseException as e:  # raised when frame k is taken
                 future.set_exception(e)
 
-        threading.Thread(target=read, name=f"twistcap-read-{k}", daemon=True).start()
-        self._next = (k, future)
+        self._next = (k, future)  # first: a Ctrl-C may come while the thread starts
+        try:
+            threading.Thread(target=read, name=f"twistcap-read-{k}", daemon=True).start()
+        except BaseException:
+            future.cancel()  # unless it already runs: then it finishes as usual
+            raise
 
     def take(self, k: int) -> Loaded:
         """Frame ``k``'s views and keypoints; starts reading frame ``k + 1``."""
@@ -151,6 +156,8 @@ class _FramesAhead:
                 future.exception()  # waits, raising nothing of the frame's own
             except KeyboardInterrupt:
                 self.interrupted = True
+            except CancelledError:  # never started
+                pass
         return future.done()
 
 
