@@ -316,6 +316,9 @@ def test_ctrl_c_does_not_wait_for_the_frame_being_read_ahead(human, motion, tmp_
             time.sleep(0.2)  # into the wait
             signal.pthread_kill(main, signal.SIGINT)
 
+    # Python's own Ctrl-C handler: a process started in the background by a shell without job
+    # control (as CI may start the tests) inherits SIGINT ignored
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     sender = threading.Thread(target=ctrl_c, daemon=True)
     sender.start()
     try:
@@ -326,6 +329,7 @@ def test_ctrl_c_does_not_wait_for_the_frame_being_read_ahead(human, motion, tmp_
     finally:
         src.release.set()
         sender.join(10)
+        signal.signal(signal.SIGINT, previous)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["frames"] == 2
     assert summary["overlays_skipped"] == "interrupted while the next frame was being read"
