@@ -295,26 +295,43 @@ class _StuckAt(_Logged):
         return super().views(k)
 
 
-def test_ctrl_c_does_not_wait_for_the_frame_being_read_ahead(human, motion, tmp_path, monkeypatch):
-    """A Ctrl-C while frame 2 is being read (slowly: a detector replaying, a stalled disk) ends
-    the run at once with what is done, its exports and plots; the overlays, which would read
-    the source again, are left out and the summary says so."""
+@pytest.mark.parametrize("presses", [1, 2])
+def test_ctrl_c_waits_for_the_frame_being_read_ahead_unless_pressed_again(
+    human, motion, tmp_path, monkeypatch, presses
+):
+    """A Ctrl-C while frame 2 is still being read (slowly: a detector replaying, a stalled disk)
+    ends the run with what is done, its exports, plots and overlays, once that read is over:
+    nothing reads the source after the run. A second Ctrl-C stops the wait: then the overlays,
+    which would read the source again, are left out and the summary says so."""
     src = _StuckAt(StudioSource(human, RIG, motion), at=2)
     main = threading.main_thread().ident
-    waiting = threading.Event()  # the run asks for frame 2, which is still being read
-    take = pipeline._FramesAhead.take
+    asking, settling = threading.Event(), threading.Event()
+    take, settle = pipeline._FramesAhead.take, pipeline._FramesAhead.settle
 
     def logged_take(self, k):
         if k == 2:
-            waiting.set()
+            asking.set()  # the run asks for frame 2, which is still being read
         return take(self, k)
 
+    def logged_settle(self):
+        settling.set()
+        return settle(self)
+
     monkeypatch.setattr(pipeline._FramesAhead, "take", logged_take)
+    monkeypatch.setattr(pipeline._FramesAhead, "settle", logged_settle)
 
     def ctrl_c():  # as the terminal's Ctrl-C: SIGINT to the main thread
-        if src.entered.wait(120) and waiting.wait(120):
-            time.sleep(0.2)  # into the wait
+        if not (src.entered.wait(120) and asking.wait(120)):
+            return
+        time.sleep(0.2)  # into the wait
+        signal.pthread_kill(main, signal.SIGINT)
+        if not settling.wait(120):
+            return
+        time.sleep(0.2)
+        if presses == 2:
             signal.pthread_kill(main, signal.SIGINT)
+        else:
+            src.release.set()  # the read ends; the run then ends
 
     # Python's own Ctrl-C handler: a process started in the background by a shell without job
     # control (as CI may start the tests) inherits SIGINT ignored
@@ -325,17 +342,22 @@ def test_ctrl_c_does_not_wait_for_the_frame_being_read_ahead(human, motion, tmp_
         with pytest.raises(KeyboardInterrupt):
             _run(human, motion, tmp_path / "run", src)
         reader = [t for t in threading.enumerate() if t.name == "twistcap-read-2"]
-        assert reader and reader[0].is_alive()  # returned without waiting for the read
+        assert bool(reader and reader[0].is_alive()) == (presses == 2)
     finally:
         src.release.set()
         sender.join(10)
         signal.signal(signal.SIGINT, previous)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["frames"] == 2
-    assert summary["overlays_skipped"] == "interrupted while the next frame was being read"
     assert (tmp_path / "run" / "motion.bvh").exists()
     assert (tmp_path / "run" / "plots").is_dir()
-    assert not list((tmp_path / "run").glob("overlays/*.png"))
+    overlays = list((tmp_path / "run").glob("overlays/*.png"))
+    if presses == 1:
+        assert "overlays_skipped" not in summary and overlays
+    else:
+        skipped = summary["overlays_skipped"]
+        assert skipped == "interrupted twice while the next frame was being read"
+        assert not overlays
     rows = _read_csv(tmp_path / "run" / "joints.csv")
     assert len({r["frame"] for r in rows}) == summary["frames"]
 

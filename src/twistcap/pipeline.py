@@ -4,10 +4,11 @@
 (the silhouette ICP of :mod:`twistcap.track.icp`), writes each frame to the run folder as it is
 done (:mod:`twistcap.io.run_folder`), measures the silhouette IoU per camera at the fitted pose
 and, when ground truth is given, the joint position and segment rotation errors; at the end (also
-after Ctrl-C) it writes ``motion.bvh``, ``summary.json``, the plots and the overlays. With
-``resume`` it continues a run folder from its last frame; because each frame starts from the
-previous frame's stored pose (exact in ``poses.npz``), a resumed run gives the same result as an
-uninterrupted one.
+after Ctrl-C) it writes ``motion.bvh``, ``summary.json``, the plots and the overlays (not the
+overlays after a second Ctrl-C while the next frame is still being read: see
+:class:`_FramesAhead`). With ``resume`` it continues a run folder from its last frame; because
+each frame starts from the previous frame's stored pose (exact in ``poses.npz``), a resumed run
+gives the same result as an uninterrupted one.
 
 A frame in which no camera gives a correspondence keeps the previous pose, is
 counted in ``frames_without_views`` and explained in ``cameras_sat_out``. A frame judged lost
@@ -19,6 +20,7 @@ status ``failed`` (and its ``error``) after writing what was done, then propagat
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -103,9 +105,10 @@ class _FramesAhead:
     videos sequentially reads them as before; an error in reading a frame (Ctrl-C included) is
     raised when that frame is taken, as without read-ahead.
 
-    A run that stops early leaves one frame being read. The reader is a daemon thread, so that
-    Ctrl-C need not wait for it (a source that must replay a detector over earlier frames can
-    take long); :meth:`settle` says whether the source is free again for the overlays."""
+    A run that stops early, Ctrl-C included, waits for the frame being read (:meth:`settle`),
+    so that nothing reads the source after the run (the caller closes it; an OpenCV or MediaPipe
+    call still running in a thread at exit aborts the process). A second Ctrl-C during that wait
+    leaves the frame to its (daemon) thread."""
 
     def __init__(self, load: Callable[[int], Loaded], end: int, enabled: bool) -> None:
         self._load, self._end, self._enabled = load, end, enabled
@@ -144,20 +147,23 @@ class _FramesAhead:
             self._start(k + 1)
         return got
 
-    def settle(self, wait: bool) -> bool:
-        """Whether no frame is being read any more; with ``wait``, wait for one that is (a
-        frame not taken: its views and its error are dropped). A Ctrl-C during the wait ends
-        it and sets :attr:`interrupted`."""
+    def reading(self) -> bool:
+        """Whether a frame is being read."""
+        return self._next is not None and not self._next[1].done()
+
+    def settle(self) -> bool:
+        """Wait for a frame still being read (a frame not taken: its views and its error are
+        dropped); whether the source is free. A Ctrl-C during the wait ends it and sets
+        :attr:`interrupted`."""
         if self._next is None:
             return True
         future = self._next[1]
-        if wait:
-            try:
-                future.exception()  # waits, raising nothing of the frame's own
-            except KeyboardInterrupt:
-                self.interrupted = True
-            except CancelledError:  # never started
-                pass
+        try:
+            future.exception()  # waits, raising nothing of the frame's own
+        except KeyboardInterrupt:
+            self.interrupted = True
+        except CancelledError:  # never started
+            pass
         return future.done()
 
 
@@ -329,8 +335,13 @@ def run_tracking(
     finally:
         bar.close()
         fitter.close()
-    # The overlays read the source again: wait for a frame still being read, except after Ctrl-C
-    source_free = frames.settle(wait=status != "interrupted")
+    # nothing may read the source after the run, nor beside the overlays: wait for a frame still
+    # being read (after Ctrl-C too; a second Ctrl-C stops waiting)
+    if status == "interrupted" and opt.progress and frames.reading():
+        print(
+            "stopping: waiting for the frame being read (Ctrl-C again to leave it)", file=sys.stderr
+        )
+    source_free = frames.settle()
     if frames.interrupted and failure is None:
         status, failure = "interrupted", KeyboardInterrupt()
     wall = time.perf_counter() - t_start
@@ -346,7 +357,7 @@ def run_tracking(
         "cameras_sat_out": {str(r.frame): json.loads(r.notes) for r in recs if r.notes},
         **({"exports_skipped": exports_skipped} if exports_skipped else {}),
         **(
-            {"overlays_skipped": "interrupted while the next frame was being read"}
+            {"overlays_skipped": "interrupted twice while the next frame was being read"}
             if not source_free and status != "failed"
             else {}
         ),
