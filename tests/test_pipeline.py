@@ -281,6 +281,24 @@ def test_reading_ahead_gives_the_same_run_and_reads_each_frame_once_in_order(
         assert [k for k, _ in src.reads] == [0, 1, 2, 3]
 
 
+def test_without_a_thread_to_read_ahead_the_frames_are_read_in_turn(
+    human, motion, tmp_path, monkeypatch
+):
+    start = threading.Thread.start
+
+    def no_reader(self):  # the reader's thread cannot start (the cameras' threads can)
+        if self.name.startswith("twistcap-read"):
+            raise RuntimeError("can't start new thread")
+        start(self)
+
+    monkeypatch.setattr(threading.Thread, "start", no_reader)
+    src = _Logged(StudioSource(human, RIG, motion))
+    summary = _run(human, motion, tmp_path / "run", src)
+    assert summary["status"] == "complete" and summary["frames"] == len(motion)
+    tracked = src.reads[: len(motion)]
+    assert tracked == [(k, "MainThread") for k in range(len(motion))]
+
+
 class _StuckAt(_Logged):
     """A source whose frame ``at`` is not read until ``release`` is set."""
 

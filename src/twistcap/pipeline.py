@@ -126,9 +126,12 @@ class _FramesAhead:
             except BaseException as e:  # raised when frame k is taken
                 future.set_exception(e)
 
-        self._next = (k, future)  # first: a Ctrl-C may come while the thread starts
         try:
+            self._next = (k, future)  # first: a Ctrl-C may come while the thread starts
             threading.Thread(target=read, name=f"twistcap-read-{k}", daemon=True).start()
+        except RuntimeError:  # no thread to be had: frame k + 1 is read when it is taken
+            future.cancel()
+            self._next = None
         except BaseException:
             future.cancel()  # unless it already runs: then it finishes as usual
             raise
