@@ -290,6 +290,31 @@ def test_killed_run_resumes_to_the_uninterrupted_result(example, tmp_path):
     assert json.loads((part / "summary.json").read_text())["resumed_from_frame"] >= 2
 
 
+def test_a_resumed_run_with_a_fitted_body_goes_on_exactly(example, tmp_path):
+    """A run that fits the body (here its girth) saves it; a resumed session tracks with the
+    saved body, and so must the first session, or their poses part in the last digits (the
+    model file keeps joint centres and axes to 9 decimals)."""
+    cfg = example / "track.toml"
+    text = cfg.read_text().replace("fit_girth = false", "fit_girth = true")
+    text = text.replace("girth_frames = 5", "girth_frames = 2")
+    assert "fit_girth = true" in text and "girth_frames = 2" in text
+    cfg.write_text(text)
+    whole = run_config(cfg, tmp_path / "whole", progress=False)
+    assert whole["status"] == "complete" and whole["frames"] == 5
+    cfg.write_text(text.replace("frames = [0, 5]", "frames = [0, 2]"))
+    first = run_config(cfg, tmp_path / "part", progress=False)
+    assert first["frames"] == 2
+    cfg.write_text(text)  # the whole input again: the run goes on from frame 2
+    again = run_config(cfg, tmp_path / "part", resume=True, progress=False)
+    assert again["resumed_from_frame"] == 2 and again["settings"]["subject"]["reused_on_resume"]
+    with (
+        np.load(tmp_path / "whole" / "poses.npz") as a,
+        np.load(tmp_path / "part" / "poses.npz") as b,
+    ):
+        for key in ("frame", "params", "joints_world"):
+            np.testing.assert_array_equal(a[key], b[key])
+
+
 def test_config_options_and_truth_are_checked(example):
     cfg = example / "track.toml"
     text = cfg.read_text()

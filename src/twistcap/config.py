@@ -505,7 +505,10 @@ def _subject_and_start(
         subject = {**(subject or {}), "girth": gf.girth, "girth_at_grid_end": gf.at_grid_end,
                    "girth_iou": gf.scores, "model_file": "subject/model.json"}  # fmt: skip
     if fitting:
+        # track with the body as saved (the file keeps joint centres and axes to 9 decimals), so a
+        # resumed session, which loads it, goes on exactly as this one would
         _save_subject(saved, ball)
+        ball = load_model(saved)
     return ball, start, subject
 
 
