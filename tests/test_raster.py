@@ -120,26 +120,35 @@ def test_shared_edges_cover_every_pixel_exactly_once():
         np.testing.assert_array_equal(rasterize(cam, verts, faces).mask, expected.astype(bool))
 
 
-def test_depth_is_exact_and_the_nearer_surface_wins():
+def _depth_camera() -> Camera:
+    """A 160 x 120 camera 3 m from the origin, looking at the planes y = 0.5 and y = 0.1."""
     R, t = look_at([0.3, -3.0, 0.5], [0.0, 0.0, 0.0])
     K = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
-    cam = Camera("c", K, np.zeros(5), R, t, 160, 120)
+    return Camera("c", K, np.zeros(5), R, t, 160, 120)
+
+
+def _assert_depths_on_planes(r, cam: Camera, planes, min_pixels: int) -> None:
+    """Each face ``f`` of ``planes`` ``((f, y), ...)`` lies in the plane ``y``: its pixels'
+    depths are those along each pixel's ray to that plane (exact up to the 1/256-pixel
+    snapping of the vertices, a few 1e-6 relative here)."""
+    v, u = np.nonzero(r.mask)
+    n, _m = cam.backproject(np.stack([u, v], axis=1).astype(float))
+    c = cam.centre_world
+    for face, plane_y in planes:
+        sel = r.face[v, u] == face
+        assert sel.sum() > min_pixels
+        s = (plane_y - c[1]) / n[sel, 1]  # distance along the unit ray to the plane y = const
+        expected = s * (n[sel] @ cam.R_cam_world[2])
+        np.testing.assert_allclose(r.depth[v[sel], u[sel]], expected, rtol=1e-5)
+
+
+def test_depth_is_exact_and_the_nearer_surface_wins():
+    cam = _depth_camera()
     far = np.array([[-1.0, 0.5, -1.0], [1.0, 0.5, -1.0], [0.0, 0.5, 1.0]])
     near = far + [0.0, -0.4, 0.0]
     verts = np.concatenate([far, near * [0.5, 1, 0.5]])
     r = rasterize(cam, verts, np.array([[0, 1, 2], [3, 4, 5]]))
-    # depth along each pixel's ray to the plane of the triangle it shows
-    v, u = np.nonzero(r.mask)
-    n, _m = cam.backproject(np.stack([u, v], axis=1).astype(float))
-    c = cam.centre_world
-    zaxis = cam.R_cam_world[2]
-    for face, plane_y in ((0, 0.5), (1, 0.1)):
-        sel = r.face[v, u] == face
-        assert sel.sum() > 50
-        s = (plane_y - c[1]) / n[sel, 1]  # distance along the unit ray to the plane y = const
-        expected = s * (n[sel] @ zaxis)
-        # exact up to the 1/256-pixel snapping of the vertices (a few 1e-6 relative here)
-        np.testing.assert_allclose(r.depth[v[sel], u[sel]], expected, rtol=1e-5)
+    _assert_depths_on_planes(r, cam, ((0, 0.5), (1, 0.1)), min_pixels=50)
     # where both overlap, the near triangle is the one seen
     only_far = rasterize(cam, verts, np.array([[0, 1, 2]])).mask
     only_near = rasterize(cam, verts, np.array([[3, 4, 5]])).mask
@@ -149,9 +158,7 @@ def test_depth_is_exact_and_the_nearer_surface_wins():
 def test_tall_triangles_drawn_by_columns_have_exact_depths_and_the_nearer_wins():
     """Triangles taller than wide are filled column by column: the same checks as above on two
     tall slivers, one in front of the other, and their cover against the top-left rule."""
-    R, t = look_at([0.3, -3.0, 0.5], [0.0, 0.0, 0.0])
-    K = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
-    cam = Camera("c", K, np.zeros(5), R, t, 160, 120)
+    cam = _depth_camera()
     far = np.array([[-0.12, 0.5, -1.2], [0.1, 0.5, -1.1], [0.02, 0.5, 1.2]])
     near = far + [0.0, -0.4, 0.0]
     verts = np.concatenate([far, near * [0.5, 1, 0.8]])
@@ -161,16 +168,7 @@ def test_tall_triangles_drawn_by_columns_have_exact_depths_and_the_nearer_wins()
         extent = px[tri].max(axis=0) - px[tri].min(axis=0)
         assert extent[1] > 3 * extent[0]
     r = rasterize(cam, verts, faces)
-    v, u = np.nonzero(r.mask)
-    n, _m = cam.backproject(np.stack([u, v], axis=1).astype(float))
-    c = cam.centre_world
-    for face, plane_y in ((0, 0.5), (1, 0.1)):
-        sel = r.face[v, u] == face
-        assert sel.sum() > 20
-        s = (plane_y - c[1]) / n[sel, 1]
-        np.testing.assert_allclose(
-            r.depth[v[sel], u[sel]], s * (n[sel] @ cam.R_cam_world[2]), rtol=1e-5
-        )
+    _assert_depths_on_planes(r, cam, ((0, 0.5), (1, 0.1)), min_pixels=20)
     covers = [exact_cover(px, tri, cam.width, cam.height) for tri in faces]
     np.testing.assert_array_equal(r.mask, covers[0] | covers[1])
     assert np.all(r.face[covers[1]] == 1)  # the near sliver wherever it covers

@@ -53,11 +53,16 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from twistcap.body.kinematics import apply_update, forward_kinematics
+from twistcap.body.kinematics import Kinematics, apply_update, forward_kinematics
 from twistcap.body.pose import Pose
 from twistcap.body.skeleton import Skeleton
 from twistcap.solve.constraints import CorrespondenceError, LineConstraints
-from twistcap.solve.system import dense_system, normal_equations, point_line_distances
+from twistcap.solve.system import (
+    NormalEquations,
+    dense_system,
+    normal_equations,
+    point_line_distances,
+)
 
 Array = NDArray[np.float64]
 
@@ -184,6 +189,18 @@ def _mean(d: Array, w: Array) -> float:
     return float((d * w).sum() / sw) if sw > 0 else float(d.mean())
 
 
+def _linearised(
+    skeleton: Skeleton, kin: Kinematics, lines: LineConstraints, needed: bool
+) -> tuple[NormalEquations | None, Array]:
+    """The normal equations at the pose of ``kin`` and the constraints' distances there, or, when
+    the normal equations are not ``needed`` (after the last allowed step), only the distances:
+    the same values bit for bit, without the moments."""
+    if needed:
+        ne = normal_equations(skeleton, kin, lines)
+        return ne, ne.distances
+    return None, point_line_distances(kin, lines)
+
+
 def _iterate(
     skeleton: Skeleton,
     start: Pose,
@@ -206,9 +223,7 @@ def _iterate(
     iterations = 0
     free_sel = np.arange(skeleton.n_dof) if free is None else np.flatnonzero(free)
     while not converged and iterations < max_iterations:
-        # The last allowed step needs the error at its pose, not the normal equations there
-        # (the same distances bit for bit, without the moments).
-        last = iterations + 1 == max_iterations
+        last = iterations + 1 == max_iterations  # no linearisation follows its step
         sel = free_sel
         if opt.joint_limits:
             # active set: a limited angle at its bound that the unconstrained (lightly damped)
@@ -240,11 +255,10 @@ def _iterate(
                 new_pose = clamp_to_limits(skeleton, new_pose)
                 delta = _effective_step(skeleton, pose, new_pose, delta)
             new_kin = forward_kinematics(skeleton, new_pose)
-            if last:  # only the error: no linearisation follows
-                new_err = _mean(point_line_distances(new_kin, lines), w)
-            else:
-                ne = normal_equations(skeleton, new_kin, lines)  # the next linearisation
-                new_err = _mean(ne.distances, w)
+            new_ne, new_d = _linearised(skeleton, new_kin, lines, not last)
+            if new_ne is not None:
+                ne = new_ne  # the next linearisation
+            new_err = _mean(new_d, w)
         else:
             cond = _condition(AtA)
             diag = np.diag(AtA)
@@ -269,11 +283,7 @@ def _iterate(
                 if opt.joint_limits:
                     new_pose = clamp_to_limits(skeleton, new_pose)
                 new_kin = forward_kinematics(skeleton, new_pose)
-                if last:  # only the distances: no linearisation follows
-                    new_ne, new_d = None, point_line_distances(new_kin, lines)
-                else:
-                    new_ne = normal_equations(skeleton, new_kin, lines)
-                    new_d = new_ne.distances
+                new_ne, new_d = _linearised(skeleton, new_kin, lines, not last)
                 if _sse(new_d, w) <= sse:
                     lam = max(lam / opt.lm_down, 1e-12)
                     if new_ne is not None:
