@@ -9,7 +9,7 @@ import pytest
 
 from twistcap.calibration import load_calibration, save_rig_json
 from twistcap.calibration.qualisys import load_qualisys
-from twistcap.camera import studio_ring
+from twistcap.camera import Camera, studio_ring
 
 QCA = Path(__file__).parent / "data" / "pose2sim" / "Calib.qca.txt"
 
@@ -159,6 +159,46 @@ def test_calibration_cli(tmp_path, capsys):
     np.testing.assert_allclose(back["cam01"].project(X)[0], load_qualisys(QCA)["cam01"].project(X)[0],
                                atol=1e-9)  # fmt: skip
     assert main(["calibration", "check", str(QCA), "--size", "cam09=10x10"]) == 2
+
+
+def test_calibration_cli_refuses_what_it_cannot_do(tmp_path, capsys):
+    from twistcap.cli import main
+
+    save_rig_json(tmp_path / "rig.json", studio_ring(2))
+    before = (tmp_path / "rig.json").read_text()
+    # over its own input
+    args = ["calibration", "convert", str(tmp_path / "rig.json"), str(tmp_path / "rig.json")]
+    assert main([*args, "--to", "toml"]) == 2
+    assert "is the input" in capsys.readouterr().err
+    assert (tmp_path / "rig.json").read_text() == before
+    # EasyMocap's calibration is a folder: not into a file
+    (tmp_path / "afile").write_text("x")
+    args = ["calibration", "convert", str(tmp_path / "rig.json"), str(tmp_path / "afile")]
+    assert main([*args, "--to", "easymocap"]) == 2
+    assert "a file is there; EasyMocap's calibration is a folder" in capsys.readouterr().err
+    # a name that does not fit the format is written, with a warning
+    args = ["calibration", "convert", str(tmp_path / "rig.json"), str(tmp_path / "x.json")]
+    assert main([*args, "--to", "toml"]) == 0
+    assert "writing toml into x.json" in capsys.readouterr().err
+    assert load_calibration(tmp_path / "x.json").names == studio_ring(2).names
+    # a file given as EasyMocap's
+    assert main(["calibration", "check", str(tmp_path / "rig.json"), "--format", "easymocap"]) == 2
+    assert "an EasyMocap calibration is a folder" in capsys.readouterr().err
+    assert main(["calibration", "check", str(tmp_path / "rig.json"), "--video",
+                 f"cam00={tmp_path / 'none.mp4'}"]) == 2  # fmt: skip
+    assert "none.mp4: no such file" in capsys.readouterr().err
+    # a NaN focal length is named, in a Qualisys file and in a camera made in code
+    text = QCA.read_text()
+    assert text.count('focalLengthU="') == 4
+    i = text.index('focalLengthU="') + len('focalLengthU="')
+    (tmp_path / "nan.qca.txt").write_text(text[:i] + "nan" + text[text.index('"', i) :])
+    assert main(["calibration", "check", str(tmp_path / "nan.qca.txt")]) == 2
+    assert "focalLengthU='nan' is not a finite number" in capsys.readouterr().err
+    cam = studio_ring(1)[0]
+    K = cam.K.copy()
+    K[1, 1] = np.inf
+    with pytest.raises(ValueError, match=r"K has non-finite entries \(fy\)"):
+        Camera(cam.name, K, cam.dist, cam.R_cam_world, cam.t_cam_world, cam.width, cam.height)
 
 
 def test_calibration_check_gives_easymocap_its_image_sizes(tmp_path, capsys):

@@ -139,6 +139,26 @@ def test_model_show_draws_the_requested_poses(tmp_path):
 def test_model_show_rejects_unknown_poses(tmp_path, capsys):
     assert main(["model", "show", "--out", str(tmp_path), "--poses", "dance"]) == 2
     assert "unknown pose(s) ['dance']" in capsys.readouterr().err
+    assert main(["model", "show", "--out", str(tmp_path), "--tile", "0"]) == 2
+    assert "--tile and --n-cameras must be at least 1" in capsys.readouterr().err
+    assert main(["model", "show", "--out", str(tmp_path), "--cameras", "-1"]) == 2
+    assert "--cameras must list indices in 0..7" in capsys.readouterr().err
+
+
+def test_model_info_lists_each_joints_dof_and_stops_quietly_at_a_closed_pipe():
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "twistcap.cli", "model", "info"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    assert proc.stdout is not None and proc.stderr is not None
+    first = proc.stdout.readline().decode()
+    second = proc.stdout.readline().decode()
+    proc.stdout.close()  # as `| head -2` does
+    err = proc.stderr.read().decode()
+    rc = proc.wait()
+    assert "16 joints, 39 DoF" in first and "Hips" in second and "6 DoF" in second
+    assert "Traceback" not in err and rc in (0, 141)  # 0: all was written before the close
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["model", "--help"], ["model", "show", "--help"]])

@@ -67,6 +67,12 @@ def test_demo_rejects_bad_options(tmp_path, capsys):
     capsys.readouterr()
     assert main(["demo", "--out", str(tmp_path), "--outline-scale", "0"]) == 2
     assert "--outline-scale must lie in (0, 1], got 0.0" in capsys.readouterr().err
+    assert main(["demo", "--out", str(tmp_path), "--models", ""]) == 2
+    assert "--models names no model" in capsys.readouterr().err
+    assert main(["demo", "--out", str(tmp_path), "--workers", "0"]) == 2
+    assert "--workers must be at least 1, got 0" in capsys.readouterr().err
+    assert main(["experiment", "grid", "--out", str(tmp_path), "--n", "0"]) == 2
+    assert "--n and --workers must be at least 1" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(("noise", "thicker"), [("dilation", True), ("erosion", False)])

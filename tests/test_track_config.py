@@ -319,8 +319,36 @@ def test_config_options_and_truth_are_checked(example):
     cfg = example / "track.toml"
     text = cfg.read_text()
     for old, new, message in (
-        ("stop_when_lost = false", 'stop_when_lost = "false"', "'stop_when_lost' must be a bool"),
-        ("max_rounds = 15", "max_rounds = 0", "max_rounds >= 1"),
+        (
+            "stop_when_lost = false",
+            'stop_when_lost = "false"',
+            "'stop_when_lost' must be true or false",
+        ),
+        ("max_rounds = 15", "max_rounds = 0", r"max_rounds must be >= 1, got 0"),
+        ("max_rounds = 15", "max_rounds = 1.5", "'max_rounds' must be a whole number, got 1.5"),
+        ("outline_scale = 1.0", "outline_scale = 0.0", r"outline_scale must be in \(0, 1\], got 0"),
+        ("girth_frames = 5", "girth_frames = -2", "girth_frames must be >= 1, got -2"),
+        (
+            'calibration = "cameras.json"',
+            'calibration = "camera.json"',
+            r"track.toml: calibration = 'camera.json': no such file or folder \(/",
+        ),
+        (
+            'file = "initial_pose.json"',
+            'file = "T"',
+            r"\[initial_pose\]: file = 'T': no such pose file .*'rest', 't', 'auto' "
+            r"\(did you mean 't'\?\)",
+        ),
+        (
+            'joints = "truth_joints.csv"',
+            'joints = "truth.csv"',
+            r"\[truth\]: joints = 'truth.csv': no such file",
+        ),
+        (
+            'masks = "masks/cam03/*.png"',
+            'masks = "mask/cam03/*.png"',
+            r"track.toml \[input.cameras\]: no silhouette files for cam03",
+        ),
         (
             "stride = 1 ",
             "treshold = 5\nstride = 1 ",
@@ -339,6 +367,55 @@ def test_config_options_and_truth_are_checked(example):
     cfg.write_text(text)
     with pytest.raises(ConfigError, match="no row for frame 3, joint 'LeftHand'"):
         run_config(cfg, example / "out", progress=False)
+    # a value that is not a number names its line, rather than reading as a missing row
+    bad = [r if not r.startswith("2,Hips,") else "2,Hips,nan,0.1,0.9" for r in rows]
+    truth.write_text("\n".join(bad) + "\n")
+    line = 1 + next(i for i, r in enumerate(bad) if r.startswith("2,Hips,"))
+    with pytest.raises(
+        ConfigError, match=rf"truth_joints.csv: line {line}: x, y, z must be finite"
+    ):
+        run_config(cfg, example / "out", progress=False)
+
+
+def test_a_resumed_run_must_keep_its_settings(example, tmp_path):
+    """--resume goes on only with the settings the run began with (a changed input or option
+    would not give the uninterrupted result); a longer frame range may extend it."""
+    cfg = example / "track.toml"
+    text = cfg.read_text()
+    first = run_config(cfg, tmp_path / "run", progress=False)
+    assert first["frames"] == 5
+    shutil.copytree(example / "masks" / "cam03", example / "masks" / "cam03b")  # the same masks
+    for old, new, changed in (
+        ("max_rounds = 15", "max_rounds = 14", "options.max_rounds"),
+        ('masks = "masks/cam03/*.png"', 'masks = "masks/cam03b/*.png"', "cameras.cam03"),
+        ("stride = 1 ", "stride = 2 ", "stride"),
+    ):
+        assert old in text, old
+        cfg.write_text(text.replace(old, new, 1))
+        with pytest.raises(ConfigError, match=rf"was started with other settings \({changed} "):
+            run_config(cfg, tmp_path / "run", resume=True, progress=False)
+    # the same settings from a copy of the project elsewhere: the paths are the config's
+    moved = tmp_path / "moved"
+    shutil.copytree(example, moved)
+    (moved / "track.toml").write_text(text)
+    again = run_config(moved / "track.toml", tmp_path / "run", resume=True, progress=False)
+    assert again["status"] == "complete" and again["frames"] == 5
+
+
+def test_track_command_errors_and_warnings(example, tmp_path, capsys):
+    cfg = example / "track.toml"
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert main(["track", str(cfg), "--out", str(afile), "--quiet"]) == 2
+    assert "a file is there; the run folder must be a folder" in capsys.readouterr().err
+    assert main(["track", str(example), "--out", str(tmp_path / "r"), "--quiet"]) == 2
+    assert "a folder, not a config file" in capsys.readouterr().err
+    # every camera sees nothing: the run completes with the pose kept, and says so
+    for png in (example / "masks").glob("cam*/*.png"):
+        cv2.imwrite(str(png), np.zeros_like(cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)))
+    assert main(["track", str(cfg), "--out", str(tmp_path / "blind"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: 5 of 5 frames had no usable view in any camera" in err
 
 
 def test_mask_files_sort_naturally(tmp_path):

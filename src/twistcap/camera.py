@@ -117,8 +117,12 @@ class Camera:
         R = np.asarray(self.R_cam_world, dtype=np.float64)
         t = np.asarray(self.t_cam_world, dtype=np.float64).ravel()
         where = f"camera {self.name!r}"
-        if K.shape != (3, 3) or not np.all(np.isfinite(K)):
-            raise ValueError(f"{where}: K must be a finite 3x3 matrix, got shape {K.shape}")
+        if K.shape != (3, 3):
+            raise ValueError(f"{where}: K must be a 3x3 matrix, got shape {K.shape}")
+        if not np.all(np.isfinite(K)):
+            names = ("fx", "skew", "cx", "", "fy", "cy", "", "", "1")
+            bad = [names[i] or f"K[{i // 3}][{i % 3}]" for i in np.flatnonzero(~np.isfinite(K))]
+            raise ValueError(f"{where}: K has non-finite entries ({', '.join(bad)}): {K.tolist()}")
         if K[0, 0] <= 0 or K[1, 1] <= 0:
             raise ValueError(f"{where}: focal lengths must be positive, got {K[0, 0]}, {K[1, 1]}")
         if dist.size == 4:

@@ -10,6 +10,10 @@ import numpy as np
 
 from twistcap import __version__
 
+# the calibration formats that can be read (twistcap.calibration.FORMATS; kept here so that the
+# parser does not import the calibration readers)
+FORMAT_NAMES = ("easymocap", "opencv-json", "qualisys", "toml")
+
 
 def _load_model(path: str | None, mesh: str):
     from twistcap.body import load_default_human, load_model
@@ -30,8 +34,9 @@ def cmd_model_info(args: argparse.Namespace) -> int:
     for j, name in enumerate(sk.names):
         parent = sk.names[sk.parents[j]] if sk.parents[j] >= 0 else "-"
         kind = JointKind(sk.kinds[j]).name.lower()
+        dof = int(sk.dofs[j])
         c = ", ".join(f"{v:+.3f}" for v in sk.centres_rest[j])
-        print(f"  {name:14s} {kind:9s} parent {parent:12s} centre ({c})")
+        print(f"  {name:14s} {kind:9s} {dof} DoF  parent {parent:12s} centre ({c})")
     return 0
 
 
@@ -52,9 +57,15 @@ def cmd_model_show(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    if args.tile < 1 or args.n_cameras < 1:
+        print(f"error: --tile and --n-cameras must be at least 1, got {args.tile} and "
+              f"{args.n_cameras}", file=sys.stderr)  # fmt: skip
+        return 2
     rig = studio_ring(args.n_cameras)
     try:
         cam_ids = [int(c) for c in args.cameras.split(",")]
+        if any(c < 0 for c in cam_ids):
+            raise IndexError
         cams = [rig[c] for c in cam_ids]
     except (ValueError, IndexError):
         print(
@@ -139,6 +150,8 @@ def cmd_experiment_convergence(args: argparse.Namespace) -> int:
 def cmd_experiment_grid(args: argparse.Namespace) -> int:
     from twistcap.experiments.grid import run_grid
 
+    if args.n < 1 or (args.workers is not None and args.workers < 1):
+        raise ValueError(f"--n and --workers must be at least 1, got {args.n} and {args.workers}")
     out = Path(args.out)
     summary = run_grid(out, workers=args.workers, n=args.n, options=_experiment_options(args))
     print(
@@ -182,9 +195,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
         outline_scale=args.outline_scale,
         refine_cameras=args.refine_cameras,
     )
+    if 0 < opts.cameras < 3:
+        print(f"warning: {opts.cameras} camera(s): silhouettes from so few views leave the depth "
+              "of the body poorly determined (the studio has 8)", file=sys.stderr)  # fmt: skip
     t0 = time.perf_counter()
     summary = run_demo(opts)
     print(summary_table(summary))
+    for model, run in summary["runs"].items():
+        for motion, per in run.get("motions", {}).items():
+            blind = per.get("frames_without_views") or []
+            if blind:
+                print(f"warning: {model} / {motion}: {len(blind)} of {per.get('frames')} frames "
+                      "had no usable view in any camera and kept the previous pose (see "
+                      "cameras_sat_out in its summary.json)", file=sys.stderr)  # fmt: skip
     print(
         f"wrote {opts.out / 'summary.json'} and the run folders in {opts.out} "
         f"({time.perf_counter() - t0:.0f} s)"
@@ -195,6 +218,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_track(args: argparse.Namespace) -> int:
     from twistcap.config import run_config
 
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out}: a file is there; the run folder must be a folder")
     summary = run_config(args.config, args.out, resume=args.resume, progress=not args.quiet)
     keys = ("status", "frames", "mean_iterations", "fps", "mpjpe_mm", "max_joint_error_mm")
     for k in keys:
@@ -213,8 +238,26 @@ def cmd_track(args: argparse.Namespace) -> int:
             f"{c} {v:.1f}" for c, v in tri["per_camera_median"].items() if v is not None
         )
         print(f"{'triangulation px':>20}: median {tri['median']:.1f} ({cams})")
+    _warn_missing_views(summary)
     print(f"wrote the run folder {args.out}")
     return 0
+
+
+def _warn_missing_views(summary: dict) -> None:
+    """Say on the terminal when frames were tracked without a view, or cameras sat out (the
+    summary holds the details)."""
+    frames = summary.get("frames") or 0
+    blind = summary.get("frames_without_views") or []
+    if blind:
+        which = ", ".join(str(k) for k in blind[:10]) + (", ..." if len(blind) > 10 else "")
+        print(f"warning: {len(blind)} of {frames} frames had no usable view in any camera and "
+              f"kept the previous pose (frames {which}); see cameras_sat_out in summary.json",
+              file=sys.stderr)  # fmt: skip
+    sat = summary.get("cameras_sat_out") or {}
+    if sat and len(blind) < len(sat):
+        cams = sorted({c for per in sat.values() for c in per})
+        print(f"warning: cameras sat out {len(sat)} frames ({', '.join(cams)}); see "
+              "cameras_sat_out in summary.json", file=sys.stderr)  # fmt: skip
 
 
 def _pairs(items: list[str], what: str) -> dict[str, str]:
@@ -241,6 +284,8 @@ def cmd_calibration_check(args: argparse.Namespace) -> int:
             raise ValueError(f"--size {name}={size}: expected WIDTHxHEIGHT") from None
         sizes[name] = (w, h)
     for name, path in _pairs(args.video, "--video").items():
+        if not Path(path).is_file():
+            raise ValueError(f"--video {name}={path}: no such file")
         cap = cv2.VideoCapture(path)
         ok, frame = cap.read()
         cap.release()
@@ -265,7 +310,20 @@ def cmd_calibration_check(args: argparse.Namespace) -> int:
 def cmd_calibration_convert(args: argparse.Namespace) -> int:
     from twistcap.calibration import load_calibration, save_calibration
 
+    src, dst = Path(args.input), Path(args.output)
+    if dst.exists() and src.exists() and (dst.resolve() == src.resolve() or (
+        src.is_dir() and dst.is_dir() and dst.samefile(src)
+    )):  # fmt: skip
+        raise ValueError(f"{dst}: is the input; write the converted calibration elsewhere")
+    if args.to == "easymocap" and dst.exists() and not dst.is_dir():
+        raise ValueError(f"{dst}: a file is there; EasyMocap's calibration is a folder "
+                         "(intri.yml, extri.yml)")  # fmt: skip
+    if args.to != "easymocap" and dst.is_dir():
+        raise ValueError(f"{dst}: a folder is there; give the file to write")
     rig = load_calibration(args.input, args.format)
+    suffix = {"opencv-json": ".json", "toml": ".toml"}.get(args.to)
+    if suffix and dst.suffix.lower() != suffix:
+        print(f"warning: writing {args.to} into {dst.name} (not a {suffix} name)", file=sys.stderr)
     save_calibration(args.output, rig, args.to)
     print(f"wrote {args.output} ({args.to}, {len(rig)} cameras)")
     return 0
@@ -495,17 +553,31 @@ def build_parser() -> argparse.ArgumentParser:
                           "differ from the videos', odd fields of view, strong distortion, "
                           "cameras that do not see a common volume. Exit status 1 on errors.")  # fmt: skip
     chk.add_argument("file", help="calibration file (or EasyMocap folder)")
-    chk.add_argument("--format", default=None, help="the format, if detection fails")
+    chk.add_argument("--format", default=None, choices=FORMAT_NAMES,
+                     help="the format, if detection fails")  # fmt: skip
     chk.add_argument("--video", action="append", default=[], metavar="NAME=PATH",
                      help="a camera's video, to compare image sizes (repeatable)")  # fmt: skip
     chk.add_argument("--size", action="append", default=[], metavar="NAME=WxH",
                      help="a camera's video size (repeatable)")  # fmt: skip
     chk.set_defaults(func=cmd_calibration_check)
-    conv_cal = csub.add_parser("convert", help="convert between calibration formats")
-    conv_cal.add_argument("input")
-    conv_cal.add_argument("output")
-    conv_cal.add_argument("--to", required=True, choices=["easymocap", "opencv-json", "toml"])
-    conv_cal.add_argument("--format", default=None, help="the input's format, if detection fails")
+    conv_cal = csub.add_parser(
+        "convert",
+        help="convert between calibration formats",
+        description="Read a calibration (format detected from the file, or --format) and write "
+        "it in another format. The cameras keep their names, intrinsics, distortion, poses and "
+        "image sizes.",
+    )
+    conv_cal.add_argument("input", help="calibration file (or EasyMocap folder) to read")
+    conv_cal.add_argument(
+        "output", help="file to write (for easymocap: a folder, given intri.yml and extri.yml)"
+    )
+    conv_cal.add_argument(
+        "--to", required=True, choices=["easymocap", "opencv-json", "toml"],
+        help="the format to write: easymocap (intri.yml/extri.yml), opencv-json, or toml "
+        "(Pose2Sim / Anipose)",
+    )  # fmt: skip
+    conv_cal.add_argument("--format", default=None, choices=FORMAT_NAMES,
+                          help="the input's format, if detection fails")  # fmt: skip
     conv_cal.set_defaults(func=cmd_calibration_convert)
 
     exp = sub.add_parser(
@@ -567,6 +639,18 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except (ValueError, KeyError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. `twistcap model info | head`: the reader left, not an error
+        import os
+
+        try:  # what is still buffered goes nowhere, rather than a second error at exit
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):  # stdout without a file descriptor
+            pass
+        return 141  # as a shell reports a command ended by SIGPIPE
+    except OSError as e:  # a folder where a file should be, no permission, disk full, ...
+        where = f": {e.filename}" if e.filename else ""
+        print(f"error: {e.strerror or e}{where}", file=sys.stderr)
         return 2
 
 

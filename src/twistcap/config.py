@@ -7,6 +7,7 @@ a config are relative to the config file. Errors name the config file and the ke
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,8 +65,21 @@ def _get(table: dict[str, Any], key: str, where: str, kind: type, default: Any =
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-        raise ConfigError(f"{where}: {key!r} must be a {kind.__name__}, got {value!r}")
+        raise ConfigError(f"{where}: {key!r} must be {_KIND_NAMES[kind]}, got {value!r}")
     return value
+
+
+_KIND_NAMES = {int: "a whole number", float: "a number", str: "a string",
+               bool: "true or false", list: "a list"}  # fmt: skip
+PRESET_POSES = ("rest", "t", "auto")
+
+
+def _existing(path: Path, where: str, key: str, raw: str, what: str = "") -> Path:
+    """``path`` (the config's ``key = raw``, resolved against the config's folder), or a
+    ``ConfigError`` naming the key when nothing is there."""
+    if not path.exists():
+        raise ConfigError(f"{where}: {key} = {raw!r}: no such {what or 'file'} ({path.resolve()})")
+    return path
 
 
 _KEYS = {
@@ -104,13 +118,22 @@ def load_config(path: str | Path) -> TrackConfig:
     where = str(p)
     for name, known in _KEYS.items():
         _check_keys(data if not name else data.get(name, {}), name, where, known)
-    calib = rel(_get(data, "calibration", where, str))
+    raw_calib = _get(data, "calibration", where, str)
+    calib = _existing(rel(raw_calib), where, "calibration", raw_calib, "file or folder")
     model = data.get("model", {})
     mfile = _get(model, "file", f"{where} [model]", str, "")
+    if mfile:
+        _existing(rel(mfile), f"{where} [model]", "file", mfile)
     kind = _get(model, "kind", f"{where} [model]", str, "ball")
     if kind not in ("ball", "revolute3"):
         raise ConfigError(f"{where} [model]: kind must be 'ball' or 'revolute3', got {kind!r}")
     init = _get(data.get("initial_pose", {}), "file", f"{where} [initial_pose]", str, "rest")
+    if init not in PRESET_POSES and not rel(init).exists():
+        hint = f" (did you mean {init.lower()!r}?)" if init.lower() in PRESET_POSES else ""
+        raise ConfigError(
+            f"{where} [initial_pose]: file = {init!r}: no such pose file ({rel(init).resolve()})"
+            f"; or one of {', '.join(repr(x) for x in PRESET_POSES)}{hint}"
+        )
     inp = data.get("input")
     if not isinstance(inp, dict):
         raise ConfigError(f"{where}: missing table [input]")
@@ -129,14 +152,14 @@ def load_config(path: str | Path) -> TrackConfig:
         kp = _get(t, "keypoints", w_c, str, "")
         if ikind == "masks":
             cameras[name] = {"masks": str(rel(_get(t, "masks", w_c, str)))}
-        elif ikind == "segment":
-            cameras[name] = {"video": str(rel(_get(t, "video", w_c, str)))}
         else:
+            video = _get(t, "video", w_c, str)
+            cameras[name] = {"video": str(_existing(rel(video), w_c, "video", video))}
+        if ikind == "video":
             bg = _get(t, "background", w_c, str, "median")
-            cameras[name] = {
-                "video": str(rel(_get(t, "video", w_c, str))),
-                "background": bg if bg in ("median", "mog2") else str(rel(bg)),
-            }
+            if bg not in ("median", "mog2"):
+                bg = str(_existing(rel(bg), w_c, "background", bg, "image (or 'median', 'mog2')"))
+            cameras[name]["background"] = bg
         if kp:
             cameras[name]["keypoints"] = str(rel(kp))
     with_kp = {c for c, v in cameras.items() if "keypoints" in v}
@@ -153,8 +176,10 @@ def load_config(path: str | Path) -> TrackConfig:
         )
     fps = _get(inp, "fps", w_in, float, 60.0)
     stride = _get(inp, "stride", w_in, int, 1)
-    if not fps > 0 or stride < 1:
-        raise ConfigError(f"{w_in}: fps must be > 0 and stride >= 1, got {fps} and {stride}")
+    if not fps > 0:
+        raise ConfigError(f"{w_in}: fps must be > 0, got {fps}")
+    if stride < 1:
+        raise ConfigError(f"{w_in}: stride must be >= 1, got {stride}")
     w_o = f"{where} [options]"
     o = data.get("options", {})
     options = {
@@ -183,8 +208,10 @@ def load_config(path: str | Path) -> TrackConfig:
         )
     if not 0 < options["keypoint_share"] < 1:
         raise ConfigError(f"{w_o}: keypoint_share must lie in (0, 1)")
-    if not 0 < options["outline_scale"] <= 1 or options["max_rounds"] < 1:
-        raise ConfigError(f"{w_o}: outline_scale must be in (0, 1] and max_rounds >= 1")
+    if not 0 < options["outline_scale"] <= 1:
+        raise ConfigError(f"{w_o}: outline_scale must be in (0, 1], got {options['outline_scale']}")
+    if options["max_rounds"] < 1:
+        raise ConfigError(f"{w_o}: max_rounds must be >= 1, got {options['max_rounds']}")
     if options["overlay_every"] < 1:
         raise ConfigError(f"{w_o}: overlay_every must be >= 1")
     lengths = _get(inp, "lengths", w_in, str, "error")
@@ -201,8 +228,9 @@ def load_config(path: str | Path) -> TrackConfig:
             f"{w_m}: fit_subject and fit_lengths both fit the height and limb lengths (from the "
             "keypoints and from the silhouettes); set one of them"
         )
-    if subject_frames < 1 or girth_frames < 1:
-        raise ConfigError(f"{w_m}: subject_frames and girth_frames must be >= 1")
+    for key, value in (("subject_frames", subject_frames), ("girth_frames", girth_frames)):
+        if value < 1:
+            raise ConfigError(f"{w_m}: {key} must be >= 1, got {value}")
     if (fit_subject or init == "auto") and not has_keypoints:
         what = "fit_subject = true" if fit_subject else 'initial_pose file = "auto"'
         raise ConfigError(
@@ -215,6 +243,8 @@ def load_config(path: str | Path) -> TrackConfig:
         raise ConfigError(f"{w_in}: model_complexity must be 0, 1 or 2, got {complexity}")
     truth = data.get("truth", {})
     tj = _get(truth, "joints", f"{where} [truth]", str, "")
+    if tj:
+        _existing(rel(tj), f"{where} [truth]", "joints", tj)
     return TrackConfig(
         path=p,
         calibration=calib,
@@ -279,13 +309,14 @@ def _read_joints_csv(path: Path, names: tuple[str, ...]) -> np.ndarray:
         with open(path, newline="") as f:
             for line, r in enumerate(csv.DictReader(f), start=2):
                 try:
-                    rows.setdefault(int(r["frame"]), {})[r["joint"]] = [
-                        float(r["x"]), float(r["y"]), float(r["z"]),
-                    ]  # fmt: skip
+                    xyz = [float(r["x"]), float(r["y"]), float(r["z"])]
+                    rows.setdefault(int(r["frame"]), {})[r["joint"]] = xyz
                 except (KeyError, TypeError, ValueError):
                     raise ConfigError(
                         f"{path}: line {line}: expected columns frame,joint,x,y,z with numbers"
                     ) from None
+                if not all(np.isfinite(xyz)):
+                    raise ConfigError(f"{path}: line {line}: x, y, z must be finite, got {xyz}")
     except FileNotFoundError:
         raise ConfigError(f"{path}: ground-truth file not found") from None
     if not rows:
@@ -374,6 +405,61 @@ def _check_same_matching(cfg: TrackConfig, tangent_planes: bool, out: Path, resu
         raise ConfigError(
             f"{cfg.path}: {out} was started with tangent_planes = {str(bool(old)).lower()}; "
             "resume it with the same [options] tangent_planes, or start a new run"
+        )
+
+
+def resume_key(cfg: TrackConfig) -> dict[str, Any]:
+    """What a resumed run must share with its first session for the two to give the result of
+    one uninterrupted run: everything that changes a tracked pose (paths relative to the
+    config's folder, so that a moved project resumes). Not in it: the end of the frame range
+    (a run may be extended), the ground truth, the overlays, the detections' cache folder, and
+    the subject fitting, which a resumed run settles with the body its first session saved
+    (see :func:`_subject_and_start`)."""
+    base = cfg.path.parent
+
+    def rel(v: str | Path | None) -> str | None:
+        return None if v is None else os.path.relpath(v, base)
+
+    presets = ("rest", "t", "auto")
+    key = {
+        "model": cfg.model_kind, "model_file": rel(cfg.model_file),
+        "calibration": rel(cfg.calibration), "input": cfg.input_kind,
+        "cameras": {c: {k: v if v in ("median", "mog2") else rel(v) for k, v in t.items()}
+                    for c, t in cfg.cameras.items()},
+        "first": cfg.first, "stride": cfg.stride, "fps": cfg.fps, "lengths": cfg.lengths,
+        "threshold": cfg.threshold, "model_complexity": cfg.model_complexity,
+        "initial_pose": cfg.initial_pose if cfg.initial_pose in presets else rel(cfg.initial_pose),
+        "options": {k: v for k, v in cfg.options.items()
+                    if k not in ("overlay_video", "overlay_every")},
+    }  # fmt: skip
+    return json.loads(json.dumps(key))  # as read back from summary.json
+
+
+def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> None:
+    """A resumed run goes on with the settings its first session began with (see
+    :func:`resume_key`); a run from before the key was kept is not checked."""
+    if not (resume and (out / "poses.npz").exists()):
+        return
+    try:
+        old = json.loads((out / "summary.json").read_text())["settings"]["resume_key"]
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        return
+    new = resume_key(cfg)
+    if not isinstance(old, dict):
+        return
+    changed = []
+    for k in sorted(set(old) | set(new)):
+        a, b = old.get(k), new.get(k)
+        if a == b:
+            continue
+        if isinstance(a, dict) and isinstance(b, dict):
+            changed += [f"{k}.{s}" for s in sorted(set(a) | set(b)) if a.get(s) != b.get(s)]
+        else:
+            changed.append(k)
+    if changed:
+        raise ConfigError(
+            f"{cfg.path}: {out} was started with other settings ({', '.join(changed)} "
+            "differ); resume it with the config it began with, or start a new run"
         )
 
 
@@ -540,10 +626,13 @@ def run_config(
     ball = load_model(cfg.model_file) if cfg.model_file else load_default_human("decimated")
     findings: list[str] = []
     if cfg.input_kind == "masks":
-        source: Any = MaskFolderSource(
-            rig, {c: v["masks"] for c, v in cfg.cameras.items()}, cfg.first, cfg.end,
-            cfg.stride, cfg.lengths,
-        )  # fmt: skip
+        try:
+            source: Any = MaskFolderSource(
+                rig, {c: v["masks"] for c, v in cfg.cameras.items()}, cfg.first, cfg.end,
+                cfg.stride, cfg.lengths,
+            )  # fmt: skip
+        except ValueError as e:  # no files, different counts, a bad size: say which config
+            raise ConfigError(f"{cfg.path} [input.cameras]: {e}") from None
     else:
         import cv2
 
@@ -591,6 +680,7 @@ def run_config(
         _check_same_matching(cfg, o["tangent_planes"], Path(out), resume)
         rig, cameras = _run_cameras(cfg, o["refine_cameras"], ball, rig, source, start, icp,
                                     Path(out), resume)  # fmt: skip
+        _check_same_run(cfg, Path(out), resume)
         fitting = cfg.fit_subject or cfg.fit_girth or cfg.fit_lengths
         through_cameras = fitting or cfg.initial_pose == "auto"
         if cameras is not None and not cameras["reused_on_resume"] and through_cameras:
@@ -639,7 +729,8 @@ def run_config(
                     "calibration_findings": findings, "cues": o["cues"],
                     "initial_pose": cfg.initial_pose, "subject": subject,
                     "lost_px": lost_px, "recover_limbs": o["recover_limbs"],
-                    "tangent_planes": o["tangent_planes"], "cameras_refined": cameras}  # fmt: skip
+                    "tangent_planes": o["tangent_planes"], "cameras_refined": cameras,
+                    "resume_key": resume_key(cfg)}  # fmt: skip
         initial = variant.from_ball_pose(start) if variant else start
         return run_tracking(
             model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,

@@ -263,6 +263,10 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
     """Run the demo (see the module docstring); writes and returns ``DIR/summary.json``."""
     from twistcap.io.run_folder import versions, write_json
 
+    if not opts.models:
+        raise ValueError(f"--models names no model; choose from {list(MODELS)}")
+    if opts.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {opts.workers}")
     bad = [m for m in opts.models if m not in MODELS]
     if bad:
         raise ValueError(f"unknown model(s) {bad}; choose from {list(MODELS)}")

@@ -32,6 +32,8 @@ def read_json(path: str | Path, what: str, error: type[ValueError] = ValueError)
         return json.loads(p.read_text())
     except FileNotFoundError:
         raise error(f"{p}: {what} not found") from None
+    except IsADirectoryError:
+        raise error(f"{p}: a folder, not a {what}") from None
     except json.JSONDecodeError as e:
         raise error(f"{p}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
 
@@ -45,6 +47,8 @@ def read_toml(
         return tomllib.loads(p.read_text())
     except FileNotFoundError:
         raise error(f"{p}: {what} not found{hint}") from None
+    except IsADirectoryError:
+        raise error(f"{p}: a folder, not a {what}{hint}") from None
     except tomllib.TOMLDecodeError as e:
         raise error(f"{p}: not valid TOML ({e})") from None
 

@@ -48,10 +48,10 @@ def _size_findings(cam: Camera, size: tuple[int, int]) -> list[Finding]:
     if (w, h) == (cam.width, cam.height):
         return []
     rel = max(abs(w - cam.width) / cam.width, abs(h - cam.height) / cam.height)
-    msg = f"the video is {w}x{h}, the calibration says {cam.width}x{cam.height}"
+    msg = f"the images are {w}x{h}, the calibration says {cam.width}x{cam.height}"
     if rel <= SIZE_TOLERANCE:
-        return [Finding("warning", cam.name, "image size", msg + "; K is kept and the video's "
-                        "size used (fit_to_video_sizes)")]  # fmt: skip
+        return [Finding("warning", cam.name, "image size", msg + "; tracking keeps K and uses "
+                        "the images' size")]  # fmt: skip
     return [Finding("error", cam.name, "image size", msg + "; a resized video needs a scaled K")]
 
 

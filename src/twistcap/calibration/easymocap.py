@@ -48,6 +48,11 @@ def load_easymocap(
     """The rig of an EasyMocap ``intri.yml`` / ``extri.yml`` pair (give either the folder or
     the path of ``intri.yml``)."""
     p = Path(folder_or_intri)
+    if p.exists() and not p.is_dir() and p.name != "intri.yml":
+        raise ValueError(
+            f"{p}: an EasyMocap calibration is a folder with intri.yml and extri.yml (or the path "
+            "of its intri.yml); give that, or the file's own format"
+        )
     intri = p / "intri.yml" if p.is_dir() else p
     extri = intri.with_name("extri.yml")
     fi, fe = _open(intri), _open(extri)

@@ -16,6 +16,7 @@ Errors name the file and the camera.
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -31,9 +32,12 @@ def _float(el: ET.Element, key: str, where: str) -> float:
     if v is None:
         raise ValueError(f"{where}: <{el.tag}> has no {key!r}")
     try:
-        return float(v)
+        x = float(v)
     except ValueError:
         raise ValueError(f"{where}: <{el.tag}> {key}={v!r} is not a number") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{where}: <{el.tag}> {key}={v!r} is not a finite number")
+    return x
 
 
 def load_qualisys(path: str | Path) -> CameraRig:
