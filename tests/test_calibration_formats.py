@@ -162,6 +162,9 @@ def test_calibration_cli(tmp_path, capsys):
 
 
 def test_calibration_cli_refuses_what_it_cannot_do(tmp_path, capsys):
+    import os
+
+    from twistcap.calibration import save_calibration
     from twistcap.cli import main
 
     save_rig_json(tmp_path / "rig.json", studio_ring(2))
@@ -169,13 +172,24 @@ def test_calibration_cli_refuses_what_it_cannot_do(tmp_path, capsys):
     # over its own input
     args = ["calibration", "convert", str(tmp_path / "rig.json"), str(tmp_path / "rig.json")]
     assert main([*args, "--to", "toml"]) == 2
-    assert "is the input" in capsys.readouterr().err
+    assert "would overwrite the input" in capsys.readouterr().err
     assert (tmp_path / "rig.json").read_text() == before
     # EasyMocap's calibration is a folder: not into a file
     (tmp_path / "afile").write_text("x")
     args = ["calibration", "convert", str(tmp_path / "rig.json"), str(tmp_path / "afile")]
     assert main([*args, "--to", "easymocap"]) == 2
     assert "a file is there; EasyMocap's calibration is a folder" in capsys.readouterr().err
+    # nor over an EasyMocap input, either way, nor through a hard link
+    save_calibration(tmp_path / "em", studio_ring(2), "easymocap")
+    for src, dst, fmt in (("em", "em/intri.yml", "toml"), ("em/intri.yml", "em", "easymocap")):
+        assert main(["calibration", "convert", str(tmp_path / src), str(tmp_path / dst),
+                     "--to", fmt]) == 2  # fmt: skip
+        assert "would overwrite the input" in capsys.readouterr().err
+    assert load_calibration(tmp_path / "em").names == studio_ring(2).names
+    os.link(tmp_path / "rig.json", tmp_path / "hard.json")
+    args = ["calibration", "convert", str(tmp_path / "rig.json"), str(tmp_path / "hard.json")]
+    assert main([*args, "--to", "opencv-json"]) == 2
+    assert "would overwrite the input" in capsys.readouterr().err
     # a name that does not fit the format is written, with a warning
     args = ["calibration", "convert", str(tmp_path / "rig.json"), str(tmp_path / "x.json")]
     assert main([*args, "--to", "toml"]) == 0

@@ -161,6 +161,18 @@ def test_model_info_lists_each_joints_dof_and_stops_quietly_at_a_closed_pipe():
     assert "Traceback" not in err and rc in (0, 141)  # 0: all was written before the close
 
 
+def test_a_broken_pipe_elsewhere_is_an_error(monkeypatch, capsys):
+    """Only a closed standard output ends a command quietly; another broken pipe is reported."""
+    import twistcap.cli as cli
+
+    def broken(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(cli, "cmd_model_info", broken)
+    assert cli.main(["model", "info"]) == 2
+    assert "error: Broken pipe" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("argv", [["--help"], ["model", "--help"], ["model", "show", "--help"]])
 def test_help_explains_each_command(argv, capsys):
     with pytest.raises(SystemExit) as e:

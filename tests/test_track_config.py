@@ -394,12 +394,56 @@ def test_a_resumed_run_must_keep_its_settings(example, tmp_path):
         cfg.write_text(text.replace(old, new, 1))
         with pytest.raises(ConfigError, match=rf"was started with other settings \({changed} "):
             run_config(cfg, tmp_path / "run", resume=True, progress=False)
+    # an edited calibration file, under the same name
+    calib = example / "cameras.json"
+    original = calib.read_text()
+    data = json.loads(original)
+    data["cameras"][0]["K"][0][0] *= 1.2
+    calib.write_text(json.dumps(data))
+    cfg.write_text(text)
+    with pytest.raises(ConfigError, match=r"other settings \(contents.calibration differ"):
+        run_config(cfg, tmp_path / "run", resume=True, progress=False)
+    calib.write_text(original)
     # the same settings from a copy of the project elsewhere: the paths are the config's
     moved = tmp_path / "moved"
     shutil.copytree(example, moved)
     (moved / "track.toml").write_text(text)
     again = run_config(moved / "track.toml", tmp_path / "run", resume=True, progress=False)
     assert again["status"] == "complete" and again["frames"] == 5
+
+
+def test_resume_keys_that_must_match(example, tmp_path):
+    """Settings that summary.json cannot hold as they are (inf) still match on resume, and a
+    run from before the key existed is resumed unchecked and keeps no key."""
+    cfg = example / "track.toml"
+    text = cfg.read_text()
+    assert "max_rounds = 15" in text and "lost_px" not in text
+    text = text.replace("max_rounds = 15", "max_rounds = 15\nlost_px = inf")
+    cfg.write_text(text.replace("[0, 5]", "[0, 2]"))
+    run_config(cfg, tmp_path / "run", progress=False)
+    cfg.write_text(cfg.read_text().replace("[0, 2]", "[0, 3]"))
+    assert run_config(cfg, tmp_path / "run", resume=True, progress=False)["frames"] == 3
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["settings"]["resume_key"]["options"]["lost_px"] == "inf"
+    del summary["settings"]["resume_key"]
+    (tmp_path / "run" / "summary.json").write_text(json.dumps(summary))
+    cfg.write_text(
+        cfg.read_text().replace("[0, 3]", "[0, 4]").replace("max_rounds = 15", "max_rounds = 14")
+    )
+    again = run_config(cfg, tmp_path / "run", resume=True, progress=False)
+    assert again["frames"] == 4 and again["settings"]["resume_key"] is None
+
+
+def test_video_inputs_may_be_image_sequences(example):
+    """A 'video' OpenCV reads as a numbered image sequence (or a stream) is not a file, so the
+    config does not ask for one; a plain missing video is named."""
+    cfg = example / "seq.toml"
+    body = 'calibration = "cameras.json"\n[input]\nkind = "video"\n'
+    cfg.write_text(body + '[input.cameras.cam00]\nvideo = "frames/cam00_%04d.png"\n')
+    assert load_config(cfg).cameras["cam00"]["video"].endswith("frames/cam00_%04d.png")
+    cfg.write_text(body + '[input.cameras.cam00]\nvideo = "cam00.mp4"\n')
+    with pytest.raises(ConfigError, match=r"\[input.cameras.cam00\]: video = 'cam00.mp4': no su"):
+        load_config(cfg)
 
 
 def test_track_command_errors_and_warnings(example, tmp_path, capsys):
@@ -416,6 +460,19 @@ def test_track_command_errors_and_warnings(example, tmp_path, capsys):
     assert main(["track", str(cfg), "--out", str(tmp_path / "blind"), "--quiet"]) == 0
     err = capsys.readouterr().err
     assert "warning: 5 of 5 frames had no usable view in any camera" in err
+    assert "cameras sat out some frames" not in err  # only the frames without any view
+
+
+def test_track_warns_when_cameras_sit_out(example, tmp_path, capsys):
+    """Frame 0 blank in every camera, frame 2 blank in cam03 only: one frame without views,
+    and cam03 named for the other."""
+    for png in [*(example / "masks").glob("cam*/000000.png"), example / "masks/cam03/000002.png"]:
+        cv2.imwrite(str(png), np.zeros_like(cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)))
+    cfg = example / "track.toml"
+    assert main(["track", str(cfg), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: 1 of 5 frames had no usable view in any camera" in err
+    assert "cameras sat out some frames (frames per camera: cam03 1)" in err
 
 
 def test_mask_files_sort_naturally(tmp_path):

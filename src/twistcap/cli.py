@@ -253,10 +253,16 @@ def _warn_missing_views(summary: dict) -> None:
         print(f"warning: {len(blind)} of {frames} frames had no usable view in any camera and "
               f"kept the previous pose (frames {which}); see cameras_sat_out in summary.json",
               file=sys.stderr)  # fmt: skip
-    sat = summary.get("cameras_sat_out") or {}
-    if sat and len(blind) < len(sat):
-        cams = sorted({c for per in sat.values() for c in per})
-        print(f"warning: cameras sat out {len(sat)} frames ({', '.join(cams)}); see "
+    per_camera: dict[str, int] = {}  # frames in which a camera sat out while others took part
+    blind_set = {str(k) for k in blind}
+    for frame, notes in (summary.get("cameras_sat_out") or {}).items():
+        if frame not in blind_set:
+            for cam in notes:
+                if cam != "fit":  # the frame's own note, not a camera
+                    per_camera[cam] = per_camera.get(cam, 0) + 1
+    if per_camera:
+        cams = ", ".join(f"{c} {n}" for c, n in sorted(per_camera.items()))
+        print(f"warning: cameras sat out some frames (frames per camera: {cams}); see "
               "cameras_sat_out in summary.json", file=sys.stderr)  # fmt: skip
 
 
@@ -311,10 +317,16 @@ def cmd_calibration_convert(args: argparse.Namespace) -> int:
     from twistcap.calibration import load_calibration, save_calibration
 
     src, dst = Path(args.input), Path(args.output)
-    if dst.exists() and src.exists() and (dst.resolve() == src.resolve() or (
-        src.is_dir() and dst.is_dir() and dst.samefile(src)
-    )):  # fmt: skip
-        raise ValueError(f"{dst}: is the input; write the converted calibration elsewhere")
+    # the files the input is read from (an EasyMocap calibration: the folder and its two files)
+    if src.is_dir() or src.name in ("intri.yml", "extri.yml"):
+        folder = src if src.is_dir() else src.parent
+        inputs = [folder, folder / "intri.yml", folder / "extri.yml"]
+    else:
+        inputs = [src]
+    written = [dst / "intri.yml", dst / "extri.yml"] if args.to == "easymocap" else [dst]
+    for w in (dst, *written):
+        if any(w.exists() and i.exists() and w.samefile(i) for i in inputs):
+            raise ValueError(f"{dst}: would overwrite the input {src}; write it elsewhere")
     if args.to == "easymocap" and dst.exists() and not dst.is_dir():
         raise ValueError(f"{dst}: a file is there; EasyMocap's calibration is a folder "
                          "(intri.yml, extri.yml)")  # fmt: skip
@@ -628,6 +640,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stdout_closed() -> bool:
+    """Whether standard output is a pipe whose reader has gone."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return True
+    except (OSError, ValueError):
+        return False
+    try:
+        import select
+
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in poller.poll(0))
+    except (OSError, ValueError, AttributeError):  # no poll (Windows) or no descriptor
+        return False
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -640,7 +670,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, KeyError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # e.g. `twistcap model info | head`: the reader left, not an error
+    except BrokenPipeError as e:
+        if not _stdout_closed():
+            print(f"error: {e.strerror or e}", file=sys.stderr)  # another pipe: a real error
+            return 2
+        # e.g. `twistcap model info | head`: the reader left, which is not an error
         import os
 
         try:  # what is still buffered goes nowhere, rather than a second error at exit

@@ -154,7 +154,10 @@ def load_config(path: str | Path) -> TrackConfig:
             cameras[name] = {"masks": str(rel(_get(t, "masks", w_c, str)))}
         else:
             video = _get(t, "video", w_c, str)
-            cameras[name] = {"video": str(_existing(rel(video), w_c, "video", video))}
+            if "%" in video or "://" in video:  # an image sequence or a stream, as OpenCV reads
+                cameras[name] = {"video": str(rel(video)) if "://" not in video else video}
+            else:
+                cameras[name] = {"video": str(_existing(rel(video), w_c, "video", video))}
         if ikind == "video":
             bg = _get(t, "background", w_c, str, "median")
             if bg not in ("median", "mog2"):
@@ -238,6 +241,9 @@ def load_config(path: str | Path) -> TrackConfig:
             "every [input.cameras.<name>]"
         )
     cache = _get(inp, "cache", w_in, str, "")
+    threshold = _get(inp, "threshold", w_in, float, 25.0)
+    if not (np.isfinite(threshold) and threshold >= 0):
+        raise ConfigError(f"{w_in}: threshold must be a finite number >= 0, got {threshold}")
     complexity = _get(inp, "model_complexity", w_in, int, 1)
     if complexity not in (0, 1, 2):
         raise ConfigError(f"{w_in}: model_complexity must be 0, 1 or 2, got {complexity}")
@@ -258,7 +264,7 @@ def load_config(path: str | Path) -> TrackConfig:
         end=frames[1] or None,
         stride=stride,
         lengths=lengths,
-        threshold=_get(inp, "threshold", w_in, float, 25.0),
+        threshold=threshold,
         truth_joints=rel(tj) if tj else None,
         options=options,
         fit_subject=fit_subject,
@@ -410,15 +416,42 @@ def _check_same_matching(cfg: TrackConfig, tangent_planes: bool, out: Path, resu
 
 def resume_key(cfg: TrackConfig) -> dict[str, Any]:
     """What a resumed run must share with its first session for the two to give the result of
-    one uninterrupted run: everything that changes a tracked pose (paths relative to the
-    config's folder, so that a moved project resumes). Not in it: the end of the frame range
-    (a run may be extended), the ground truth, the overlays, the detections' cache folder, and
-    the subject fitting, which a resumed run settles with the body its first session saved
-    (see :func:`_subject_and_start`)."""
-    base = cfg.path.parent
+    one uninterrupted run: the config's settings (paths relative to the config's folder, so that
+    a moved project resumes) and the contents of the calibration, model and initial pose files
+    (not those of the masks, videos or keypoint files: too large to read twice). Not in it: the
+    end of the frame range (a run may be extended), the ground truth, the overlays, the
+    detections' cache folder, and the subject fitting, which a resumed run settles with the body
+    its first session saved (see :func:`_subject_and_start`)."""
+    import hashlib
+
+    base = cfg.path.parent.resolve()
 
     def rel(v: str | Path | None) -> str | None:
-        return None if v is None else os.path.relpath(v, base)
+        if v is None or "://" in str(v):
+            return None if v is None else str(v)
+        return os.path.relpath(Path(v).resolve(), base)
+
+    def digest(path: Path | None) -> str | None:
+        if path is None or not path.exists():
+            return None
+        if path.is_dir() or path.name == "intri.yml":  # EasyMocap: both files of the folder
+            folder = path if path.is_dir() else path.parent
+            files = [folder / "intri.yml", folder / "extri.yml"]
+        else:
+            files = [path]
+        h = hashlib.sha256()
+        for f in files:
+            h.update(f.read_bytes() if f.exists() else b"")
+        return h.hexdigest()
+
+    def plain(x: Any) -> Any:  # as written to summary.json, where inf and NaN cannot go
+        if isinstance(x, dict):
+            return {k: plain(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [plain(v) for v in x]
+        if isinstance(x, float) and not np.isfinite(x):
+            return repr(x)
+        return x
 
     presets = ("rest", "t", "auto")
     key = {
@@ -431,22 +464,26 @@ def resume_key(cfg: TrackConfig) -> dict[str, Any]:
         "initial_pose": cfg.initial_pose if cfg.initial_pose in presets else rel(cfg.initial_pose),
         "options": {k: v for k, v in cfg.options.items()
                     if k not in ("overlay_video", "overlay_every")},
+        "contents": {"calibration": digest(cfg.calibration), "model": digest(cfg.model_file),
+                     "initial_pose": None if cfg.initial_pose in presets
+                     else digest(Path(cfg.initial_pose))},
     }  # fmt: skip
-    return json.loads(json.dumps(key))  # as read back from summary.json
+    return json.loads(json.dumps(plain(key)))  # as read back from summary.json
 
 
-def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> None:
+def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> dict[str, Any] | None:
     """A resumed run goes on with the settings its first session began with (see
-    :func:`resume_key`); a run from before the key was kept is not checked."""
+    :func:`resume_key`); returns the key to record, or ``None`` for a run from before the key
+    was kept (it is not checked, and what its frames were tracked with stays unknown)."""
+    new = resume_key(cfg)
     if not (resume and (out / "poses.npz").exists()):
-        return
+        return new
     try:
         old = json.loads((out / "summary.json").read_text())["settings"]["resume_key"]
     except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        return
-    new = resume_key(cfg)
+        return None
     if not isinstance(old, dict):
-        return
+        return None
     changed = []
     for k in sorted(set(old) | set(new)):
         a, b = old.get(k), new.get(k)
@@ -461,6 +498,7 @@ def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> None:
             f"{cfg.path}: {out} was started with other settings ({', '.join(changed)} "
             "differ); resume it with the config it began with, or start a new run"
         )
+    return new
 
 
 def _check_same_intrinsics(path: Path, refined: CameraRig, rig: CameraRig) -> None:
@@ -680,7 +718,7 @@ def run_config(
         _check_same_matching(cfg, o["tangent_planes"], Path(out), resume)
         rig, cameras = _run_cameras(cfg, o["refine_cameras"], ball, rig, source, start, icp,
                                     Path(out), resume)  # fmt: skip
-        _check_same_run(cfg, Path(out), resume)
+        key = _check_same_run(cfg, Path(out), resume)
         fitting = cfg.fit_subject or cfg.fit_girth or cfg.fit_lengths
         through_cameras = fitting or cfg.initial_pose == "auto"
         if cameras is not None and not cameras["reused_on_resume"] and through_cameras:
@@ -730,7 +768,7 @@ def run_config(
                     "initial_pose": cfg.initial_pose, "subject": subject,
                     "lost_px": lost_px, "recover_limbs": o["recover_limbs"],
                     "tangent_planes": o["tangent_planes"], "cameras_refined": cameras,
-                    "resume_key": resume_key(cfg)}  # fmt: skip
+                    "resume_key": key}  # fmt: skip
         initial = variant.from_ball_pose(start) if variant else start
         return run_tracking(
             model, rig, source, initial, out, cfg.fps / cfg.stride, opts, export_model=ball,
