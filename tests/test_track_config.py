@@ -463,6 +463,17 @@ def test_track_command_errors_and_warnings(example, tmp_path, capsys):
     assert "cameras sat out some frames" not in err  # only the frames without any view
 
 
+def test_track_frames_option_runs_a_trial_that_resume_extends(example, tmp_path):
+    out = tmp_path / "run"
+    cfg = str(example / "track.toml")
+    assert main(["track", cfg, "--out", str(out), "--quiet", "--frames", "2"]) == 0
+    assert json.loads((out / "summary.json").read_text())["frames"] == 2
+    assert main(["track", cfg, "--out", str(out), "--quiet", "--resume"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 5 and summary["resumed_from_frame"] == 2
+    assert main(["track", cfg, "--out", str(tmp_path / "r0"), "--frames", "0"]) == 2
+
+
 def test_track_warns_when_cameras_sit_out(example, tmp_path, capsys):
     """Frame 0 blank in every camera, frame 2 blank in cam03 only: one frame without views,
     and cam03 named for the other."""

@@ -220,7 +220,9 @@ def cmd_track(args: argparse.Namespace) -> int:
 
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValueError(f"--out {args.out}: a file is there; the run folder must be a folder")
-    summary = run_config(args.config, args.out, resume=args.resume, progress=not args.quiet)
+    summary = run_config(
+        args.config, args.out, resume=args.resume, progress=not args.quiet, frames=args.frames
+    )
     keys = ("status", "frames", "mean_iterations", "fps", "mpjpe_mm", "max_joint_error_mm")
     for k in keys:
         if summary.get(k) is not None:
@@ -550,6 +552,11 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--out", required=True, help="the run folder to write")
     track.add_argument("--resume", action="store_true", help="continue an interrupted run")
     track.add_argument("--quiet", action="store_true", help="no progress bar")
+    track.add_argument(
+        "--frames", type=int, default=None, metavar="N",
+        help="track at most the first N frames of the config's range (a trial run; --resume "
+        "without it, or with a larger N, goes on)",
+    )  # fmt: skip
     track.set_defaults(func=cmd_track)
 
     cal = sub.add_parser(

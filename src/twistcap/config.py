@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -637,9 +637,15 @@ def _subject_and_start(
 
 
 def run_config(
-    path: str | Path, out: str | Path, resume: bool = False, progress: bool = True
+    path: str | Path,
+    out: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    frames: int | None = None,
 ) -> dict[str, Any]:
-    """Track what the config describes into the run folder ``out``; returns the summary."""
+    """Track what the config describes into the run folder ``out``; returns the summary.
+    ``frames``, if given, tracks at most that many frames of the config's range (a trial run; a
+    later resume with more frames extends it)."""
     from twistcap.body import load_default_human, three_revolute_variant
     from twistcap.body.model_file import load_model
     from twistcap.calibration import load_calibration
@@ -651,6 +657,11 @@ def run_config(
     from twistcap.track.recovery import RecoveryOptions
 
     cfg = load_config(path)
+    if frames is not None:
+        if frames < 1:
+            raise ConfigError(f"--frames must be at least 1, got {frames}")
+        end = cfg.first + frames * cfg.stride
+        cfg = replace(cfg, end=end if cfg.end is None else min(cfg.end, end))
     rig: CameraRig = load_calibration(cfg.calibration)
     unknown = sorted(set(cfg.cameras) - set(rig.names))
     if unknown:
