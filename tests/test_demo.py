@@ -36,6 +36,27 @@ def test_demo_writes_both_runs_and_their_folders(tmp_path, capsys):
         assert run["mpjpe_mm"] < 20.0
 
 
+def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
+    """--resume with more frames extends the runs, with the first frames as they were; with
+    another noise or outline resolution it is refused, naming the setting."""
+    out = tmp_path / "demo"
+    base = ["demo", "--out", str(out), "--cameras", "4", "--workers", "1", "--models", "ball",
+            "--motion", str(CLIP), "--no-video", "--quiet"]  # fmt: skip
+    assert main([*base, "--frames", "2"]) == 0
+    folder = out / "ball" / "fast_arm_rotations"
+    with np.load(folder / "poses.npz") as z:
+        first = z["params"].copy()
+    assert main([*base, "--frames", "3", "--resume"]) == 0
+    per = json.loads((folder / "summary.json").read_text())
+    assert per["frames"] == 3 and per["resumed_from_frame"] == 2
+    with np.load(folder / "poses.npz") as z:
+        np.testing.assert_array_equal(z["params"][:2], first)
+    capsys.readouterr()
+    for extra, changed in ((["--noise", "erosion"], "noise"), (["--outline-scale", "0.5"], "icp")):
+        assert main([*base, "--frames", "3", "--resume", *extra]) == 2
+        assert f"was started with other settings ({changed} differ)" in capsys.readouterr().err
+
+
 def test_demo_passes_the_matching_and_camera_options_on(tmp_path):
     """--no-tangent-planes reaches the tracker's matches, --cull-back-faces its outline renders
     and --refine-cameras the rig; all are recorded in the summaries."""

@@ -105,6 +105,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
 
     from twistcap.body import load_default_human, three_revolute_variant
     from twistcap.camera import studio_ring
+    from twistcap.io.run_folder import settings_changed
     from twistcap.pipeline import RunOptions, run_tracking
     from twistcap.silhouette.correspondences import MatchOptions
     from twistcap.synth.noise import apply_to_model, apply_to_rig
@@ -172,8 +173,15 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "recover_limbs": opts.recover_limbs,
                 "cameras_refined": cameras,
             }
+            folder = opts.out / kind / name
+            changed = settings_changed(folder, settings, ("frames",)) if opts.resume else []
+            if changed:  # a resumed run must go on as the run it continues (more frames may)
+                raise ValueError(
+                    f"{folder} was started with other settings ({', '.join(changed)} differ); "
+                    "resume it with the same options, or give another --out"
+                )
             out[name] = run_tracking(
-                model, rig_used, source, initial, opts.out / kind / name, fps,
+                model, rig_used, source, initial, folder, fps,
                 run_opts, export_model=body, to_export=to_export,
                 truth=studio.truth(), resume=opts.resume, settings=settings,
                 label=f"{kind} {name}",

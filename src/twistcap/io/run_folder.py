@@ -110,25 +110,46 @@ def versions() -> dict[str, str]:
     }
 
 
+def json_ready(x: Any) -> Any:
+    """``x`` as :func:`write_json` stores it: numpy values as Python ones, tuples as lists, keys
+    as strings, NaN and infinities as ``None``."""
+    if isinstance(x, dict):
+        return {str(k): json_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_ready(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return json_ready(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """Write ``data`` as indented JSON, atomically (NaN written as null)."""
+    atomic_write(path, lambda p: p.write_text(json.dumps(json_ready(data), indent=2) + "\n"))
 
-    def clean(x: Any) -> Any:
-        if isinstance(x, dict):
-            return {str(k): clean(v) for k, v in x.items()}
-        if isinstance(x, (list, tuple)):
-            return [clean(v) for v in x]
-        if isinstance(x, np.ndarray):
-            return clean(x.tolist())
-        if isinstance(x, (np.floating, float)):
-            return None if not np.isfinite(x) else float(x)
-        if isinstance(x, (np.integer,)):
-            return int(x)
-        if isinstance(x, np.bool_):
-            return bool(x)
-        return x
 
-    atomic_write(path, lambda p: p.write_text(json.dumps(clean(data), indent=2) + "\n"))
+def settings_changed(
+    folder: Path, settings: dict[str, Any], may_change: tuple[str, ...] = ()
+) -> list[str]:
+    """The top-level ``settings`` that differ from those of the run in ``folder`` (its
+    ``summary.json``), other than ``may_change``; empty for a folder without frames or without
+    a readable summary."""
+    if not (folder / "poses.npz").exists():
+        return []
+    try:
+        old = json.loads((folder / "summary.json").read_text())["settings"]
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        return []
+    if not isinstance(old, dict):
+        return []
+    new = json.loads(json.dumps(json_ready(settings)))
+    keys = sorted((set(old) | set(new)) - set(may_change))
+    return [k for k in keys if old.get(k) != new.get(k)]
 
 
 def _input_step(frames: NDArray[np.int64], index: NDArray[np.int64]) -> int:
