@@ -164,8 +164,10 @@ def test_calibration_cli(tmp_path, capsys):
 def test_calibration_cli_refuses_what_it_cannot_do(tmp_path, capsys):
     import os
 
-    from twistcap.calibration import save_calibration
-    from twistcap.cli import main
+    from twistcap.calibration import FORMATS, save_calibration
+    from twistcap.cli import FORMAT_NAMES, main
+
+    assert set(FORMAT_NAMES) == set(FORMATS)  # the parser's --format choices are the readers'
 
     save_rig_json(tmp_path / "rig.json", studio_ring(2))
     before = (tmp_path / "rig.json").read_text()
