@@ -1,0 +1,36 @@
+"""Import a BVH file with Blender's own importer and write where Blender puts each bone's head,
+per frame, as JSON: a check of ``twistcap.io.bvh_export`` against the tool it writes for.
+
+Run with a Python that has Blender as a module (``pip install bpy``; bpy 5.0 wheels are for
+CPython 3.11, and bpy pins its own numpy, so use a virtual environment of its own, not the
+project's): ``python tools/blender_bvh_heads.py motion.bvh heads.json``. The importer runs with
+its defaults (forward -Z, up Y, scale 1, native Euler order), as a user's File > Import would.
+``tests/test_bvh_blender.py`` runs this when ``TWISTCAP_BLENDER_PYTHON`` names such a Python.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def main(bvh: str, out: str) -> None:
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    bpy.ops.import_anim.bvh(filepath=bvh, frame_start=1)  # the defaults otherwise
+    arm = next(o for o in scene.objects if o.type == "ARMATURE")
+    first, last = (round(f) for f in arm.animation_data.action.frame_range)
+    heads: dict[str, list[list[float]]] = {b.name: [] for b in arm.pose.bones}
+    for frame in range(first, last + 1):  # the BVH's frame k is Blender's frame 1 + k
+        scene.frame_set(frame)
+        for b in arm.pose.bones:
+            heads[b.name].append(list(arm.matrix_world @ b.head))
+    rest = {b.name: list(arm.matrix_world @ b.head_local) for b in arm.data.bones}
+    with open(out, "w") as f:
+        json.dump({"bpy": bpy.app.version_string, "heads": heads, "rest_heads": rest}, f)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])
