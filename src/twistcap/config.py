@@ -256,7 +256,7 @@ def load_config(path: str | Path) -> TrackConfig:
         calibration=calib,
         model_file=rel(mfile) if mfile else None,
         model_kind=kind,
-        initial_pose=init if init in ("rest", "t", "auto") else str(rel(init)),
+        initial_pose=init if init in PRESET_POSES else str(rel(init)),
         input_kind=ikind,
         cameras=cameras,
         fps=fps,
@@ -453,7 +453,7 @@ def resume_key(cfg: TrackConfig) -> dict[str, Any]:
             return repr(x)
         return x
 
-    presets = ("rest", "t", "auto")
+    presets = PRESET_POSES
     key = {
         "model": cfg.model_kind, "model_file": rel(cfg.model_file),
         "calibration": rel(cfg.calibration), "input": cfg.input_kind,
