@@ -91,3 +91,16 @@ def test_body_twist_is_the_adjoint_of_the_spatial_one(human, rng):
     xi_b = lie.se3_adjoint(lie.se3_inverse(g)) @ xi_s
     np.testing.assert_allclose(xi_b[3:], g[:3, :3].T @ omega_s, atol=1e-14)
     np.testing.assert_allclose(xi_b[:3], -np.cross(xi_b[3:], sk.centres_rest[j]), atol=1e-13)
+
+
+def test_a_pose_of_another_skeleton_is_refused(human):
+    import pytest
+
+    from twistcap.body import three_revolute_variant
+
+    other = three_revolute_variant(human).model.skeleton
+    pose = Pose.identity(other)
+    with pytest.raises(ValueError, match="the pose has 30 joints but the skeleton has 16"):
+        absolute_twists(human.skeleton, pose)
+    with pytest.raises(ValueError, match="the pose has 30 joints but the skeleton has 16"):
+        relative_motion(human.skeleton, human.rest_pose(), pose)

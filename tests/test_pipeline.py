@@ -480,3 +480,27 @@ def test_cropped_masks_iou_matches_full_images(rng):
     np.testing.assert_array_equal(CroppedMask.from_full(a).full(), a)
     empty = CroppedMask.from_full(np.zeros((60, 80), bool))
     assert iou(empty, empty) == 1.0 and iou(empty, CroppedMask.from_full(a)) == 0.0
+
+
+def test_ctrl_c_while_the_figures_are_written_is_told_in_the_summary(
+    human, motion, tmp_path, monkeypatch
+):
+    """The tracking is whole and kept; the summary says the plots and overlays are not, and
+    --resume (nothing left to track) writes them."""
+    import twistcap.pipeline as pipeline
+
+    real = pipeline._figures
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pipeline, "_figures", interrupted)
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        _run(human, motion, out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == len(motion)
+    assert "interrupted while the plots and overlays" in summary["overlays_skipped"]
+    monkeypatch.setattr(pipeline, "_figures", real)
+    again = _run(human, motion, out, resume=True)
+    assert "overlays_skipped" not in again and (out / "plots").is_dir()

@@ -570,3 +570,75 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
         json.loads((tmp_path / "rays" / "summary.json").read_text())["settings"]["tangent_planes"]
         is False
     )
+
+
+class _FakeCapture:
+    """A video of 10 frames at 25 fps whose frame k is filled with k; after a read fails at
+    frame 4, a seek lands one frame early (what a damaged MP4 does), with that frame's time."""
+
+    def __init__(self, path):
+        self.pos, self.broken = 0, False
+
+    def isOpened(self):
+        return True
+
+    def get(self, prop):
+        if prop == cv2.CAP_PROP_FRAME_COUNT:
+            return 10.0
+        if prop == cv2.CAP_PROP_FPS:
+            return 25.0
+        if prop == cv2.CAP_PROP_POS_MSEC:
+            return 1000.0 * (self.pos - 1) / 25.0  # the last decoded frame's time
+        raise AssertionError(prop)
+
+    def set(self, prop, value):
+        assert prop == cv2.CAP_PROP_POS_FRAMES
+        self.pos = int(value) - (1 if self.broken and value > 4 else 0)
+
+    def read(self):
+        if self.pos == 4:
+            self.broken, self.pos = True, 5
+            return False, None
+        frame = np.full((2, 3, 3), self.pos, np.uint8)
+        self.pos += 1
+        return True, frame
+
+    def release(self):
+        pass
+
+
+def test_a_video_frame_the_decoder_cannot_find_sits_out_rather_than_shifting(monkeypatch):
+    """After a failed read, a frame that the seek lands next to (its time stamp says so) is
+    not taken for the frame asked for: the camera sits those frames out."""
+    import twistcap.io.sources as sources
+    from twistcap.camera import Camera, CameraRig
+
+    cam = studio_ring(1)[0]
+    rig = CameraRig((Camera("c", cam.K, cam.dist, cam.R_cam_world, cam.t_cam_world, 3, 2),))
+    monkeypatch.setattr(sources.cv2, "VideoCapture", _FakeCapture)
+    video = sources.VideoFrames(rig, {"c": "fake.mp4"})
+    got = [video.read("c", k) for k in range(8)]
+    assert [None if f is None else int(f[0, 0, 0]) for f in got] == [0, 1, 2, 3, None, None,
+                                                                       None, None]  # fmt: skip
+    # without the damage, frames read out of order are the ones asked for
+    video = sources.VideoFrames(rig, {"c": "fake.mp4"})
+    assert [int(video.read("c", k)[0, 0, 0]) for k in (2, 0, 3, 1, 9)] == [2, 0, 3, 1, 9]
+
+
+def test_track_reports_what_the_summary_would_keep_unseen(capsys):
+    from twistcap.cli import POOR_IOU, _warn_findings
+
+    summary = {
+        "iou": {"mean": 0.11},
+        "settings": {
+            "calibration_findings": ["warning: cam01: image size: the images are 1920x1080"],
+            "subject": {"notes": ["LeftLeg factor 2.514 clamped to 1.250"]},
+        },
+    }
+    _warn_findings(summary)
+    err = capsys.readouterr().err
+    assert "calibration: warning: cam01: image size" in err
+    assert "subject fit: LeftLeg factor 2.514 clamped to 1.250" in err
+    assert f"covers the silhouettes poorly (mean IoU 0.11, below {POOR_IOU})" in err
+    _warn_findings({"iou": {"mean": 0.82}, "settings": {}})
+    assert capsys.readouterr().err == ""

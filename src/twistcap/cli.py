@@ -241,8 +241,29 @@ def cmd_track(args: argparse.Namespace) -> int:
         )
         print(f"{'triangulation px':>20}: median {tri['median']:.1f} ({cams})")
     _warn_missing_views(summary)
+    _warn_findings(summary)
     print(f"wrote the run folder {args.out}")
     return 0
+
+
+def _warn_findings(summary: dict) -> None:
+    """Say on the terminal what summary.json records about the calibration, the subject fit
+    and a poor fit, which would otherwise go unseen."""
+    settings = summary.get("settings") or {}
+    for finding in settings.get("calibration_findings") or []:
+        print(f"calibration: {finding}", file=sys.stderr)
+    for note in (settings.get("subject") or {}).get("notes") or []:
+        print(f"subject fit: {note}", file=sys.stderr)
+    iou = (summary.get("iou") or {}).get("mean")
+    if iou is not None and iou < POOR_IOU:
+        print(f"warning: the model covers the silhouettes poorly (mean IoU {iou:.2f}, below "
+              f"{POOR_IOU}): check the first pose, the calibration and the masks",
+              file=sys.stderr)  # fmt: skip
+
+
+# below this mean silhouette IoU a run is reported as a poor fit (the studio's clean runs reach
+# 0.99, the real recording 0.82, the moderate calibration error 0.73-0.78)
+POOR_IOU = 0.5
 
 
 def _warn_missing_views(summary: dict) -> None:

@@ -382,7 +382,14 @@ def run_tracking(
     }
     folder.write_summary(summary)
     if status != "failed":
-        _figures(folder, model, rig, source, opt, label, overlays=source_free)
+        try:
+            _figures(folder, model, rig, source, opt, label, overlays=source_free)
+        except KeyboardInterrupt:  # the tracking is kept; say that the figures are not whole
+            summary["overlays_skipped"] = (
+                "interrupted while the plots and overlays were written; --resume writes them"
+            )
+            folder.write_summary(summary)
+            raise
     if failure is not None:
         raise failure
     return summary

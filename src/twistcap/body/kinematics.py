@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twistcap import lie
-from twistcap.body.pose import Pose, _check
+from twistcap.body.pose import Pose, check_pose
 from twistcap.body.skeleton import JointKind, Skeleton
 
 Array = NDArray[np.float64]
@@ -128,7 +128,7 @@ def _fk_kernel(parents, kinds, q, axes_rest, root, rotations, angles, G, centres
 def forward_kinematics(skeleton: Skeleton, pose: Pose) -> Kinematics:
     """World motions, joint centres and current joint axes at ``pose`` (compiled; the product
     of exponentials of the module docstring)."""
-    _check(skeleton, pose)
+    check_pose(skeleton, pose)
     J = skeleton.n_joints
     G = np.empty((J, 4, 4))
     centres = np.empty((J, 3))

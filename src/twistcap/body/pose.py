@@ -78,7 +78,7 @@ class Pose:
 
     def to_vector(self, skeleton: Skeleton) -> Array:
         """Flat parameter vector ``(n_dof,)`` (see the module docstring)."""
-        _check(skeleton, self)
+        check_pose(skeleton, self)
         out = np.zeros(skeleton.n_dof)
         offsets = skeleton.dof_offsets
         rotvecs = lie.so3_log(self.rotations)
@@ -125,7 +125,8 @@ class Pose:
         return cls(root, rot, ang)
 
 
-def _check(skeleton: Skeleton, pose: Pose) -> None:
+def check_pose(skeleton: Skeleton, pose: Pose) -> None:
+    """``ValueError`` unless ``pose`` is a pose of ``skeleton`` (as many joints)."""
     if pose.n_joints != skeleton.n_joints:
         raise ValueError(
             f"the pose has {pose.n_joints} joints but the skeleton has {skeleton.n_joints}"

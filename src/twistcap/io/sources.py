@@ -130,6 +130,7 @@ class VideoFrames:
         self.paths = {c: str(videos[c]) for c in rig.names}
         self._caps: dict[str, cv2.VideoCapture] = {}
         self._pos: dict[str, int] = {}
+        self._t0: dict[str, float] = {}  # the time stamp of frame 0 (a video may not start at 0)
         counts = {}
         for c, p in self.paths.items():
             cap = cv2.VideoCapture(p)
@@ -137,6 +138,7 @@ class VideoFrames:
                 raise ValueError(f"camera {c!r}: cannot open video {p}")
             n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
             ok, frame = cap.read()
+            self._t0[c] = cap.get(cv2.CAP_PROP_POS_MSEC) if ok else 0.0  # frame 0's time
             if not ok or n <= 0:
                 raise ValueError(f"camera {c!r}: {p} has no readable frames (corrupt video?)")
             cam = rig[c]
@@ -152,11 +154,20 @@ class VideoFrames:
         self.frames = _frame_range(self.n_video, first, end, stride)
 
     def read(self, c: str, index: int) -> Image | None:
-        """Frame ``index`` of camera ``c``'s video, or ``None`` if it cannot be decoded."""
+        """Frame ``index`` of camera ``c``'s video, or ``None`` if it cannot be decoded, or if
+        after a seek the decoder lands on another frame than ``index`` (its timestamp is not the
+        frame's: in a damaged video a seek can land one frame early, and the frames would then
+        be silently shifted)."""
         cap = self._caps[c]
-        if self._pos[c] != index:
+        seeked = self._pos[c] != index
+        if seeked:
             cap.set(cv2.CAP_PROP_POS_FRAMES, index)
         ok, frame = cap.read()
+        if ok and seeked and index > 0:
+            fps = cap.get(cv2.CAP_PROP_FPS)
+            ms = cap.get(cv2.CAP_PROP_POS_MSEC) - self._t0[c]  # the decoded frame's time
+            if fps > 0 and abs(ms - 1000.0 * index / fps) > 500.0 / fps:
+                ok = False
         self._pos[c] = index + 1 if ok else -1
         return frame if ok else None
 

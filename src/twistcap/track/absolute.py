@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from twistcap import lie
 from twistcap.body.kinematics import forward_kinematics
-from twistcap.body.pose import Pose
+from twistcap.body.pose import Pose, check_pose
 from twistcap.body.skeleton import JointKind, Skeleton
 
 Array = NDArray[np.float64]
@@ -66,6 +66,7 @@ def _ball(skeleton: Skeleton) -> NDArray[np.int64]:
 
 def absolute_twists(skeleton: Skeleton, pose: Pose) -> AbsoluteTwists:
     """The absolute twists of a pose, directly (one log per joint)."""
+    check_pose(skeleton, pose)
     ball = np.zeros((skeleton.n_joints, 6))
     b = _ball(skeleton)
     omega = lie.so3_log(pose.rotations[b])
@@ -77,7 +78,8 @@ def absolute_twists(skeleton: Skeleton, pose: Pose) -> AbsoluteTwists:
 def relative_motion(skeleton: Skeleton, previous: Pose, current: Pose) -> RelativeMotion:
     """The spatial relative motion that :func:`twistcap.body.apply_update` semantics turn
     ``previous`` into ``current`` with (ball rotations about the centres at ``previous``)."""
-    kin = forward_kinematics(skeleton, previous)
+    check_pose(skeleton, current)
+    kin = forward_kinematics(skeleton, previous)  # (checks previous)
     root = lie.se3_log(current.root @ lie.se3_inverse(previous.root))
     ball = np.zeros((skeleton.n_joints, 6))
     for j in _ball(skeleton):
@@ -93,7 +95,7 @@ def compose_absolute(
 ) -> AbsoluteTwists:
     """Eq. 23-28: the absolute twists of frame N from those of frame N-1, the pose of frame N-1
     (for the parents' accumulated motions ``g_{n-1}``) and the relative motion."""
-    kin = forward_kinematics(skeleton, previous)
+    kin = forward_kinematics(skeleton, previous)  # (checks the pose against the skeleton)
     root = lie.se3_log(lie.se3_exp(relative.root) @ lie.se3_exp(previous_abs.root))
     ball = np.zeros_like(previous_abs.ball)
     for j in _ball(skeleton):
