@@ -284,3 +284,33 @@ def test_pose_rejects_bad_values(human):
         Pose(np.eye(4), np.full((sk.n_joints, 3, 3), np.nan), np.zeros((sk.n_joints, 2)))
     with pytest.raises(ValueError, match="delta holds NaN"):
         apply_update(sk, Pose.identity(sk), np.full(sk.n_dof, np.nan))
+
+
+def test_a_pose_holds_rotations_and_a_rigid_root(human, rng):
+    """What the exponential map and composed rotations give passes (rounding of 1e-15); a scaled,
+    sheared or mirrored matrix, a non-rigid root, NaN, or angles of another size do not."""
+    from twistcap.body import Pose
+
+    p = human.rest_pose()
+    R = lie.so3_exp(rng.normal(size=(p.n_joints, 3)))
+    for _ in range(50):  # many compositions: rounding accumulates, still far below the bound
+        R = R @ lie.so3_exp(rng.normal(size=(p.n_joints, 3)))
+    Pose(p.root, R, p.angles)
+    cases = []
+    for j, M in ((3, 1.01 * np.eye(3)), (5, np.diag([1.0, 1.0, -1.0]))):  # scaled; mirrored
+        bad = R.copy()
+        bad[j] = M
+        cases.append(((p.root, bad, p.angles), rf"Pose.rotations\[{j}\] is not a rotation"))
+    root = p.root.copy()
+    root[:3, :3] = [[1.0, 1e-3, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]  # sheared
+    cases.append(((root, R, p.angles), "Pose.root is not a rotation"))
+    root = p.root.copy()
+    root[3, 0] = 0.5
+    cases.append(((root, R, p.angles), "last row must be 0 0 0 1"))
+    ang = p.angles.copy()
+    ang[2, 0] = np.nan
+    cases.append(((p.root, R, ang), "Pose.angles holds NaN"))
+    cases.append(((p.root, R, np.zeros((3, 2))), r"Pose.angles must be \(J, 2\) for the J = 16"))
+    for args, message in cases:
+        with pytest.raises(ValueError, match=message):
+            Pose(*args)
