@@ -106,7 +106,11 @@ class SolveResult:
 
     Attributes:
         pose: the final pose.
-        converged: whether a convergence test was met before ``max_iterations``.
+        converged: whether a convergence test was met before ``max_iterations``. It says that
+            the error stopped falling, not that the pose is determined: with too few
+            constraints (``conditions`` infinite) the step leaves the undetermined directions
+            as they were (Levenberg-Marquardt) or takes the minimum-norm solution, and converges
+            all the same.
         iterations: the number of linear solves (updates) performed.
         errors: ``(iterations + 1,)`` mean point-to-line distance (metres, Eq. 15) at the start and
             after each iteration.
