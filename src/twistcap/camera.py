@@ -260,6 +260,7 @@ class CameraRig:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The cameras' names, in the rig's order."""
         return tuple(c.name for c in self.cameras)
 
 

@@ -34,9 +34,12 @@ class BodyModel:
             )
 
     def rest_pose(self) -> Pose:
+        """The pose in which the mesh is the rest mesh (every joint at zero)."""
         return Pose.identity(self.skeleton)
 
     def kinematics(self, pose: Pose) -> Kinematics:
+        """Forward kinematics of ``pose``: segment motions, joint centres and axes in the
+        world."""
         return forward_kinematics(self.skeleton, pose)
 
     def vertices(self, pose: Pose) -> Array:

@@ -106,6 +106,7 @@ class Pose:
         rotations: ArrayLike | None = None,
         angles: ArrayLike | None = None,
     ) -> Pose:
+        """A copy with the parts given replaced (checked as a new pose is)."""
         return Pose(
             self.root if root is None else np.asarray(root, dtype=np.float64),
             self.rotations if rotations is None else np.asarray(rotations, dtype=np.float64),

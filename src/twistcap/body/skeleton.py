@@ -109,12 +109,14 @@ class Skeleton:
         return int(self.dofs.sum())
 
     def index(self, name: str) -> int:
+        """The index of the joint called ``name`` (``KeyError`` naming the joints if none)."""
         try:
             return self.names.index(name)
         except ValueError:
             raise KeyError(f"no joint named {name!r}; joints are {list(self.names)}") from None
 
     def joints_of_kind(self, kind: JointKind) -> NDArray[np.int64]:
+        """``(K,)`` the indices of the joints of ``kind``, in order."""
         return np.flatnonzero(self.kinds == kind)
 
     @cached_property
