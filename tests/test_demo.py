@@ -55,6 +55,14 @@ def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
     for extra, changed in ((["--noise", "erosion"], "noise"), (["--outline-scale", "0.5"], "icp")):
         assert main([*base, "--frames", "3", "--resume", *extra]) == 2
         assert f"was started with other settings ({changed} differ)" in capsys.readouterr().err
+    # the threads per camera change no result: runs begun two at a time resume one at a time
+    two = ["demo", "--out", str(tmp_path / "two"), "--cameras", "4", "--models", "ball,revolute3",
+           "--motion", str(CLIP), "--no-video", "--quiet"]  # fmt: skip
+    assert main([*two, "--workers", "2", "--frames", "2"]) == 0
+    assert main([*two, "--workers", "1", "--frames", "3", "--resume"]) == 0
+    per = json.loads((tmp_path / "two" / "revolute3" / "cmu_131_01_first40" / "summary.json")
+                     .read_text())  # fmt: skip
+    assert per["frames"] == 3 and per["resumed_from_frame"] == 2
 
 
 def test_demo_passes_the_matching_and_camera_options_on(tmp_path):

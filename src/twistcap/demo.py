@@ -165,7 +165,9 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "cameras": opts.cameras,
                 "frames": len(poses),
                 "noise": str(opts.noise) or "clean",
-                "icp": asdict(icp),
+                # the threads change no result (so a resume may use others)
+                "icp": {k: v for k, v in asdict(icp).items() if k != "threads"},
+                "threads": icp.threads,
                 "girth": girth,
                 "lengths": lengths,
                 "keypoints_px": opts.keypoints_px,
@@ -174,7 +176,9 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "cameras_refined": cameras,
             }
             folder = opts.out / kind / name
-            changed = settings_changed(folder, settings, ("frames",)) if opts.resume else []
+            changed = (
+                settings_changed(folder, settings, ("frames", "threads")) if opts.resume else []
+            )
             if changed:  # a resumed run must go on as the run it continues (more frames may)
                 raise ValueError(
                     f"{folder} was started with other settings ({', '.join(changed)} differ); "

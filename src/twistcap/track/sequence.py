@@ -28,10 +28,13 @@ from twistcap.track.icp import FrameFit, SilhouetteFitter
 def predict_constant_velocity(previous: Pose, current: Pose) -> Pose:
     """The next pose if the motion from ``previous`` to ``current`` repeats: the root's and each
     joint's rotation increment applied once more (in the same frames as the pose parameters),
-    angles extrapolated linearly."""
+    angles extrapolated linearly. The rotations are projected back onto rotations: the
+    extrapolation doubles each matrix's rounding error, and over a tracked sequence (each
+    frame's fit starting from its prediction) the error would grow by about 2.4 times a frame."""
     root = (current.root @ lie.se3_inverse(previous.root)) @ current.root
+    root[:3, :3] = lie.so3_project(root[:3, :3])
     dR = current.rotations @ np.swapaxes(previous.rotations, 1, 2)
-    rot = dR @ current.rotations
+    rot = lie.so3_project(dR @ current.rotations)
     ang = 2.0 * current.angles - previous.angles
     return Pose(root, rot, ang)
 
