@@ -131,7 +131,7 @@ class Camera:
             raise ValueError(f"{where}: dist must hold 4 or 5 finite values (k1 k2 p1 p2 [k3])")
         if R.shape != (3, 3) or not np.all(np.isfinite(R)):
             raise ValueError(f"{where}: R_cam_world must be a finite 3x3 matrix")
-        if np.max(np.abs(R @ R.T - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0:
+        if lie.first_non_rotation(R[None]) >= 0:
             raise ValueError(f"{where}: R_cam_world is not a rotation (orthonormal, det +1)")
         if t.shape != (3,) or not np.all(np.isfinite(t)):
             raise ValueError(f"{where}: t_cam_world must hold 3 finite values")

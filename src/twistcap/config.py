@@ -453,7 +453,7 @@ def resume_key(cfg: TrackConfig) -> dict[str, Any]:
             return repr(x)
         return x
 
-    presets = PRESET_POSES
+    presets = PRESET_POSES  # (short, for the table below)
     key = {
         "model": cfg.model_kind, "model_file": rel(cfg.model_file),
         "calibration": rel(cfg.calibration), "input": cfg.input_kind,
@@ -475,24 +475,15 @@ def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> dict[str, Any]
     """A resumed run goes on with the settings its first session began with (see
     :func:`resume_key`); returns the key to record, or ``None`` for a run from before the key
     was kept (it is not checked, and what its frames were tracked with stays unknown)."""
+    from twistcap.io.run_folder import settings_changed, stored_settings
+
     new = resume_key(cfg)
     if not (resume and (out / "poses.npz").exists()):
         return new
-    try:
-        old = json.loads((out / "summary.json").read_text())["settings"]["resume_key"]
-    except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        return None
+    old = (stored_settings(out) or {}).get("resume_key")
     if not isinstance(old, dict):
         return None
-    changed = []
-    for k in sorted(set(old) | set(new)):
-        a, b = old.get(k), new.get(k)
-        if a == b:
-            continue
-        if isinstance(a, dict) and isinstance(b, dict):
-            changed += [f"{k}.{s}" for s in sorted(set(a) | set(b)) if a.get(s) != b.get(s)]
-        else:
-            changed.append(k)
+    changed = settings_changed(old, new, nested=True)
     if changed:
         raise ConfigError(
             f"{cfg.path}: {out} was started with other settings ({', '.join(changed)} "

@@ -105,7 +105,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
 
     from twistcap.body import load_default_human, three_revolute_variant
     from twistcap.camera import studio_ring
-    from twistcap.io.run_folder import settings_changed
+    from twistcap.io.run_folder import settings_changed, stored_settings
     from twistcap.pipeline import RunOptions, run_tracking
     from twistcap.silhouette.correspondences import MatchOptions
     from twistcap.synth.noise import apply_to_model, apply_to_rig
@@ -176,9 +176,8 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "cameras_refined": cameras,
             }
             folder = opts.out / kind / name
-            changed = (
-                settings_changed(folder, settings, ("frames", "threads")) if opts.resume else []
-            )
+            old = stored_settings(folder) if opts.resume else None
+            changed = [] if old is None else settings_changed(old, settings, ("frames", "threads"))
             if changed:  # a resumed run must go on as the run it continues (more frames may)
                 raise ValueError(
                     f"{folder} was started with other settings ({', '.join(changed)} differ); "

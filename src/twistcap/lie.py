@@ -290,6 +290,40 @@ def so3_log(R: ArrayLike) -> Array:
     return quat_to_rotvec(rotmat_to_quat(R))
 
 
+# how far from orthonormal a matrix may be and still count as a rotation (largest entry of
+# |R R^T - I|): far above the 1e-15 of the exponential map and of composed rotations, far below a
+# wrong matrix
+ROTATION_TOL = 1e-6
+
+
+@numba.njit(cache=True)
+def _first_non_rotation(R, tol):
+    for j in range(R.shape[0]):
+        for a in range(3):
+            for b in range(3):
+                d = R[j, a, 0] * R[j, b, 0] + R[j, a, 1] * R[j, b, 1] + R[j, a, 2] * R[j, b, 2]
+                if abs(d - (1.0 if a == b else 0.0)) > tol:
+                    return j
+        det = (
+            R[j, 0, 0] * (R[j, 1, 1] * R[j, 2, 2] - R[j, 1, 2] * R[j, 2, 1])
+            - R[j, 0, 1] * (R[j, 1, 0] * R[j, 2, 2] - R[j, 1, 2] * R[j, 2, 0])
+            + R[j, 0, 2] * (R[j, 1, 0] * R[j, 2, 1] - R[j, 1, 1] * R[j, 2, 0])
+        )
+        if det < 0.0:
+            return j
+    return -1
+
+
+def first_non_rotation(R: ArrayLike, tol: float = ROTATION_TOL) -> int:
+    """The index of the first of the matrices ``R`` ``(N, 3, 3)`` that is not a rotation
+    (``|R R^T - I| > tol`` somewhere, or ``det R < 0``), or ``-1`` when all are (compiled: about
+    a microsecond for a skeleton's rotations)."""
+    M = np.ascontiguousarray(R, dtype=np.float64)
+    if M.ndim != 3 or M.shape[1:] != (3, 3):
+        raise ValueError(f"R must be (N, 3, 3), got {M.shape}")
+    return int(_first_non_rotation(M, float(tol)))
+
+
 def so3_project(R: ArrayLike) -> Array:
     """Nearest rotation matrix (Frobenius norm) to each ``(..., 3, 3)`` matrix, by SVD."""
     M = _as_matrices(R, 3, "R")

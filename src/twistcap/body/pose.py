@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -28,31 +27,6 @@ from twistcap import lie
 from twistcap.body.skeleton import JointKind, Skeleton
 
 Array = NDArray[np.float64]
-# how far from orthonormal a pose's rotation may be (|R R^T - I|, largest entry): far above the
-# 1e-15 of the exponential map and of composed rotations, far below a wrong matrix
-ROTATION_TOL = 1e-6
-
-
-@numba.njit(cache=True)
-def _first_non_rotation(root_R, R, tol):
-    """0 if ``root_R`` ``(3, 3)`` is not a rotation, ``1 + j`` if ``R[j]`` is the first of
-    ``R`` ``(J, 3, 3)`` that is not (``|M M^T - I| > tol`` somewhere, or ``det M < 0``), else
-    ``-1``."""
-    for j in range(R.shape[0] + 1):
-        M = root_R if j == 0 else R[j - 1]
-        for a in range(3):
-            for b in range(3):
-                d = M[a, 0] * M[b, 0] + M[a, 1] * M[b, 1] + M[a, 2] * M[b, 2]
-                if abs(d - (1.0 if a == b else 0.0)) > tol:
-                    return j
-        det = (
-            M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
-            - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
-            + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])
-        )
-        if det < 0.0:
-            return j
-    return -1
 
 
 @dataclass(frozen=True)
@@ -80,10 +54,11 @@ class Pose:
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"Pose.{name} holds NaN or infinite values")
         # rotations (orthonormal, det +1, to well above rounding) and a rigid root
-        bad = _first_non_rotation(np.ascontiguousarray(root[:3, :3]), rot, ROTATION_TOL)
+        if lie.first_non_rotation(root[None, :3, :3]) >= 0:
+            raise ValueError("Pose.root is not a rotation (orthonormal, det +1)")
+        bad = lie.first_non_rotation(rot)
         if bad >= 0:
-            where = "root" if bad == 0 else f"rotations[{bad - 1}]"
-            raise ValueError(f"Pose.{where} is not a rotation (orthonormal, det +1)")
+            raise ValueError(f"Pose.rotations[{bad}] is not a rotation (orthonormal, det +1)")
         if np.any(root[3] != (0.0, 0.0, 0.0, 1.0)):
             raise ValueError(f"Pose.root's last row must be 0 0 0 1, got {root[3]}")
         object.__setattr__(self, "root", root)

@@ -133,23 +133,38 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
     atomic_write(path, lambda p: p.write_text(json.dumps(json_ready(data), indent=2) + "\n"))
 
 
-def settings_changed(
-    folder: Path, settings: dict[str, Any], may_change: tuple[str, ...] = ()
-) -> list[str]:
-    """The top-level ``settings`` that differ from those of the run in ``folder`` (its
-    ``summary.json``), other than ``may_change``; empty for a folder without frames or without
-    a readable summary."""
+def stored_settings(folder: Path) -> dict[str, Any] | None:
+    """The ``settings`` of the run in ``folder`` (its ``summary.json``), or ``None`` for a folder
+    without frames or without a readable summary."""
     if not (folder / "poses.npz").exists():
-        return []
+        return None
     try:
         old = json.loads((folder / "summary.json").read_text())["settings"]
     except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        return []
-    if not isinstance(old, dict):
-        return []
-    new = json.loads(json.dumps(json_ready(settings)))
-    keys = sorted((set(old) | set(new)) - set(may_change))
-    return [k for k in keys if old.get(k) != new.get(k)]
+        return None
+    return old if isinstance(old, dict) else None
+
+
+def settings_changed(
+    old: dict[str, Any],
+    new: dict[str, Any],
+    may_change: tuple[str, ...] = (),
+    nested: bool = False,
+) -> list[str]:
+    """The entries of ``new`` (compared as :func:`write_json` stores it) that differ from the
+    stored ``old``, other than ``may_change``: their names, or with ``nested`` the names
+    ``key.entry`` one level down where both sides are tables."""
+    new = json.loads(json.dumps(json_ready(new)))
+    changed = []
+    for k in sorted((set(old) | set(new)) - set(may_change)):
+        a, b = old.get(k), new.get(k)
+        if a == b:
+            continue
+        if nested and isinstance(a, dict) and isinstance(b, dict):
+            changed += [f"{k}.{s}" for s in sorted(set(a) | set(b)) if a.get(s) != b.get(s)]
+        else:
+            changed.append(k)
+    return changed
 
 
 def _input_step(frames: NDArray[np.int64], index: NDArray[np.int64]) -> int:
