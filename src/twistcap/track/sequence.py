@@ -8,7 +8,9 @@ pose stayed within a few millimetres (measured 2026-12-15). Measured again the s
 tangent-plane matches, on the 90-frame demo (ball joints, clean): the rounds per frame fall
 (3.3 / 4.1 against 5.1 / 6.8 on the walk / the arms), but tracking is lost at frame 20 of the
 walk and frame 41 of the arms (MPJPE up to then 13.3 / 6.8 mm, against 1.8 / 1.4 mm over all 90
-frames without prediction). A frame whose fit has lost the person
+frames without prediction). Measured again on 2026-12-21, after the predicted rotations were
+projected back onto rotations (``tools/prediction_check.py``): the walk is still lost at frame 20,
+the arms at frame 89 (a joint over 100 mm from frame 82 on). A frame whose fit has lost the person
 (mean match distance above ``lost_px``, or far fewer correspondences than the first frame) stops
 the run with :class:`TrackingLost`; the frames before it are kept."""
 
