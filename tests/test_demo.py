@@ -66,20 +66,23 @@ def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
 
 
 def test_demo_passes_the_matching_and_camera_options_on(tmp_path):
-    """--no-tangent-planes reaches the tracker's matches, --cull-back-faces its outline renders
-    and --refine-cameras the rig; all are recorded in the summaries."""
+    """--no-tangent-planes and --no-normal-check reach the tracker's matches, --cull-back-faces
+    its outline renders and --refine-cameras the rig; all are recorded in the summaries."""
     out = tmp_path / "demo"
     rc = main(["demo", "--out", str(out), "--frames", "2", "--cameras", "4", "--workers", "1",
                "--motion", str(CLIP), "--models", "ball", "--no-tangent-planes",
-               "--cull-back-faces", "--outline-scale", "0.5", "--refine-cameras", "--no-video",
+               "--no-normal-check", "--cull-back-faces", "--outline-scale", "0.5",
+               "--refine-cameras", "--no-video",
                "--quiet"])  # fmt: skip
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["settings"]["tangent_planes"] is False
+    assert summary["settings"]["normal_check"] is False
     assert summary["settings"]["cull_back_faces"] is True
     assert summary["settings"]["refine_cameras"] is True
     per = json.loads((out / "ball" / "fast_arm_rotations" / "summary.json").read_text())
     assert per["settings"]["icp"]["match"]["tangent_planes"] is False
+    assert per["settings"]["icp"]["match"]["normal_check"] is False
     assert per["settings"]["icp"]["cull_back_faces"] is True
     assert per["settings"]["icp"]["outline_scale"] == 0.5
     refined = per["settings"]["cameras_refined"]

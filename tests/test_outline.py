@@ -6,6 +6,7 @@ import numpy as np
 
 from twistcap.body.poses import reach_pose
 from twistcap.camera import studio_ring
+from twistcap.silhouette.correspondences import MatchOptions, match_outline
 from twistcap.silhouette.outline import (
     boundary_pixels,
     boundary_tangents,
@@ -144,3 +145,85 @@ def test_compiled_outline_equals_the_numpy_definition(human):
             ref_ids, ref_px = _model_outline_reference(cam, verts, human.mesh.faces)
             assert ids.size > 100
             assert np.array_equal(ids, ref_ids) and np.array_equal(px, ref_px)
+
+
+def _sphere(centre, radius, n=3000):
+    """A triangulated sphere: ``(vertices (n, 3), faces)`` (the convex hull of a Fibonacci
+    lattice)."""
+    from scipy.spatial import ConvexHull
+
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    theta = np.pi * (1 + 5**0.5) * i
+    unit = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
+    return np.asarray(centre) + radius * unit, ConvexHull(unit).simplices.astype(np.int64)
+
+
+def _front_camera():
+    from twistcap.camera import Camera, look_at
+
+    K = np.array([[1000.0, 0, 500], [0, 1000.0, 500], [0, 0, 1]])
+    return Camera("front", K, np.zeros(5), *look_at([0.0, -3.0, 1.0], [0.0, 0.0, 1.0]),
+                  1000, 1000)  # fmt: skip
+
+
+def _unit(a):
+    return a / np.linalg.norm(a, axis=1, keepdims=True)
+
+
+def test_model_outline_normals_point_into_a_spheres_disc():
+    """Seen from the front, a sphere's silhouette is a disc about its projected centre: at each
+    outline vertex the normal is a unit vector pointing to that centre, to within the 3x3
+    filter's steps on a pixel staircase (measured: 6.4 degrees on average, 24 at most); the
+    outline and its vertices are those of model_outline."""
+    from twistcap.silhouette.outline import model_outline_normals
+
+    cam = _front_camera()
+    centre = np.array([0.0, 0.0, 1.0])
+    verts, faces = _sphere(centre, 0.25)
+    ids, px, normals = model_outline_normals(cam, verts, faces)
+    ids0, px0 = model_outline(cam, verts, faces)
+    assert np.array_equal(ids, ids0) and np.array_equal(px, px0) and ids.size > 200
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-12)
+    to_centre = _unit(cam.project(centre[None])[0] - px)
+    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals, to_centre), -1, 1)))
+    assert angle.mean() < 10.0 and angle.max() < 30.0, (angle.mean(), angle.max())
+
+
+def test_normal_check_drops_exactly_the_matches_between_edges_that_face_apart():
+    """The model a sphere; the image two discs: the same sphere 2 px higher, and a second
+    sphere beside it, 6 px from the model's side. The model's outline is nearest to its own
+    disc (the normals agree), while the second disc's near side, matched back to the model's
+    outline, faces the other way. Against the closed-form normals of the discs (to their
+    projected centres): with the check every match whose normals agree (cosine above 0.3) is
+    kept and every one whose normals oppose (below -0.3) is dropped; without it both kinds are
+    there."""
+    from twistcap.silhouette.views import observe
+
+    cam = _front_camera()
+    centre = np.array([0.0, 0.0, 1.0])
+    own, beside = centre + [0.0, 0.0, 0.006], centre + [0.52, 0.0, 0.0]
+    verts, faces = _sphere(centre, 0.25)
+    mask = rasterize(cam, _sphere(own, 0.25)[0], faces).mask
+    mask |= rasterize(cam, _sphere(beside, 0.25)[0], faces).mask
+    contour = observe(mask).contour
+    c_model = cam.project(centre[None])[0][0]
+    c_own, c_beside = cam.project(np.array([own, beside]))[0]
+
+    def matches(check):
+        m = match_outline(cam, verts, faces, contour, options=MatchOptions(normal_check=check))
+        vertex_px = cam.project(verts[m.vertex])[0]
+        # each contour pixel belongs to the nearer disc
+        near_own = np.linalg.norm(m.pixels - c_own, axis=1) < np.linalg.norm(
+            m.pixels - c_beside, axis=1
+        )
+        c_image = np.where(near_own[:, None], c_own, c_beside)
+        cos = np.einsum("ij,ij->i", _unit(c_model - vertex_px), _unit(c_image - m.pixels))
+        return {(int(v), int(r)): c for v, r, c in zip(m.vertex, m.contour_row, cos, strict=True)}
+
+    every, kept = matches(False), matches(True)
+    assert set(kept) <= set(every)
+    agree = {k for k, c in every.items() if c > 0.3}
+    oppose = {k for k, c in every.items() if c < -0.3}
+    assert len(agree) > 50 and len(oppose) > 50, (len(agree), len(oppose))
+    assert agree <= set(kept) and not oppose & set(kept)

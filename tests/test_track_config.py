@@ -570,6 +570,23 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
         json.loads((tmp_path / "rays" / "summary.json").read_text())["settings"]["tangent_planes"]
         is False
     )
+    # likewise the normal check (on by default); a run from before the option was made without
+    # it, so resuming it with the check is refused
+    assert load_config(cfg).options["normal_check"] is True
+    assert "normal_check = true" in plain
+    cfg.write_text(plain.replace("normal_check = true", "normal_check = false"))
+    assert load_config(cfg).options["normal_check"] is False
+    assert main(["track", str(cfg), "--out", str(tmp_path / "unchecked"), "--quiet"]) == 0
+    summary_path = tmp_path / "unchecked" / "summary.json"
+    assert json.loads(summary_path.read_text())["settings"]["normal_check"] is False
+    cfg.write_text(plain)
+    with pytest.raises(ConfigError, match="normal_check = false"):
+        run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    old = json.loads(summary_path.read_text())
+    del old["settings"]["normal_check"]  # as a run from before the option recorded it
+    summary_path.write_text(json.dumps(old))
+    with pytest.raises(ConfigError, match="normal_check = false"):
+        run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
 
 
 class _FakeCapture:

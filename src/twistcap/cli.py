@@ -191,6 +191,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         fit_subject=args.fit_subject,
         recover_limbs=args.recover_limbs,
         tangent_planes=args.tangent_planes,
+        normal_check=args.normal_check,
         cull_back_faces=args.cull_back_faces,
         outline_scale=args.outline_scale,
         refine_cameras=args.refine_cameras,
@@ -528,6 +529,14 @@ def build_parser() -> argparse.ArgumentParser:
         "the point to the plane through the camera centre and the contour's tangent line "
         "(the default); --no-tangent-planes holds it to the ray through the matched pixel, as "
         "in the paper",
+    )
+    demo.add_argument(
+        "--normal-check",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="drop a match whose model outline and image contour face different ways (their "
+        "normals more than 90 degrees apart), e.g. a limb's inner side matched to the far side "
+        "of a closed gap (the default); --no-normal-check keeps every match within reach",
     )
     demo.add_argument(
         "--cull-back-faces",

@@ -11,7 +11,7 @@ import os
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +19,9 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
 from twistcap.textfiles import read_json, read_toml
+
+if TYPE_CHECKING:
+    from twistcap.silhouette.correspondences import MatchOptions
 
 EXAMPLE = "examples/studio/track.toml"
 EXAMPLE_VIDEO = "examples/pose2sim-demo/track.toml"
@@ -92,7 +95,7 @@ _KEYS = {
     "truth": {"joints"},
     "options": {"outline_scale", "max_rounds", "stop_when_lost", "overlay_video",
                 "overlay_every", "cues", "keypoint_share", "lost_px", "recover_limbs",
-                "tangent_planes", "refine_cameras"},
+                "tangent_planes", "normal_check", "refine_cameras"},
 }  # fmt: skip
 
 
@@ -196,6 +199,7 @@ def load_config(path: str | Path) -> TrackConfig:
         "lost_px": _get(o, "lost_px", w_o, float, 0.0),  # 0: 1 % of the image diagonal
         "recover_limbs": _get(o, "recover_limbs", w_o, bool, False),
         "tangent_planes": _get(o, "tangent_planes", w_o, bool, True),
+        "normal_check": _get(o, "normal_check", w_o, bool, True),
         "refine_cameras": _get(o, "refine_cameras", w_o, bool, False),
     }
     if options["lost_px"] < 0:
@@ -399,19 +403,24 @@ def _run_cameras(
     return refined, info
 
 
-def _check_same_matching(cfg: TrackConfig, tangent_planes: bool, out: Path, resume: bool) -> None:
-    """A resumed run goes on with the contour matches its first session used."""
+def _check_same_matching(cfg: TrackConfig, match: MatchOptions, out: Path, resume: bool) -> None:
+    """A resumed run goes on with the contour matches its first session used. A run from before
+    the ``tangent_planes`` option is not checked; one from before ``normal_check`` was made
+    without the check."""
     if not (resume and (out / "poses.npz").exists()):
         return
     try:
-        old = json.loads((out / "summary.json").read_text())["settings"]["tangent_planes"]
-    except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        return  # a run from before the option: nothing to compare with
-    if bool(old) != tangent_planes:
-        raise ConfigError(
-            f"{cfg.path}: {out} was started with tangent_planes = {str(bool(old)).lower()}; "
-            "resume it with the same [options] tangent_planes, or start a new run"
-        )
+        settings = json.loads((out / "summary.json").read_text())["settings"]
+        old = {"tangent_planes": bool(settings["tangent_planes"]),
+               "normal_check": bool(settings.get("normal_check", False))}  # fmt: skip
+    except (OSError, KeyError, TypeError, AttributeError, json.JSONDecodeError):
+        return  # a run from before the options: nothing to compare with
+    for key, value in old.items():
+        if value != getattr(match, key):
+            raise ConfigError(
+                f"{cfg.path}: {out} was started with {key} = {str(value).lower()}; "
+                f"resume it with the same [options] {key}, or start a new run"
+            )
 
 
 def resume_key(cfg: TrackConfig) -> dict[str, Any]:
@@ -712,12 +721,12 @@ def run_config(
         icp = IcpOptions(
             outline_scale=o["outline_scale"], max_rounds=o["max_rounds"], cues=o["cues"],
             keypoints=KeypointOptions(share=o["keypoint_share"]),
-            match=MatchOptions(tangent_planes=o["tangent_planes"]),
+            match=MatchOptions(tangent_planes=o["tangent_planes"], normal_check=o["normal_check"]),
         )  # fmt: skip
         base = ball
         ball, start, subject = _subject_and_start(cfg, base, rig, source, icp, Path(out), resume,
                                                   progress)  # fmt: skip
-        _check_same_matching(cfg, o["tangent_planes"], Path(out), resume)
+        _check_same_matching(cfg, icp.match, Path(out), resume)
         rig, cameras = _run_cameras(cfg, o["refine_cameras"], ball, rig, source, start, icp,
                                     Path(out), resume)  # fmt: skip
         key = _check_same_run(cfg, Path(out), resume)
@@ -769,7 +778,8 @@ def run_config(
                     "calibration_findings": findings, "cues": o["cues"],
                     "initial_pose": cfg.initial_pose, "subject": subject,
                     "lost_px": lost_px, "recover_limbs": o["recover_limbs"],
-                    "tangent_planes": o["tangent_planes"], "cameras_refined": cameras,
+                    "tangent_planes": o["tangent_planes"], "normal_check": o["normal_check"],
+                    "cameras_refined": cameras,
                     "resume_key": key}  # fmt: skip
         initial = variant.from_ball_pose(start) if variant else start
         return run_tracking(

@@ -67,6 +67,8 @@ class DemoOptions:
     recover_limbs: bool = False
     # contour matches as planes through the contour's tangent lines (MatchOptions.tangent_planes)
     tangent_planes: bool = True
+    # drop matches whose silhouettes face different ways (MatchOptions.normal_check)
+    normal_check: bool = True
     # render the model's outline with back faces skipped (IcpOptions.cull_back_faces)
     cull_back_faces: bool = False
     # turn the tracking cameras to fit the silhouettes of each motion's first girth_frames
@@ -122,7 +124,9 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
         icp = IcpOptions(
             outline_scale=opts.outline_scale, threads=threads, cues=cues,
             cull_back_faces=opts.cull_back_faces,
-            match=MatchOptions(tangent_planes=opts.tangent_planes),
+            match=MatchOptions(
+                tangent_planes=opts.tangent_planes, normal_check=opts.normal_check
+            ),
         )  # fmt: skip
         run_opts = RunOptions(
             icp=icp,
@@ -313,6 +317,7 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
             "outline_scale": opts.outline_scale,
             "recover_limbs": opts.recover_limbs,
             "tangent_planes": opts.tangent_planes,
+            "normal_check": opts.normal_check,
             "cull_back_faces": opts.cull_back_faces,
             "refine_cameras": opts.refine_cameras,
         },

@@ -5,7 +5,9 @@ boundary) is matched to the nearest image-contour points, and the image-contour 
 the model's rendered silhouette are matched back to the nearest outline vertex, so that limbs
 that stick out of the model's silhouette are pulled in too (``backward_outside_only=False``
 matches back every contour point). Matches further than ``max_px``
-are dropped; the rest get a Huber weight, ``1`` within ``huber_px`` and ``huber_px / d`` beyond.
+are dropped, and so are pairs whose two silhouettes face apart (``normal_check``: the model
+outline's and the image contour's inward normals more than 90 degrees apart); the rest get a
+Huber weight, ``1`` within ``huber_px`` and ``huber_px / d`` beyond.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from numpy.typing import NDArray
 
 from twistcap.camera import Camera
 from twistcap.silhouette.nearest import PointGrid
-from twistcap.silhouette.outline import model_outline
+from twistcap.silhouette.outline import model_outline_normals
 from twistcap.synth.raster import Raster, rasterize
 
 Array = NDArray[np.float64]
@@ -48,6 +50,18 @@ class MatchOptions:
     # 28.2 -> 18.5 solver iterations per frame; 3 blobs + 3 holes 21.5 / 9.6 -> 6.5 / 4.0 mm
     # (21 / 7 -> 0 / 0 frames over 100 mm); the README's noise table has every level.
     tangent_planes: bool = True
+    # Drop a match whose two silhouettes face different ways: the model outline's normal and
+    # the image contour's (both pointing into their silhouette) more than 90 degrees apart.
+    # Such a pair joins two different edges, e.g. a limb's inner side to the contour of its
+    # outer side where the gap to the body has closed, or a limb to the edge of a false blob
+    # beside it (a standard compatibility test of ICP). Matches where either normal is unknown
+    # are kept. 90 degrees was chosen, not tuned. The default since 2026-12-21; measured then
+    # on the 90-frame demo, ball joints, MPJPE CMU / arms (without -> with): clean 1.8 / 1.4 ->
+    # 1.6 / 1.4 mm; erosion 2 px 5.2 / 7.7 -> 5.1 / 5.8; blobs and holes 6.5 / 4.1 -> 4.8 / 3.2;
+    # but dilation 2 px 8.2 / 11.7 -> 7.2 / 12.6, and a body 5 % / 8 % off loses the arms in
+    # 39 frames instead of 25 (the README's noise table has every level); fewer rounds per
+    # frame (6.0 against 7.3 on the benchmark's 30 frames of the arms).
+    normal_check: bool = True
 
 
 @dataclass(frozen=True)
@@ -125,6 +139,24 @@ def _inside_kernel(face, px, scale, u0, v0, out):
         out[k] = 0 <= u < w and 0 <= v < h and face[int(v), int(u)] >= 0
 
 
+@numba.njit(cache=True, nogil=True)
+def _facing_kernel(model_normals, outline_row, tangents, contour_row, keep):
+    """Clear ``keep[k]`` where match ``k``'s outline normal (``model_normals[outline_row[k]]``,
+    pointing into the model's silhouette) and its image contour's inward normal (from the
+    tangent ``t`` at ``contour_row[k]``: ``(t_v, -t_u)``, see
+    :func:`twistcap.silhouette.outline.boundary_tangents`) point more than 90 degrees apart;
+    a zero normal or tangent keeps the match."""
+    for k in range(keep.shape[0]):
+        if not keep[k]:
+            continue
+        m0, m1 = model_normals[outline_row[k], 0], model_normals[outline_row[k], 1]
+        t0, t1 = tangents[contour_row[k], 0], tangents[contour_row[k], 1]
+        if (m0 == 0.0 and m1 == 0.0) or (t0 == 0.0 and t1 == 0.0):
+            continue
+        if m0 * t1 - m1 * t0 <= 0.0:
+            keep[k] = False
+
+
 def match_outline(
     camera: Camera,
     vertices_world: Array,
@@ -142,7 +174,7 @@ def match_outline(
     rcam = camera if raster_camera is None else raster_camera
     if raster is None:
         raster = rasterize(rcam, vertices_world, faces, crop=True)
-    ids, px = model_outline(
+    ids, px, normals = model_outline_normals(
         camera, vertices_world, faces, raster, raster_camera, pixels, raster_pixels
     )
     if ids.size == 0:
@@ -151,6 +183,7 @@ def match_outline(
     tangents = contour.tangents_or_zeros()
     d_fw, j_fw = contour.grid.query(px, opt.max_px)  # farther ones are dropped below
     vert = [ids]
+    outline_row = [np.arange(ids.size)]  # which outline vertex each match is about
     rows = [j_fw]
     dist = [d_fw]
     if opt.contour_to_model:
@@ -162,11 +195,15 @@ def match_outline(
             # (-1 and inf where no outline vertex lies within max_px: dropped below)
             d_bw, j_bw = PointGrid.build(px).query(contour.pixels[back_rows], opt.max_px)
             vert.append(ids[j_bw])
+            outline_row.append(j_bw)
             rows.append(back_rows)
             dist.append(d_bw)
     d = np.concatenate(dist)
     keep = d <= opt.max_px
+    r = np.concatenate(rows).astype(np.int64)
+    if opt.normal_check:
+        _facing_kernel(normals, np.concatenate(outline_row).astype(np.int64), tangents, r, keep)
     v = np.concatenate(vert)[keep]
-    r = np.concatenate(rows).astype(np.int64)[keep]
+    r = r[keep]
     d = d[keep]
     return Matches(v, contour.pixels[r], _huber(d, opt.huber_px), d, tangents[r], r)

@@ -103,8 +103,29 @@ def model_outline(
     not the body, ends the silhouette). ``pixels`` and ``raster_pixels`` ``(V, 2)``, if given,
     are the vertices' projections in ``camera`` and ``raster_camera`` (saves projecting again).
     Returns ``(vertex_ids (K,), pixels (K, 2))``: unique
-    vertices and their projections in ``camera``.
+    vertices and their projections in ``camera``. :func:`model_outline_normals` also gives the
+    silhouette's normal at each.
     """
+    ids, px, _ = model_outline_normals(
+        camera, vertices_world, faces, raster, raster_camera, pixels, raster_pixels
+    )
+    return ids, px
+
+
+def model_outline_normals(
+    camera: Camera,
+    vertices_world: Array,
+    faces: NDArray[np.int64],
+    raster: Raster | None = None,
+    raster_camera: Camera | None = None,
+    pixels: Array | None = None,
+    raster_pixels: Array | None = None,
+) -> tuple[NDArray[np.int64], Array, Array]:
+    """:func:`model_outline` (same arguments) and ``normals`` ``(K, 2)``: at each outline vertex
+    the unit normal of the rendered silhouette pointing into it, in image axes ``(u, v)``. It is
+    the coverage's gradient (a 3x3 Sobel filter of the rendering's mask) summed over the
+    boundary pixels that chose the vertex; a zero row where those cancel (a vertex on a
+    one-pixel-wide part seen from both sides)."""
     rcam = camera if raster_camera is None else raster_camera
     r = rasterize(rcam, vertices_world, faces, crop=True) if raster is None else raster
     px = camera.project(vertices_world)[0] if pixels is None else pixels
@@ -113,20 +134,29 @@ def model_outline(
     else:
         rpx = px if rcam is camera else rcam.project(vertices_world)[0]
     marked = np.zeros(rpx.shape[0], dtype=np.bool_)
+    grad = np.zeros((rpx.shape[0], 2))
     u0, v0 = r.origin
     _outline_kernel(
         r.face, np.ascontiguousarray(faces, dtype=np.int64),
         np.ascontiguousarray(rpx, dtype=np.float64), u0, v0, rcam.width, rcam.height, marked,
+        grad,
     )  # fmt: skip
     ids = np.flatnonzero(marked)
-    return ids, px[ids]
+    g = grad[ids]
+    norm = np.hypot(g[:, 0], g[:, 1])
+    normals = np.zeros_like(g)
+    ok = norm > 0
+    normals[ok] = g[ok] / norm[ok, None]
+    return ids, px[ids], normals
 
 
 @numba.njit(cache=True, nogil=True)
-def _outline_kernel(face, faces, rpx, u0, v0, width, height, marked):
+def _outline_kernel(face, faces, rpx, u0, v0, width, height, marked, grad):
     """Mark, for every boundary pixel of the rendered silhouette (``face`` ``(h, w)`` of a crop
     at ``(u0, v0)``; a pixel whose 4-neighbour is empty or outside the crop) not on the image
-    border, the vertex of its visible triangle nearest to the pixel (the first on ties)."""
+    border, the vertex of its visible triangle nearest to the pixel (the first on ties), and add
+    the coverage's Sobel gradient at the pixel (outside the crop counts as background; it points
+    into the silhouette) to that vertex's ``grad``."""
     h, w = face.shape
     for v in range(h):
         for u in range(w):
@@ -149,3 +179,14 @@ def _outline_kernel(face, faces, rpx, u0, v0, width, height, marked):
                 if d < best_d:
                     best, best_d = q, d
             marked[best] = True
+            gu = 0.0
+            gv = 0.0
+            for sv in range(-1, 2):
+                for su in range(-1, 2):
+                    vv, uu = v + sv, u + su
+                    if 0 <= vv < h and 0 <= uu < w and face[vv, uu] >= 0:
+                        wgt = 2.0 if su == 0 or sv == 0 else 1.0
+                        gu += su * wgt
+                        gv += sv * wgt
+            grad[best, 0] += gu
+            grad[best, 1] += gv
