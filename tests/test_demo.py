@@ -55,6 +55,18 @@ def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
     for extra, changed in ((["--noise", "erosion"], "noise"), (["--outline-scale", "0.5"], "icp")):
         assert main([*base, "--frames", "3", "--resume", *extra]) == 2
         assert f"was started with other settings ({changed} differ)" in capsys.readouterr().err
+    # a run from before the normal check (no such entry) was made without it: it resumes with
+    # --no-normal-check only
+    for name in ("fast_arm_rotations", "cmu_131_01_first40"):
+        path = out / "ball" / name / "summary.json"
+        old = json.loads(path.read_text())
+        del old["settings"]["icp"]["match"]["normal_check"]
+        path.write_text(json.dumps(old))
+    assert main([*base, "--frames", "4", "--resume"]) == 2
+    assert "(icp differ)" in capsys.readouterr().err
+    assert main([*base, "--frames", "4", "--resume", "--no-normal-check"]) == 0
+    per = json.loads((folder / "summary.json").read_text())
+    assert per["frames"] == 4 and per["settings"]["icp"]["match"]["normal_check"] is False
     # the threads per camera change no result: runs begun two at a time resume one at a time
     two = ["demo", "--out", str(tmp_path / "two"), "--cameras", "4", "--models", "ball,revolute3",
            "--motion", str(CLIP), "--no-video", "--quiet"]  # fmt: skip

@@ -582,9 +582,22 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     cfg.write_text(plain)
     with pytest.raises(ConfigError, match="normal_check = false"):
         run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    # as a run from before the option: in neither its settings nor its resume key; it resumes
+    # without the check, not with it
     old = json.loads(summary_path.read_text())
-    del old["settings"]["normal_check"]  # as a run from before the option recorded it
+    del old["settings"]["normal_check"]
+    del old["settings"]["resume_key"]["options"]["normal_check"]
     summary_path.write_text(json.dumps(old))
+    with pytest.raises(ConfigError, match="normal_check = false"):
+        run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    cfg.write_text(plain.replace("normal_check = true", "normal_check = false"))
+    resumed = run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    assert resumed["status"] == "complete" and resumed["settings"]["normal_check"] is False
+    # a run from before the matching options and the key were recorded: made without the check
+    for key in ("tangent_planes", "resume_key"):
+        del old["settings"][key]
+    summary_path.write_text(json.dumps(old))
+    cfg.write_text(plain)
     with pytest.raises(ConfigError, match="normal_check = false"):
         run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
 

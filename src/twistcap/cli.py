@@ -535,7 +535,7 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=True,
         help="drop a match whose model outline and image contour face different ways (their "
-        "normals more than 90 degrees apart), e.g. a limb's inner side matched to the far side "
+        "normals 90 degrees or more apart), e.g. a limb's inner side matched to the far side "
         "of a closed gap (the default); --no-normal-check keeps every match within reach",
     )
     demo.add_argument(

@@ -403,22 +403,28 @@ def _run_cameras(
     return refined, info
 
 
+# Options added after runs began to record them, with the value the runs made before were
+# tracked with (what their resumed sessions must keep).
+OPTIONS_BEFORE_THEY_EXISTED: dict[str, Any] = {"normal_check": False}
+
+
 def _check_same_matching(cfg: TrackConfig, match: MatchOptions, out: Path, resume: bool) -> None:
     """A resumed run goes on with the contour matches its first session used. A run from before
-    the ``tangent_planes`` option is not checked; one from before ``normal_check`` was made
-    without the check."""
+    the ``tangent_planes`` option is not checked for it; a run from before ``normal_check`` was
+    made without the check."""
     if not (resume and (out / "poses.npz").exists()):
         return
     try:
         settings = json.loads((out / "summary.json").read_text())["settings"]
-        old = {"tangent_planes": bool(settings["tangent_planes"]),
-               "normal_check": bool(settings.get("normal_check", False))}  # fmt: skip
-    except (OSError, KeyError, TypeError, AttributeError, json.JSONDecodeError):
-        return  # a run from before the options: nothing to compare with
-    for key, value in old.items():
-        if value != getattr(match, key):
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        settings = None
+    if not isinstance(settings, dict):
+        settings = {}
+    old = {**OPTIONS_BEFORE_THEY_EXISTED, **settings}
+    for key in ("tangent_planes", "normal_check"):
+        if key in old and bool(old[key]) != getattr(match, key):
             raise ConfigError(
-                f"{cfg.path}: {out} was started with {key} = {str(value).lower()}; "
+                f"{cfg.path}: {out} was started with {key} = {str(bool(old[key])).lower()}; "
                 f"resume it with the same [options] {key}, or start a new run"
             )
 
@@ -492,6 +498,8 @@ def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> dict[str, Any]
     old = (stored_settings(out) or {}).get("resume_key")
     if not isinstance(old, dict):
         return None
+    if isinstance(old.get("options"), dict):  # options the key did not hold yet
+        old = {**old, "options": {**OPTIONS_BEFORE_THEY_EXISTED, **old["options"]}}
     changed = settings_changed(old, new, nested=True)
     if changed:
         raise ConfigError(

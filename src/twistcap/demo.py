@@ -181,6 +181,9 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
             }
             folder = opts.out / kind / name
             old = stored_settings(folder) if opts.resume else None
+            match = ((old or {}).get("icp") or {}).get("match")
+            if isinstance(match, dict):  # a run from before the check was made without it
+                match.setdefault("normal_check", False)
             changed = [] if old is None else settings_changed(old, settings, ("frames", "threads"))
             if changed:  # a resumed run must go on as the run it continues (more frames may)
                 raise ValueError(

@@ -6,7 +6,7 @@ the model's rendered silhouette are matched back to the nearest outline vertex, 
 that stick out of the model's silhouette are pulled in too (``backward_outside_only=False``
 matches back every contour point). Matches further than ``max_px``
 are dropped, and so are pairs whose two silhouettes face apart (``normal_check``: the model
-outline's and the image contour's inward normals more than 90 degrees apart); the rest get a
+outline's and the image contour's inward normals 90 degrees or more apart); the rest get a
 Huber weight, ``1`` within ``huber_px`` and ``huber_px / d`` beyond.
 """
 
@@ -51,7 +51,7 @@ class MatchOptions:
     # (21 / 7 -> 0 / 0 frames over 100 mm); the README's noise table has every level.
     tangent_planes: bool = True
     # Drop a match whose two silhouettes face different ways: the model outline's normal and
-    # the image contour's (both pointing into their silhouette) more than 90 degrees apart.
+    # the image contour's (both pointing into their silhouette) 90 degrees or more apart.
     # Such a pair joins two different edges, e.g. a limb's inner side to the contour of its
     # outer side where the gap to the body has closed, or a limb to the edge of a false blob
     # beside it (a standard compatibility test of ICP). Matches where either normal is unknown
@@ -67,7 +67,10 @@ class MatchOptions:
 @dataclass(frozen=True)
 class ContourIndex:
     """An image contour with its nearest-point search grid (built once per frame and camera)
-    and, if known, its unit tangents (zero rows where unknown)."""
+    and, if known, its unit tangents (zero rows where unknown), oriented as
+    :func:`twistcap.silhouette.outline.boundary_tangents` makes them: ``(t_v, -t_u)`` points
+    into the silhouette. The normal check of the matches uses that orientation; a contour
+    without tangents gets no normal check (nor tangent planes)."""
 
     pixels: Array  # (N, 2)
     grid: PointGrid
@@ -144,7 +147,7 @@ def _facing_kernel(model_normals, outline_row, tangents, contour_row, keep):
     """Clear ``keep[k]`` where match ``k``'s outline normal (``model_normals[outline_row[k]]``,
     pointing into the model's silhouette) and its image contour's inward normal (from the
     tangent ``t`` at ``contour_row[k]``: ``(t_v, -t_u)``, see
-    :func:`twistcap.silhouette.outline.boundary_tangents`) point more than 90 degrees apart;
+    :func:`twistcap.silhouette.outline.boundary_tangents`) point 90 degrees or more apart;
     a zero normal or tangent keeps the match."""
     for k in range(keep.shape[0]):
         if not keep[k]:

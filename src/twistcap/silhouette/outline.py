@@ -48,8 +48,10 @@ def boundary_tangents(
     """``(N, 2)`` unit tangents of the mask's boundary at its pixels ``(N, 2)`` ``(u, v)`` (in
     the mask's own coordinates): the gradient of the mask smoothed by a Gaussian of
     ``sigma_px``, turned a quarter. Zero rows where the gradient is below ``MIN_EDGE_SHARE`` of
-    a straight edge's (a one-pixel speck, the ends of one-pixel-wide lines). Their sign is
-    arbitrary. Outside the mask counts as background: pixels near an image border that cuts
+    a straight edge's (a one-pixel speck, the ends of one-pixel-wide lines). They are oriented:
+    ``t = (-g_v, g_u) / |g|`` for the gradient ``g``, which points into the mask, so
+    ``(t_v, -t_u)`` is the boundary's inward normal (the matches' normal check relies on it).
+    Outside the mask counts as background: pixels near an image border that cuts
     the silhouette get wrong tangents, and :func:`twistcap.silhouette.views.observe` drops
     those."""
     px = np.asarray(pixels, dtype=np.int64).reshape(-1, 2)
