@@ -63,7 +63,8 @@ def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
         del old["settings"]["icp"]["match"]["normal_check"]
         path.write_text(json.dumps(old))
     assert main([*base, "--frames", "4", "--resume"]) == 2
-    assert "(icp differ)" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "(icp differ)" in err and "--no-normal-check: it was tracked without the check" in err
     assert main([*base, "--frames", "4", "--resume", "--no-normal-check"]) == 0
     per = json.loads((folder / "summary.json").read_text())
     assert per["frames"] == 4 and per["settings"]["icp"]["match"]["normal_check"] is False

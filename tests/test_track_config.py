@@ -593,13 +593,20 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     cfg.write_text(plain.replace("normal_check = true", "normal_check = false"))
     resumed = run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
     assert resumed["status"] == "complete" and resumed["settings"]["normal_check"] is False
-    # a run from before the matching options and the key were recorded: made without the check
+    # a run from before the matching options and the key were recorded: made with rays and
+    # without the check
     for key in ("tangent_planes", "resume_key"):
         del old["settings"][key]
     summary_path.write_text(json.dumps(old))
-    cfg.write_text(plain)
-    with pytest.raises(ConfigError, match="normal_check = false"):
+    cfg.write_text(plain.replace("normal_check = true", "normal_check = false"))
+    with pytest.raises(ConfigError, match="tangent_planes = false"):
         run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    cfg.write_text(plain)
+    with pytest.raises(ConfigError, match="tangent_planes = false"):
+        run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    # a folder whose summary cannot be read is not checked here (nor by the resume key)
+    summary_path.write_text("{not json")
+    assert run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)["frames"] == 3
 
 
 class _FakeCapture:

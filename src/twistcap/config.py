@@ -403,26 +403,24 @@ def _run_cameras(
     return refined, info
 
 
-# Options added after runs began to record them, with the value the runs made before were
-# tracked with (what their resumed sessions must keep).
-OPTIONS_BEFORE_THEY_EXISTED: dict[str, Any] = {"normal_check": False}
-
-
 def _check_same_matching(cfg: TrackConfig, match: MatchOptions, out: Path, resume: bool) -> None:
-    """A resumed run goes on with the contour matches its first session used. A run from before
-    the ``tangent_planes`` option is not checked for it; a run from before ``normal_check`` was
-    made without the check."""
+    """A resumed run goes on with the contour matches its first session used. A run whose
+    settings lack an option was made before it existed, as
+    ``MATCH_OPTIONS_BEFORE_THEY_EXISTED`` says (rays, no normal check); a run folder whose
+    summary cannot be read is not checked (as in :func:`_check_same_run`)."""
+    from twistcap.silhouette.correspondences import MATCH_OPTIONS_BEFORE_THEY_EXISTED
+
     if not (resume and (out / "poses.npz").exists()):
         return
     try:
         settings = json.loads((out / "summary.json").read_text())["settings"]
     except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        settings = None
+        return  # nothing to compare with
     if not isinstance(settings, dict):
-        settings = {}
-    old = {**OPTIONS_BEFORE_THEY_EXISTED, **settings}
-    for key in ("tangent_planes", "normal_check"):
-        if key in old and bool(old[key]) != getattr(match, key):
+        return
+    old = {**MATCH_OPTIONS_BEFORE_THEY_EXISTED, **settings}
+    for key in MATCH_OPTIONS_BEFORE_THEY_EXISTED:
+        if bool(old[key]) != getattr(match, key):
             raise ConfigError(
                 f"{cfg.path}: {out} was started with {key} = {str(bool(old[key])).lower()}; "
                 f"resume it with the same [options] {key}, or start a new run"
@@ -499,7 +497,9 @@ def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> dict[str, Any]
     if not isinstance(old, dict):
         return None
     if isinstance(old.get("options"), dict):  # options the key did not hold yet
-        old = {**old, "options": {**OPTIONS_BEFORE_THEY_EXISTED, **old["options"]}}
+        from twistcap.silhouette.correspondences import MATCH_OPTIONS_BEFORE_THEY_EXISTED
+
+        old = {**old, "options": {**MATCH_OPTIONS_BEFORE_THEY_EXISTED, **old["options"]}}
     changed = settings_changed(old, new, nested=True)
     if changed:
         raise ConfigError(

@@ -109,7 +109,10 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
     from twistcap.camera import studio_ring
     from twistcap.io.run_folder import settings_changed, stored_settings
     from twistcap.pipeline import RunOptions, run_tracking
-    from twistcap.silhouette.correspondences import MatchOptions
+    from twistcap.silhouette.correspondences import (
+        MATCH_OPTIONS_BEFORE_THEY_EXISTED,
+        MatchOptions,
+    )
     from twistcap.synth.noise import apply_to_model, apply_to_rig
     from twistcap.synth.studio import StudioSource
     from twistcap.track.icp import IcpOptions
@@ -182,13 +185,19 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
             folder = opts.out / kind / name
             old = stored_settings(folder) if opts.resume else None
             match = ((old or {}).get("icp") or {}).get("match")
-            if isinstance(match, dict):  # a run from before the check was made without it
-                match.setdefault("normal_check", False)
+            hint = ""
+            if isinstance(match, dict):  # made before an option existed: matched without it
+                for k, v in MATCH_OPTIONS_BEFORE_THEY_EXISTED.items():
+                    match.setdefault(k, v)
+                if bool(match["normal_check"]) != opts.normal_check:
+                    was = bool(match["normal_check"])
+                    flag = "--normal-check" if was else "--no-normal-check"
+                    hint = f" ({flag}: it was tracked {'with' if was else 'without'} the check)"
             changed = [] if old is None else settings_changed(old, settings, ("frames", "threads"))
             if changed:  # a resumed run must go on as the run it continues (more frames may)
                 raise ValueError(
                     f"{folder} was started with other settings ({', '.join(changed)} differ); "
-                    "resume it with the same options, or give another --out"
+                    f"resume it with the same options{hint}, or give another --out"
                 )
             out[name] = run_tracking(
                 model, rig_used, source, initial, folder, fps,

@@ -12,10 +12,11 @@ frames without prediction). Measured again on 2026-12-21, after the predicted ro
 projected back onto rotations (``tools/prediction_check.py``): the walk is still lost at frame 20,
 the arms at frame 89 (a joint over 100 mm from frame 82 on). With the normal check of the
 matches (the default since that day) neither is lost, and the arms improve (0.84 against 1.4 mm),
-but the walk has 2 frames with a joint over 100 mm (5.1 against 1.6 mm). A frame whose fit has
-lost the person
-(mean match distance above ``lost_px``, or far fewer correspondences than the first frame) stops
-the run with :class:`TrackingLost`; the frames before it are kept."""
+but the walk has 2 frames with a joint over 100 mm (5.1 against 1.6 mm).
+
+A frame whose fit has lost the person (mean match distance above ``lost_px``, or far fewer
+correspondences than the first frame) stops the run with :class:`TrackingLost`; the frames before
+it are kept."""
 
 from __future__ import annotations
 
