@@ -207,22 +207,27 @@ def bench_raster() -> None:
         best / len(rig), med / len(rig), "goal: < 2 ms (tracking issue)",
         note="; ".join(f"{k} {v[0] / len(rig) * 1e3:.2f} ms" for k, v in results.items()),
     )  # fmt: skip
-    # the throughput the tracker gets: the 8 cameras cropped, one thread per core (the
-    # rasteriser releases the GIL), against the same cameras one after the other
+    # the throughput the tracker gets: the 8 cameras cropped and culled (the tracker's
+    # default), one thread per core (the rasteriser releases the GIL), against the same
+    # cameras one after the other
     from concurrent.futures import ThreadPoolExecutor
 
-    from twistcap.track.icp import usable_cores
+    from twistcap.track.icp import IcpOptions, usable_cores
 
+    cull = IcpOptions().cull_back_faces
     with ThreadPoolExecutor(usable_cores()) as pool:
 
         def threaded():
-            list(pool.map(lambda cam: rasterize(cam, verts, faces, crop=True), rig))
+            list(pool.map(
+                lambda cam: rasterize(cam, verts, faces, crop=True, cull_back_faces=cull), rig
+            ))  # fmt: skip
 
         best_t, med_t = measure(threaded, repeat=10)
+    label = "cropped, back faces culled" if cull else "cropped"
     report(
-        f"the same, cropped, 8 cameras in {usable_cores()} threads, per camera (throughput)",
+        f"the same, {label}, 8 cameras in {usable_cores()} threads, per camera (throughput)",
         best_t / len(rig), med_t / len(rig), "",
-        baseline=results["cropped"][0] / len(rig),
+        baseline=results[label][0] / len(rig),
         note="baseline: the cameras one after the other",
     )  # fmt: skip
 

@@ -64,7 +64,7 @@ def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
         path.write_text(json.dumps(old))
     assert main([*base, "--frames", "4", "--resume"]) == 2
     err = capsys.readouterr().err
-    assert "(icp differ)" in err and "--no-normal-check: it was tracked without the check" in err
+    assert "(icp differ)" in err and "the same options (--no-normal-check)" in err
     assert main([*base, "--frames", "4", "--resume", "--no-normal-check"]) == 0
     per = json.loads((folder / "summary.json").read_text())
     assert per["frames"] == 4 and per["settings"]["icp"]["match"]["normal_check"] is False
@@ -79,24 +79,25 @@ def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
 
 
 def test_demo_passes_the_matching_and_camera_options_on(tmp_path):
-    """--no-tangent-planes and --no-normal-check reach the tracker's matches, --cull-back-faces
-    its outline renders and --refine-cameras the rig; all are recorded in the summaries."""
+    """--no-tangent-planes and --no-normal-check reach the tracker's matches,
+    --no-cull-back-faces its outline renders and --refine-cameras the rig; all are recorded in
+    the summaries."""
     out = tmp_path / "demo"
     rc = main(["demo", "--out", str(out), "--frames", "2", "--cameras", "4", "--workers", "1",
                "--motion", str(CLIP), "--models", "ball", "--no-tangent-planes",
-               "--no-normal-check", "--cull-back-faces", "--outline-scale", "0.5",
+               "--no-normal-check", "--no-cull-back-faces", "--outline-scale", "0.5",
                "--refine-cameras", "--no-video",
                "--quiet"])  # fmt: skip
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["settings"]["tangent_planes"] is False
     assert summary["settings"]["normal_check"] is False
-    assert summary["settings"]["cull_back_faces"] is True
+    assert summary["settings"]["cull_back_faces"] is False
     assert summary["settings"]["refine_cameras"] is True
     per = json.loads((out / "ball" / "fast_arm_rotations" / "summary.json").read_text())
     assert per["settings"]["icp"]["match"]["tangent_planes"] is False
     assert per["settings"]["icp"]["match"]["normal_check"] is False
-    assert per["settings"]["icp"]["cull_back_faces"] is True
+    assert per["settings"]["icp"]["cull_back_faces"] is False
     assert per["settings"]["icp"]["outline_scale"] == 0.5
     refined = per["settings"]["cameras_refined"]
     assert refined["frames"] == 2 and refined["rounds"] == 4
@@ -190,3 +191,24 @@ def test_demo_fits_the_body_to_simulated_keypoints(tmp_path, capsys):
     assert per["keypoint_px"]["max"] < 5.0
     assert main(["demo", "--out", str(out), "--fit-subject", "--frames", "2"]) == 2
     assert "--fit-subject needs keypoints" in capsys.readouterr().err
+
+
+def test_resume_hint_names_the_flags_an_older_run_needs():
+    """A stored run without an option's entry was tracked with its old value: the hint names the
+    flags that give it back (and fills them in); settings this code did not write give none."""
+    from twistcap.demo import DemoOptions, _resume_hint
+    from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED
+
+    opts = DemoOptions()
+    for odd in (None, {}, {"icp": "x"}, {"icp": {"match": ["x"]}}, {"icp": {"match": None}}):
+        assert _resume_hint(odd, opts, OPTIONS_BEFORE_THEY_EXISTED) == ""
+    old = {"icp": {"match": {}}}
+    hint = _resume_hint(old, opts, OPTIONS_BEFORE_THEY_EXISTED)
+    assert hint == " (--no-tangent-planes --no-normal-check --no-cull-back-faces)"
+    assert old["icp"] == {
+        "match": {"tangent_planes": False, "normal_check": False},
+        "cull_back_faces": False,
+    }
+    same = {"icp": {"match": {"tangent_planes": True, "normal_check": True},
+                    "cull_back_faces": True}}  # fmt: skip
+    assert _resume_hint(same, opts, OPTIONS_BEFORE_THEY_EXISTED) == ""

@@ -593,6 +593,18 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     cfg.write_text(plain.replace("normal_check = true", "normal_check = false"))
     resumed = run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
     assert resumed["status"] == "complete" and resumed["settings"]["normal_check"] is False
+    # likewise the back faces (culled by default): a run from before the option rendered them
+    old = json.loads(summary_path.read_text())
+    assert old["settings"]["cull_back_faces"] is True
+    del old["settings"]["cull_back_faces"]
+    del old["settings"]["resume_key"]["options"]["cull_back_faces"]
+    summary_path.write_text(json.dumps(old))
+    with pytest.raises(ConfigError, match="cull_back_faces = false"):
+        run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    unchecked = plain.replace("normal_check = true", "normal_check = false")
+    cfg.write_text(unchecked.replace("cull_back_faces = true", "cull_back_faces = false"))
+    resumed = run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    assert resumed["status"] == "complete" and resumed["settings"]["cull_back_faces"] is False
     # a run from before the matching options and the key were recorded: made with rays and
     # without the check
     for key in ("tangent_planes", "resume_key"):

@@ -536,13 +536,16 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="drop a match whose model outline and image contour face different ways (their "
         "normals 90 degrees or more apart), e.g. a limb's inner side matched to the far side "
-        "of a closed gap (the default); --no-normal-check keeps every match within reach",
+        "of a closed gap (the default); --no-normal-check keeps every match within reach (then "
+        "add --no-cull-back-faces: culling without the check lost a hand, see the README)",
     )
     demo.add_argument(
         "--cull-back-faces",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=True,
         help="render the model's outline without the triangles that face away from the camera "
-        "(about half the rasterising; default: off, see the README's noise table)",
+        "(about half the rasterising; the default, see the README's noise table); "
+        "--no-cull-back-faces renders them all",
     )
     demo.add_argument(
         "--outline-scale",

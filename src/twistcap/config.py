@@ -21,7 +21,7 @@ from twistcap.camera import CameraRig
 from twistcap.textfiles import read_json, read_toml
 
 if TYPE_CHECKING:
-    from twistcap.silhouette.correspondences import MatchOptions
+    from twistcap.track.icp import IcpOptions
 
 EXAMPLE = "examples/studio/track.toml"
 EXAMPLE_VIDEO = "examples/pose2sim-demo/track.toml"
@@ -95,7 +95,7 @@ _KEYS = {
     "truth": {"joints"},
     "options": {"outline_scale", "max_rounds", "stop_when_lost", "overlay_video",
                 "overlay_every", "cues", "keypoint_share", "lost_px", "recover_limbs",
-                "tangent_planes", "normal_check", "refine_cameras"},
+                "tangent_planes", "normal_check", "cull_back_faces", "refine_cameras"},
 }  # fmt: skip
 
 
@@ -200,6 +200,7 @@ def load_config(path: str | Path) -> TrackConfig:
         "recover_limbs": _get(o, "recover_limbs", w_o, bool, False),
         "tangent_planes": _get(o, "tangent_planes", w_o, bool, True),
         "normal_check": _get(o, "normal_check", w_o, bool, True),
+        "cull_back_faces": _get(o, "cull_back_faces", w_o, bool, True),
         "refine_cameras": _get(o, "refine_cameras", w_o, bool, False),
     }
     if options["lost_px"] < 0:
@@ -403,12 +404,13 @@ def _run_cameras(
     return refined, info
 
 
-def _check_same_matching(cfg: TrackConfig, match: MatchOptions, out: Path, resume: bool) -> None:
-    """A resumed run goes on with the contour matches its first session used. A run whose
-    settings lack an option was made before it existed, as
-    ``MATCH_OPTIONS_BEFORE_THEY_EXISTED`` says (rays, no normal check); a run folder whose
-    summary cannot be read is not checked (as in :func:`_check_same_run`)."""
-    from twistcap.silhouette.correspondences import MATCH_OPTIONS_BEFORE_THEY_EXISTED
+def _check_same_matching(cfg: TrackConfig, icp: IcpOptions, out: Path, resume: bool) -> None:
+    """A resumed run goes on with the contour matches and outline renders its first session
+    used. A run whose settings lack an option was made before it existed, as
+    ``twistcap.track.icp.OPTIONS_BEFORE_THEY_EXISTED`` says (rays, no normal check, back faces
+    rendered); a run folder whose summary cannot be read is not checked (as in
+    :func:`_check_same_run`)."""
+    from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED
 
     if not (resume and (out / "poses.npz").exists()):
         return
@@ -418,13 +420,16 @@ def _check_same_matching(cfg: TrackConfig, match: MatchOptions, out: Path, resum
         return  # nothing to compare with
     if not isinstance(settings, dict):
         return
-    old = {**MATCH_OPTIONS_BEFORE_THEY_EXISTED, **settings}
-    for key in MATCH_OPTIONS_BEFORE_THEY_EXISTED:
-        if bool(old[key]) != getattr(match, key):
-            raise ConfigError(
-                f"{cfg.path}: {out} was started with {key} = {str(bool(old[key])).lower()}; "
-                f"resume it with the same [options] {key}, or start a new run"
-            )
+    old = {**OPTIONS_BEFORE_THEY_EXISTED, **settings}
+    now = {"tangent_planes": icp.match.tangent_planes, "normal_check": icp.match.normal_check,
+           "cull_back_faces": icp.cull_back_faces}  # fmt: skip
+    assert set(now) == set(OPTIONS_BEFORE_THEY_EXISTED)
+    differ = [f"{k} = {str(bool(old[k])).lower()}" for k in now if bool(old[k]) != now[k]]
+    if differ:
+        raise ConfigError(
+            f"{cfg.path}: {out} was started with {', '.join(differ)}; resume it with the same "
+            "[options], or start a new run"
+        )
 
 
 def resume_key(cfg: TrackConfig) -> dict[str, Any]:
@@ -497,9 +502,9 @@ def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> dict[str, Any]
     if not isinstance(old, dict):
         return None
     if isinstance(old.get("options"), dict):  # options the key did not hold yet
-        from twistcap.silhouette.correspondences import MATCH_OPTIONS_BEFORE_THEY_EXISTED
+        from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED
 
-        old = {**old, "options": {**MATCH_OPTIONS_BEFORE_THEY_EXISTED, **old["options"]}}
+        old = {**old, "options": {**OPTIONS_BEFORE_THEY_EXISTED, **old["options"]}}
     changed = settings_changed(old, new, nested=True)
     if changed:
         raise ConfigError(
@@ -729,12 +734,13 @@ def run_config(
         icp = IcpOptions(
             outline_scale=o["outline_scale"], max_rounds=o["max_rounds"], cues=o["cues"],
             keypoints=KeypointOptions(share=o["keypoint_share"]),
+            cull_back_faces=o["cull_back_faces"],
             match=MatchOptions(tangent_planes=o["tangent_planes"], normal_check=o["normal_check"]),
         )  # fmt: skip
         base = ball
         ball, start, subject = _subject_and_start(cfg, base, rig, source, icp, Path(out), resume,
                                                   progress)  # fmt: skip
-        _check_same_matching(cfg, icp.match, Path(out), resume)
+        _check_same_matching(cfg, icp, Path(out), resume)
         rig, cameras = _run_cameras(cfg, o["refine_cameras"], ball, rig, source, start, icp,
                                     Path(out), resume)  # fmt: skip
         key = _check_same_run(cfg, Path(out), resume)
@@ -787,6 +793,7 @@ def run_config(
                     "initial_pose": cfg.initial_pose, "subject": subject,
                     "lost_px": lost_px, "recover_limbs": o["recover_limbs"],
                     "tangent_planes": o["tangent_planes"], "normal_check": o["normal_check"],
+                    "cull_back_faces": o["cull_back_faces"],
                     "cameras_refined": cameras,
                     "resume_key": key}  # fmt: skip
         initial = variant.from_ball_pose(start) if variant else start

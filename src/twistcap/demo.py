@@ -70,7 +70,7 @@ class DemoOptions:
     # drop matches whose silhouettes face different ways (MatchOptions.normal_check)
     normal_check: bool = True
     # render the model's outline with back faces skipped (IcpOptions.cull_back_faces)
-    cull_back_faces: bool = False
+    cull_back_faces: bool = True
     # turn the tracking cameras to fit the silhouettes of each motion's first girth_frames
     # frames before anything else (twistcap.track.rig_fit); off by default
     refine_cameras: bool = False
@@ -109,13 +109,10 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
     from twistcap.camera import studio_ring
     from twistcap.io.run_folder import settings_changed, stored_settings
     from twistcap.pipeline import RunOptions, run_tracking
-    from twistcap.silhouette.correspondences import (
-        MATCH_OPTIONS_BEFORE_THEY_EXISTED,
-        MatchOptions,
-    )
+    from twistcap.silhouette.correspondences import MatchOptions
     from twistcap.synth.noise import apply_to_model, apply_to_rig
     from twistcap.synth.studio import StudioSource
-    from twistcap.track.icp import IcpOptions
+    from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED, IcpOptions
     from twistcap.track.recovery import RecoveryOptions
 
     with threadpool_limits(1):  # small dense algebra; BLAS threads only contend here
@@ -184,15 +181,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
             }
             folder = opts.out / kind / name
             old = stored_settings(folder) if opts.resume else None
-            match = ((old or {}).get("icp") or {}).get("match")
-            hint = ""
-            if isinstance(match, dict):  # made before an option existed: matched without it
-                for k, v in MATCH_OPTIONS_BEFORE_THEY_EXISTED.items():
-                    match.setdefault(k, v)
-                if bool(match["normal_check"]) != opts.normal_check:
-                    was = bool(match["normal_check"])
-                    flag = "--normal-check" if was else "--no-normal-check"
-                    hint = f" ({flag}: it was tracked {'with' if was else 'without'} the check)"
+            hint = _resume_hint(old, opts, OPTIONS_BEFORE_THEY_EXISTED)
             changed = [] if old is None else settings_changed(old, settings, ("frames", "threads"))
             if changed:  # a resumed run must go on as the run it continues (more frames may)
                 raise ValueError(
@@ -206,6 +195,32 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 label=f"{kind} {name}",
             )  # fmt: skip
         return out
+
+
+def _resume_hint(old: dict[str, Any] | None, opts: DemoOptions, before: dict[str, bool]) -> str:
+    """Fill in the stored ``old`` settings (in place) the options a run made before they existed
+    was tracked with (``before``), and name the flags a resume needs where they differ from
+    ``opts``: a user who gives the same options as when the run began may still meet a changed
+    default."""
+    icp = (old or {}).get("icp")
+    if not isinstance(icp, dict):
+        return ""
+    match = icp.get("match")
+    if not isinstance(match, dict):
+        return ""  # not a run this code wrote: refused without a hint
+    for k in ("tangent_planes", "normal_check"):
+        match.setdefault(k, before[k])
+    icp.setdefault("cull_back_faces", before["cull_back_faces"])
+    flags = []
+    for key, was in (
+        ("tangent_planes", match["tangent_planes"]),
+        ("normal_check", match["normal_check"]),
+        ("cull_back_faces", icp["cull_back_faces"]),
+    ):
+        if isinstance(was, bool) and was != getattr(opts, key):
+            name = key.replace("_", "-")
+            flags.append(f"--{name}" if was else f"--no-{name}")
+    return f" ({' '.join(flags)})" if flags else ""
 
 
 def _girth_fitted(

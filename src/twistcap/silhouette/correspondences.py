@@ -64,11 +64,6 @@ class MatchOptions:
     normal_check: bool = True
 
 
-# What a run made before an option of MatchOptions existed was matched with (its stored settings
-# lack the entry): a resumed run must go on the same way.
-MATCH_OPTIONS_BEFORE_THEY_EXISTED = {"tangent_planes": False, "normal_check": False}
-
-
 @dataclass(frozen=True)
 class ContourIndex:
     """An image contour with its nearest-point search grid (built once per frame and camera)

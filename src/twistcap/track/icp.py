@@ -62,6 +62,15 @@ class NoCorrespondences(ValueError):
 
 CUES = ("silhouettes", "keypoints", "both")
 
+# What a run made before an option existed was tracked with (its stored settings lack the
+# entry), for the options of MatchOptions and IcpOptions that came later: a resumed run must go
+# on the same way.
+OPTIONS_BEFORE_THEY_EXISTED = {
+    "tangent_planes": False,  # MatchOptions: rays
+    "normal_check": False,  # MatchOptions
+    "cull_back_faces": False,  # IcpOptions
+}
+
 
 @dataclass(frozen=True)
 class KeypointOptions:
@@ -106,18 +115,22 @@ class IcpOptions:
 
     max_rounds: int = 15
     # The model's outline may be rendered at a fraction of the images' resolution (the matched
-    # pixels and the lines stay at full resolution), and back faces may be skipped. Both are
-    # cheaper and both are off by default: at half resolution the gap between walking legs
-    # closes (with the rays, CMU 131_01 frames 60-100: worst joint 216 mm against 30 mm at full
-    # resolution; with the tangent planes no clean frame goes over 100 mm, and the README's
-    # noise table shows what it gains and loses);
-    # culling is exact for a closed mesh, but skinning folds the mesh at the shoulders in fast arm
-    # rotations and culled folds open holes (with the rays: worst joint 268 mm against 86 mm).
-    # Measured 2026-12-15; again that day with the tangent planes: 13-30 % faster and, for the
-    # ball joints, as accurate at ten of the README's eleven noise levels, but with 2 px of
-    # erosion the fast arms lose a hand (18.5 mm, 19 frames over 100 mm, against 7.7 mm, none).
+    # pixels and the lines stay at full resolution): cheaper, off by default, since at half
+    # resolution the gap between walking legs closes (with the rays, CMU 131_01 frames 60-100:
+    # worst joint 216 mm against 30 mm at full resolution; with the tangent planes no clean
+    # frame goes over 100 mm, and the README's noise table shows what it gains and loses).
     outline_scale: float = 1.0
-    cull_back_faces: bool = False
+    # Back faces are skipped in the outline renders (about half the rasterising). Culling is
+    # exact for a closed mesh, but skinning folds the mesh at the shoulders in fast arm
+    # rotations, and a culled fold is a hole in the model's silhouette whose edge faces the
+    # wrong way. Off until 2026-12-21: with the rays it lost a hand on the clean arms (worst
+    # joint 268 mm against 86 mm), with the tangent planes on the eroded arms (18.5 mm, 19
+    # frames over 100 mm, against 7.7 mm, none). With the normal check of the matches, which
+    # presumably drops the matches of such an edge, the MPJPE stays within 0.2 mm of whole
+    # renders and the frames over 100 mm within one at every level of the README's noise table
+    # but one row, where it is better (2026-12-21; the worst joint is higher in a few rows), at
+    # 0.80 of the time (the benchmark's arms, four alternating pairs): on by default since then.
+    cull_back_faces: bool = True
     min_rounds: int = 3
     pose_tol: float = 2e-4
     residual_rtol: float = 0.01
