@@ -410,16 +410,12 @@ def _check_same_matching(cfg: TrackConfig, icp: IcpOptions, out: Path, resume: b
     ``twistcap.track.icp.OPTIONS_BEFORE_THEY_EXISTED`` says (rays, no normal check, back faces
     rendered); a run folder whose summary cannot be read is not checked (as in
     :func:`_check_same_run`)."""
+    from twistcap.io.run_folder import stored_settings
     from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED
 
-    if not (resume and (out / "poses.npz").exists()):
-        return
-    try:
-        settings = json.loads((out / "summary.json").read_text())["settings"]
-    except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        return  # nothing to compare with
-    if not isinstance(settings, dict):
-        return
+    settings = stored_settings(out) if resume else None
+    if settings is None:
+        return  # a new run, or nothing to compare with
     old = {**OPTIONS_BEFORE_THEY_EXISTED, **settings}
     now = {"tangent_planes": icp.match.tangent_planes, "normal_check": icp.match.normal_check,
            "cull_back_faces": icp.cull_back_faces}  # fmt: skip
@@ -548,6 +544,7 @@ def _subject_and_start(
     so that it goes on with the same body; a new run without fitting removes a stale one."""
     from twistcap.body.model_file import load_model
     from twistcap.body.poses import t_pose
+    from twistcap.io.run_folder import stored_settings
 
     saved = out / "subject" / "model.json"
     fitting = cfg.fit_subject or cfg.fit_girth or cfg.fit_lengths
@@ -555,10 +552,7 @@ def _subject_and_start(
     started = resume and (out / "poses.npz").exists()
     if started and saved.exists():  # go on with the body the run began with, whatever is asked
         ball = load_model(saved)
-        try:
-            old = json.loads((out / "summary.json").read_text())["settings"]["subject"]
-        except (OSError, KeyError, TypeError, json.JSONDecodeError):
-            old = None
+        old = (stored_settings(out) or {}).get("subject")
         subject = {**(old or {}), "reused_on_resume": True}
         fitting = False
     elif started and fitting:
