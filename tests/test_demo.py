@@ -52,22 +52,31 @@ def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
     with np.load(folder / "poses.npz") as z:
         np.testing.assert_array_equal(z["params"][:2], first)
     capsys.readouterr()
-    for extra, changed in ((["--noise", "erosion"], "noise"), (["--outline-scale", "0.5"], "icp")):
+    # (the eroded silhouettes also give another contour offset, which is in the icp options)
+    for extra, changed in ((["--noise", "erosion"], "contour_offset, icp, noise"),
+                           (["--outline-scale", "0.5"], "contour_offset, icp")):  # fmt: skip
         assert main([*base, "--frames", "3", "--resume", *extra]) == 2
         assert f"was started with other settings ({changed} differ)" in capsys.readouterr().err
-    # a run from before the normal check (no such entry) was made without it: it resumes with
-    # --no-normal-check only
+    # a run from before the normal check (no such entry), and so from before the contour
+    # offset, was made without them: it resumes with --no-normal-check --no-fit-contour-offset
+    # only
     for name in ("fast_arm_rotations", "cmu_131_01_first40"):
         path = out / "ball" / name / "summary.json"
         old = json.loads(path.read_text())
         del old["settings"]["icp"]["match"]["normal_check"]
+        del old["settings"]["icp"]["contour_offset_px"]
+        del old["settings"]["contour_offset"]
         path.write_text(json.dumps(old))
     assert main([*base, "--frames", "4", "--resume"]) == 2
     err = capsys.readouterr().err
-    assert "(icp differ)" in err and "the same options (--no-normal-check)" in err
-    assert main([*base, "--frames", "4", "--resume", "--no-normal-check"]) == 0
+    assert "(contour_offset, icp differ)" in err
+    assert "the same options (--no-normal-check --no-fit-contour-offset)" in err
+    assert main([*base, "--frames", "4", "--resume", "--no-normal-check"]) == 2
+    assert main([*base, "--frames", "4", "--resume", "--no-normal-check",
+                 "--no-fit-contour-offset"]) == 0  # fmt: skip
     per = json.loads((folder / "summary.json").read_text())
     assert per["frames"] == 4 and per["settings"]["icp"]["match"]["normal_check"] is False
+    assert per["settings"]["icp"]["contour_offset_px"] == 0.0
     # the threads per camera change no result: runs begun two at a time resume one at a time
     two = ["demo", "--out", str(tmp_path / "two"), "--cameras", "4", "--models", "ball,revolute3",
            "--motion", str(CLIP), "--no-video", "--quiet"]  # fmt: skip
@@ -93,14 +102,16 @@ def test_demo_passes_the_matching_and_camera_options_on(tmp_path):
     assert summary["settings"]["tangent_planes"] is False
     assert summary["settings"]["normal_check"] is False
     assert summary["settings"]["cull_back_faces"] is False
-    assert summary["settings"]["refine_cameras"] is True
+    assert summary["settings"]["refine_cameras"] == "always"
     per = json.loads((out / "ball" / "fast_arm_rotations" / "summary.json").read_text())
     assert per["settings"]["icp"]["match"]["tangent_planes"] is False
     assert per["settings"]["icp"]["match"]["normal_check"] is False
     assert per["settings"]["icp"]["cull_back_faces"] is False
     assert per["settings"]["icp"]["outline_scale"] == 0.5
     refined = per["settings"]["cameras_refined"]
-    assert refined["frames"] == 2 and refined["rounds"] == 4
+    # the fits use the motion's first 5 frames, even when fewer are tracked
+    assert refined["frames"] == 5 and refined["rounds"] == 4
+    assert per["frames"] == 2 and per["settings"]["contour_offset"]["frames"] == 5
     assert len(refined["turns_deg"]) == 4
 
 
@@ -204,11 +215,47 @@ def test_resume_hint_names_the_flags_an_older_run_needs():
         assert _resume_hint(odd, opts, OPTIONS_BEFORE_THEY_EXISTED) == ""
     old = {"icp": {"match": {}}}
     hint = _resume_hint(old, opts, OPTIONS_BEFORE_THEY_EXISTED)
-    assert hint == " (--no-tangent-planes --no-normal-check --no-cull-back-faces)"
+    assert hint == (
+        " (--no-tangent-planes --no-normal-check --no-cull-back-faces --no-fit-contour-offset)"
+    )
     assert old["icp"] == {
         "match": {"tangent_planes": False, "normal_check": False},
         "cull_back_faces": False,
+        "contour_offset_px": 0.0,
     }
+    assert old["contour_offset"] is None  # not fitted: the contours as segmented
     same = {"icp": {"match": {"tangent_planes": True, "normal_check": True},
-                    "cull_back_faces": True}}  # fmt: skip
+                    "cull_back_faces": True, "contour_offset_px": 1.2},
+            "contour_offset": {"offset_px": 1.2}}  # fmt: skip
     assert _resume_hint(same, opts, OPTIONS_BEFORE_THEY_EXISTED) == ""
+    before_offsets = {"icp": {"match": {"tangent_planes": True, "normal_check": True},
+                              "cull_back_faces": True}}  # fmt: skip
+    unfitted = DemoOptions(fit_contour_offset=False)
+    assert _resume_hint(before_offsets, unfitted, OPTIONS_BEFORE_THEY_EXISTED) == ""
+
+
+def test_demo_refines_the_cameras_when_the_views_disagree(tmp_path):
+    """With the moderate calibration error the contour offset does not settle; by default the
+    demo then refines the cameras and measures the offset again, which settles, and tracks
+    better than with --refine-cameras never (which keeps the contours as segmented). Without
+    the offset fit nothing tells it the views disagree."""
+    runs = {}
+    for label, extra in (("auto", []), ("never", ["--refine-cameras", "never"]),
+                         ("no_offset", ["--no-fit-contour-offset"])):  # fmt: skip
+        out = tmp_path / label
+        rc = main(["demo", "--out", str(out), "--frames", "3", "--workers", "1", "--models",
+                   "ball", "--noise", "calibration", "--no-video", "--quiet", *extra])  # fmt: skip
+        assert rc == 0
+        runs[label] = json.loads((out / "ball" / "fast_arm_rotations" / "summary.json").read_text())
+    auto = runs["auto"]["settings"]
+    assert auto["cameras_refined"]["because"]["contour_offset"]["settled"] is False
+    assert auto["contour_offset"]["settled"] is True
+    assert abs(auto["contour_offset"]["offset_px"]) < 1.0  # the masks are exact
+    assert runs["never"]["settings"]["cameras_refined"] is None
+    assert runs["never"]["settings"]["contour_offset"]["offset_px"] == 0.0
+    # the views agree again (over 90 frames: IoU 0.97 against 0.74-0.78, see the README)
+    assert runs["auto"]["iou"]["mean"] > runs["never"]["iou"]["mean"] + 0.1
+    assert runs["auto"]["mpjpe_mm"] < runs["never"]["mpjpe_mm"]
+    none = runs["no_offset"]["settings"]
+    assert none["cameras_refined"] is None and none["contour_offset"] is None
+    assert none["icp"]["contour_offset_px"] == 0.0

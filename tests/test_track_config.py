@@ -531,11 +531,11 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     )
     cfg = example / "track.toml"
     text = cfg.read_text().replace("frames = [0, 5]", "frames = [0, 3]")
-    assert "refine_cameras = false" in text
-    plain = text
-    refined = text.replace("refine_cameras = false", "refine_cameras = true")
+    assert 'refine_cameras = "auto"' in text
+    plain = text.replace('refine_cameras = "auto"', "refine_cameras = false")
+    refined = text.replace('refine_cameras = "auto"', "refine_cameras = true")
     runs = {}
-    for label, body in (("plain", plain), ("refined", refined)):
+    for label, body in (("plain", plain), ("refined", refined), ("auto", text)):
         cfg.write_text(body)
         out = tmp_path / label
         assert main(["track", str(cfg), "--out", str(out), "--quiet"]) == 0
@@ -547,6 +547,24 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     assert written.names == true_rig.names
     assert "cameras_refined" in runs["plain"]["settings"]
     assert runs["plain"]["settings"]["cameras_refined"] is None
+    # "auto" (the default) refines them too, since through the turned cameras the contour
+    # offset does not settle; then the offset is measured again and settles
+    auto = runs["auto"]["settings"]
+    assert auto["cameras_refined"]["because"]["contour_offset"]["settled"] is False
+    assert auto["contour_offset"]["settled"] is True
+    assert runs["auto"]["mpjpe_mm"] < runs["plain"]["mpjpe_mm"]
+    assert (tmp_path / "auto" / "calibration_refined.json").exists()
+    assert runs["plain"]["settings"]["contour_offset"]["settled"] is False
+    assert runs["plain"]["settings"]["contour_offset"]["offset_px"] == 0.0
+    assert main(["track", str(cfg), "--out", str(tmp_path / "auto"), "--quiet", "--resume"]) == 0
+    again = json.loads((tmp_path / "auto" / "summary.json").read_text())["settings"]
+    assert again["cameras_refined"]["reused_on_resume"] is True
+    assert again["contour_offset"]["reused_on_resume"] is True
+    for bad in ("1", '"maybe"'):
+        cfg.write_text(text.replace('refine_cameras = "auto"', f"refine_cameras = {bad}"))
+        with pytest.raises(ConfigError, match="'refine_cameras' must be true, false or \"auto\""):
+            load_config(cfg)
+    cfg.write_text(refined)
     # a resumed run goes on with the cameras the first session refined
     assert main(["track", str(cfg), "--out", str(tmp_path / "refined"), "--quiet", "--resume"]) == 0
     again = json.loads((tmp_path / "refined" / "summary.json").read_text())
@@ -616,6 +634,38 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     cfg.write_text(plain)
     with pytest.raises(ConfigError, match="tangent_planes = false"):
         run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)
+    # the contour offset: "auto" by default, fitted and recorded; a resume goes on with the
+    # offset its first session used; a run from before the option matched the contours as
+    # segmented, so it resumes only with contour_offset_px = 0 (with the true cameras: through
+    # the wrong ones the offset does not settle, see test_contour_offset)
+    save_calibration(example / "cameras.json", true_rig, "opencv-json")
+    assert 'contour_offset_px = "auto"' in plain
+    assert main(["track", str(cfg), "--out", str(tmp_path / "offset"), "--quiet"]) == 0
+    offset_summary = tmp_path / "offset" / "summary.json"
+    first = json.loads(offset_summary.read_text())["settings"]
+    assert first["contour_offset_px"] == "auto" and first["contour_offset"]["settled"] is True
+    assert abs(first["contour_offset"]["offset_px"]) < 0.5  # the studio's masks are exact
+    resumed = run_config(cfg, tmp_path / "offset", resume=True, progress=False)
+    again = resumed["settings"]["contour_offset"]
+    assert again["reused_on_resume"] is True
+    assert again["offset_px"] == first["contour_offset"]["offset_px"]
+    old = json.loads(offset_summary.read_text())
+    for part in (old["settings"], old["settings"]["resume_key"]["options"]):
+        del part["contour_offset_px"]
+    del old["settings"]["contour_offset"]
+    offset_summary.write_text(json.dumps(old))
+    with pytest.raises(ConfigError, match="contour_offset_px = 0"):
+        run_config(cfg, tmp_path / "offset", resume=True, progress=False)
+    cfg.write_text(plain.replace('contour_offset_px = "auto"', "contour_offset_px = 0"))
+    assert load_config(cfg).options["contour_offset_px"] == 0.0
+    resumed = run_config(cfg, tmp_path / "offset", resume=True, progress=False)
+    assert resumed["status"] == "complete"
+    assert resumed["settings"]["contour_offset"] == {"offset_px": 0.0}
+    for bad in ("true", '"big"', "nan"):
+        cfg.write_text(plain.replace('contour_offset_px = "auto"', f"contour_offset_px = {bad}"))
+        with pytest.raises(ConfigError, match="'contour_offset_px' must be \"auto\" or a number"):
+            load_config(cfg)
+    cfg.write_text(plain)
     # a folder whose summary cannot be read is not checked here (nor by the resume key)
     summary_path.write_text("{not json")
     assert run_config(cfg, tmp_path / "unchecked", resume=True, progress=False)["frames"] == 3

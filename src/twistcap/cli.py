@@ -195,6 +195,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         cull_back_faces=args.cull_back_faces,
         outline_scale=args.outline_scale,
         refine_cameras=args.refine_cameras,
+        fit_contour_offset=args.fit_contour_offset,
     )
     if 0 < opts.cameras < 3:
         print(f"warning: {opts.cameras} camera(s): silhouettes from so few views leave the depth "
@@ -557,10 +558,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument(
         "--refine-cameras",
-        action="store_true",
-        help="before tracking each motion, turn every tracking camera about its centre to fit "
-        "the first 5 frames' silhouettes (4 rounds of tracking and turning; for a calibration "
-        "that is slightly off; default: off)",
+        nargs="?",
+        const="always",
+        default="auto",
+        choices=("auto", "always", "never"),
+        help="turn every tracking camera about its centre to fit the first 5 frames' "
+        "silhouettes (4 rounds of tracking and turning; for a calibration that is slightly "
+        "off): 'always' (the flag alone) before anything else, 'auto' (the default) only when "
+        "the contour offset does not settle, i.e. the views disagree, 'never'",
+    )
+    demo.add_argument(
+        "--fit-contour-offset",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="measure over each motion's first 5 frames how many pixels the silhouettes are "
+        "grown or shrunk against the model and move the contours back by it (the default; "
+        "after the other fits); --no-fit-contour-offset matches the contours as segmented",
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)

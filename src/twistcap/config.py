@@ -59,6 +59,29 @@ class TrackConfig:
     model_complexity: int = 1
 
 
+def _refine_cameras_option(options: dict[str, Any], where: str) -> bool | str:
+    """``[options] refine_cameras``: true, false or "auto" (the default: only when the contour
+    offset does not settle, i.e. the views disagree)."""
+    value = options.get("refine_cameras", "auto")
+    if value == "auto" or isinstance(value, bool):
+        return value
+    raise ConfigError(f"{where}: 'refine_cameras' must be true, false or \"auto\", got {value!r}")
+
+
+def _contour_offset_option(options: dict[str, Any], where: str) -> str | float:
+    """``[options] contour_offset_px``: "auto" (the default: fitted to the first frames, see
+    :mod:`twistcap.track.contour_offset`) or a number of pixels (0: the contours as segmented)."""
+    value = options.get("contour_offset_px", "auto")
+    if value == "auto":
+        return "auto"
+    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+        raise ConfigError(
+            f"{where}: 'contour_offset_px' must be \"auto\" or a number of pixels (0: the "
+            f"contours as segmented), got {value!r}"
+        )
+    return float(value)
+
+
 def _get(table: dict[str, Any], key: str, where: str, kind: type, default: Any = ...) -> Any:
     if key not in table:
         if default is ...:
@@ -95,7 +118,8 @@ _KEYS = {
     "truth": {"joints"},
     "options": {"outline_scale", "max_rounds", "stop_when_lost", "overlay_video",
                 "overlay_every", "cues", "keypoint_share", "lost_px", "recover_limbs",
-                "tangent_planes", "normal_check", "cull_back_faces", "refine_cameras"},
+                "tangent_planes", "normal_check", "cull_back_faces", "refine_cameras",
+                "contour_offset_px"},
 }  # fmt: skip
 
 
@@ -201,7 +225,8 @@ def load_config(path: str | Path) -> TrackConfig:
         "tangent_planes": _get(o, "tangent_planes", w_o, bool, True),
         "normal_check": _get(o, "normal_check", w_o, bool, True),
         "cull_back_faces": _get(o, "cull_back_faces", w_o, bool, True),
-        "refine_cameras": _get(o, "refine_cameras", w_o, bool, False),
+        "refine_cameras": _refine_cameras_option(o, w_o),
+        "contour_offset_px": _contour_offset_option(o, w_o),
     }
     if options["lost_px"] < 0:
         raise ConfigError(f"{w_o}: lost_px must be >= 0 (0: 1 % of the image diagonal)")
@@ -408,7 +433,7 @@ def _check_same_matching(cfg: TrackConfig, icp: IcpOptions, out: Path, resume: b
     """A resumed run goes on with the contour matches and outline renders its first session
     used. A run whose settings lack an option was made before it existed, as
     ``twistcap.track.icp.OPTIONS_BEFORE_THEY_EXISTED`` says (rays, no normal check, back faces
-    rendered); a run folder whose summary cannot be read is not checked (as in
+    rendered, the contours as segmented); a run folder whose summary cannot be read is not checked (as in
     :func:`_check_same_run`)."""
     from twistcap.io.run_folder import stored_settings
     from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED
@@ -418,9 +443,16 @@ def _check_same_matching(cfg: TrackConfig, icp: IcpOptions, out: Path, resume: b
         return  # a new run, or nothing to compare with
     old = {**OPTIONS_BEFORE_THEY_EXISTED, **settings}
     now = {"tangent_planes": icp.match.tangent_planes, "normal_check": icp.match.normal_check,
-           "cull_back_faces": icp.cull_back_faces}  # fmt: skip
+           "cull_back_faces": icp.cull_back_faces,
+           "contour_offset_px": cfg.options["contour_offset_px"]}  # fmt: skip
     assert set(now) == set(OPTIONS_BEFORE_THEY_EXISTED)
-    differ = [f"{k} = {str(bool(old[k])).lower()}" for k in now if bool(old[k]) != now[k]]
+
+    def toml(v: Any) -> str:
+        return (
+            str(v).lower() if isinstance(v, bool) else f'"{v}"' if isinstance(v, str) else f"{v:g}"
+        )
+
+    differ = [f"{k} = {toml(old[k])}" for k in now if old[k] != now[k]]
     if differ:
         raise ConfigError(
             f"{cfg.path}: {out} was started with {', '.join(differ)}; resume it with the same "
@@ -508,6 +540,49 @@ def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> dict[str, Any]
             "differ); resume it with the config it began with, or start a new run"
         )
     return new
+
+
+def _run_contour_offset(
+    cfg: TrackConfig,
+    ball: BodyModel,
+    rig: CameraRig,
+    source: Any,
+    start: Pose,
+    icp: Any,
+    out: Path,
+    resume: bool,
+    progress: bool,
+    warn: bool = True,
+) -> tuple[Any, dict[str, Any]]:
+    """``icp`` with the contour offset of ``[options] contour_offset_px`` (a number as given;
+    "auto": fitted over the first ``girth_frames`` frames with the run's body, first pose and
+    cameras, :mod:`twistcap.track.contour_offset`, or 0 with a warning when it does not settle),
+    and what was done (``warn``: say so when it does not settle). A resumed run goes on with
+    the offset its first session used."""
+    from dataclasses import replace as with_
+
+    from twistcap.io.run_folder import stored_settings
+    from twistcap.track.contour_offset import fit_contour_offset_to_source
+
+    asked = cfg.options["contour_offset_px"]
+    if asked != "auto":
+        return with_(icp, contour_offset_px=float(asked)), {"offset_px": float(asked)}
+    started = resume and (out / "poses.npz").exists()
+    old = (stored_settings(out) or {}).get("contour_offset") if started else None
+    if isinstance(old, dict) and isinstance(old.get("offset_px"), int | float):
+        used = float(old["offset_px"])
+        return with_(icp, contour_offset_px=used), {**old, "reused_on_resume": True}
+    if progress:
+        print(f"measuring the contour offset over the first {cfg.girth_frames} frame(s)",
+              file=sys.stderr)  # fmt: skip
+    try:
+        fit = fit_contour_offset_to_source(ball, rig, source, start, icp, cfg.girth_frames)
+    except ValueError as e:
+        raise ConfigError(f"{cfg.path} [options] contour_offset_px: {e}") from None
+    if progress or (warn and not fit.settled):
+        hint = "try [options] refine_cameras = true"
+        print(("" if fit.settled else "warning: ") + fit.message(hint), file=sys.stderr)
+    return with_(icp, contour_offset_px=fit.offset_px), fit.summary()
 
 
 def _check_same_intrinsics(path: Path, refined: CameraRig, rig: CameraRig) -> None:
@@ -735,15 +810,28 @@ def run_config(
         ball, start, subject = _subject_and_start(cfg, base, rig, source, icp, Path(out), resume,
                                                   progress)  # fmt: skip
         _check_same_matching(cfg, icp, Path(out), resume)
-        rig, cameras = _run_cameras(cfg, o["refine_cameras"], ball, rig, source, start, icp,
-                                    Path(out), resume)  # fmt: skip
+        file_rig, refine = rig, o["refine_cameras"]
+        if refine == "auto":  # later, if the views disagree; a resumed run as its first session
+            refine = (
+                resume
+                and (Path(out) / "poses.npz").exists()
+                and (Path(out) / REFINED_CALIBRATION).exists()
+            )
+        rig, cameras = _run_cameras(cfg, refine, ball, file_rig, source, start, icp, Path(out),
+                                    resume)  # fmt: skip
         key = _check_same_run(cfg, Path(out), resume)
-        fitting = cfg.fit_subject or cfg.fit_girth or cfg.fit_lengths
-        through_cameras = fitting or cfg.initial_pose == "auto"
-        if cameras is not None and not cameras["reused_on_resume"] and through_cameras:
+
+        def through_refined(
+            ball: BodyModel, start: Pose, subject: dict[str, Any] | None
+        ) -> tuple[BodyModel, Pose, dict[str, Any] | None]:
             # The refinement needed a body and a first pose, so they were fitted through the
             # file's cameras; fit them again through the refined ones (a resumed run reuses the
             # body and the cameras its first session saved, which are these).
+            fitting = cfg.fit_subject or cfg.fit_girth or cfg.fit_lengths
+            if cameras is None or cameras["reused_on_resume"]:
+                return ball, start, subject
+            if not (fitting or cfg.initial_pose == "auto"):
+                return ball, start, subject
             if progress:
                 what = "the body and the first pose" if fitting else "the first pose"
                 print(f"{what} again, through the refined cameras", file=sys.stderr)
@@ -751,6 +839,26 @@ def run_config(
                                                       resume, progress)  # fmt: skip
             if subject is not None and fitting:
                 subject = {**subject, "fitted_through": "refined cameras"}
+            return ball, start, subject
+
+        ball, start, subject = through_refined(ball, start, subject)
+        auto = o["refine_cameras"] == "auto" and cameras is None
+        icp_run, offset = _run_contour_offset(cfg, ball, rig, source, start, icp, Path(out),
+                                              resume, progress, warn=not auto)  # fmt: skip
+        if auto and offset.get("settled") is False and offset.get("matches"):
+            if progress:
+                seen = ", ".join(f"{x:+.2f}" for x in offset["rounds_px"])
+                print(f"the views disagree (the contour offset did not settle: {seen} px): the "
+                      "cameras are refined, then the offset is measured again",
+                      file=sys.stderr)  # fmt: skip
+            rig, cameras = _run_cameras(cfg, True, ball, file_rig, source, start, icp, Path(out),
+                                        resume)  # fmt: skip
+            assert cameras is not None
+            cameras["because"] = {"contour_offset": offset}
+            ball, start, subject = through_refined(ball, start, subject)
+            icp_run, offset = _run_contour_offset(cfg, ball, rig, source, start, icp, Path(out),
+                                                  resume, progress)  # fmt: skip
+        icp = icp_run
         variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
         model = variant.model if variant else ball
         truth = None
@@ -788,6 +896,7 @@ def run_config(
                     "lost_px": lost_px, "recover_limbs": o["recover_limbs"],
                     "tangent_planes": o["tangent_planes"], "normal_check": o["normal_check"],
                     "cull_back_faces": o["cull_back_faces"],
+                    "contour_offset_px": o["contour_offset_px"], "contour_offset": offset,
                     "cameras_refined": cameras,
                     "resume_key": key}  # fmt: skip
         initial = variant.from_ball_pose(start) if variant else start

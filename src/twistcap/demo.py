@@ -15,7 +15,7 @@ from __future__ import annotations
 import multiprocessing
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -29,6 +29,7 @@ from twistcap.synth.noise import NoiseSpec
 from twistcap.track.icp import usable_cores
 
 MODELS = ("ball", "revolute3")
+REFINE_CAMERAS = ("auto", "always", "never")  # DemoOptions.refine_cameras
 DEFAULT_CLIP = "cmu_131_01.bvh"
 TARGET_FPS = 60.0
 
@@ -72,8 +73,14 @@ class DemoOptions:
     # render the model's outline with back faces skipped (IcpOptions.cull_back_faces)
     cull_back_faces: bool = True
     # turn the tracking cameras to fit the silhouettes of each motion's first girth_frames
-    # frames before anything else (twistcap.track.rig_fit); off by default
-    refine_cameras: bool = False
+    # frames (twistcap.track.rig_fit): "always" before anything else, "auto" only when the
+    # contour offset does not settle (the views disagree), then the offset is fitted again;
+    # "never"
+    refine_cameras: str = "auto"
+    # measure how far the segmentation grows or shrinks the silhouettes over each motion's
+    # first girth_frames frames and move the contours back by it, after the other fits
+    # (twistcap.track.contour_offset)
+    fit_contour_offset: bool = True
 
 
 def default_clip_path() -> Path:
@@ -136,8 +143,13 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
             recovery=RecoveryOptions(enabled=opts.recover_limbs),
         )
         out: dict[str, Any] = {}
-        for name, (poses, fps) in demo_motions(opts).items():
+        # the fits before tracking use each motion's first girth_frames frames even when fewer
+        # are tracked, so that a run resumed with more frames goes on with the same fits
+        longer = replace(opts, frames=max(opts.frames, opts.girth_frames))
+        for name, (long_poses, fps) in demo_motions(longer).items():
+            poses = long_poses[: opts.frames]
             studio = StudioSource(rendered, rig, poses, opts.noise)
+            fit_views = StudioSource(rendered, rig, long_poses, opts.noise)
             source: Any = studio
             body, girth, subject = tracked_ball, None, None
             if opts.keypoints_px is not None:
@@ -152,13 +164,35 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 body, subject = _subject_fitted(body, tracker_rig, source, opts)
             cameras = None
             rig_used = tracker_rig
-            if opts.refine_cameras:
-                rig_used, cameras = _cameras_refined(body, tracker_rig, studio, poses[0], icp, opts)
+            if opts.refine_cameras == "always":
+                rig_used, cameras = _cameras_refined(
+                    body, tracker_rig, fit_views, poses[0], icp, opts
+                )
             lengths = None
             if opts.fit_lengths:
-                body, lengths = _lengths_fitted(body, rig_used, studio, poses[0], icp, opts)
+                body, lengths = _lengths_fitted(body, rig_used, fit_views, poses[0], icp, opts)
             if opts.fit_girth:
-                body, girth = _girth_fitted(body, rig_used, studio, poses[0], icp, opts)
+                body, girth = _girth_fitted(body, rig_used, fit_views, poses[0], icp, opts)
+            motion_icp, offset = icp, None
+            label = f"{kind} {name}"
+            if opts.fit_contour_offset:
+                first = _contour_offset(body, rig_used, fit_views, poses[0], icp, opts)
+                if _views_disagree(first) and opts.refine_cameras == "auto":
+                    if opts.progress:
+                        seen = ", ".join(f"{x:+.2f}" for x in first.rounds_px)
+                        print(f"{label}: the views disagree (the contour offset did not settle: "
+                              f"{seen} px); the cameras are refined, then the offset is "
+                              "measured again", file=sys.stderr)  # fmt: skip
+                    rig_used, cameras = _cameras_refined(
+                        body, tracker_rig, fit_views, poses[0], icp, opts
+                    )
+                    cameras["because"] = {"contour_offset": first.summary()}
+                    first = _contour_offset(body, rig_used, fit_views, poses[0], icp, opts)
+                if not first.settled:
+                    print(f"warning: {label}: {first.message('try --refine-cameras always')}",
+                          file=sys.stderr)  # fmt: skip
+                motion_icp = replace(icp, contour_offset_px=first.offset_px)
+                offset = first.summary()
             variant = three_revolute_variant(body) if kind == "revolute3" else None
             model = variant.model if variant else body
             to_export = variant.to_ball_pose if variant else None
@@ -170,8 +204,9 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "frames": len(poses),
                 "noise": str(opts.noise) or "clean",
                 # the threads change no result (so a resume may use others)
-                "icp": {k: v for k, v in asdict(icp).items() if k != "threads"},
+                "icp": {k: v for k, v in asdict(motion_icp).items() if k != "threads"},
                 "threads": icp.threads,
+                "contour_offset": offset,
                 "girth": girth,
                 "lengths": lengths,
                 "keypoints_px": opts.keypoints_px,
@@ -190,28 +225,31 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 )
             out[name] = run_tracking(
                 model, rig_used, source, initial, folder, fps,
-                run_opts, export_model=body, to_export=to_export,
+                replace(run_opts, icp=motion_icp), export_model=body, to_export=to_export,
                 truth=studio.truth(), resume=opts.resume, settings=settings,
                 label=f"{kind} {name}",
             )  # fmt: skip
         return out
 
 
-def _resume_hint(old: dict[str, Any] | None, opts: DemoOptions, before: dict[str, bool]) -> str:
+def _resume_hint(old: dict[str, Any] | None, opts: DemoOptions, before: dict[str, Any]) -> str:
     """Fill in the stored ``old`` settings (in place) the options a run made before they existed
     was tracked with (``before``), and name the flags a resume needs where they differ from
     ``opts``: a user who gives the same options as when the run began may still meet a changed
     default."""
-    icp = (old or {}).get("icp")
+    if old is None:
+        return ""
+    icp = old.get("icp")
     if not isinstance(icp, dict):
         return ""
     match = icp.get("match")
     if not isinstance(match, dict):
         return ""  # not a run this code wrote: refused without a hint
+    flags: list[str] = []
     for k in ("tangent_planes", "normal_check"):
         match.setdefault(k, before[k])
     icp.setdefault("cull_back_faces", before["cull_back_faces"])
-    flags = []
+    icp.setdefault("contour_offset_px", before["contour_offset_px"])
     for key, was in (
         ("tangent_planes", match["tangent_planes"]),
         ("normal_check", match["normal_check"]),
@@ -220,6 +258,10 @@ def _resume_hint(old: dict[str, Any] | None, opts: DemoOptions, before: dict[str
         if isinstance(was, bool) and was != getattr(opts, key):
             name = key.replace("_", "-")
             flags.append(f"--{name}" if was else f"--no-{name}")
+    if "contour_offset" not in old:  # made before the offset fit
+        old["contour_offset"] = None
+        if opts.fit_contour_offset:
+            flags.append("--no-fit-contour-offset")
     return f" ({' '.join(flags)})" if flags else ""
 
 
@@ -232,6 +274,21 @@ def _girth_fitted(
 
     gf = fit_girth_to_source(model, rig, source, start, icp, opts.girth_frames)
     return gf.model, gf.girth
+
+
+def _contour_offset(
+    model: BodyModel, rig: CameraRig, source: Any, start: Pose, icp: Any, opts: DemoOptions
+) -> Any:
+    """The contour offset fitted to the first ``opts.girth_frames`` frames of ``source``
+    (:func:`twistcap.track.contour_offset.fit_contour_offset_to_source`)."""
+    from twistcap.track.contour_offset import fit_contour_offset_to_source
+
+    return fit_contour_offset_to_source(model, rig, source, start, icp, opts.girth_frames)
+
+
+def _views_disagree(fit: Any) -> bool:
+    """The offset fit had matches and did not settle: no offset explains every view."""
+    return bool(fit.matches) and not fit.settled
 
 
 def _cameras_refined(
@@ -322,6 +379,10 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
         raise ValueError(f"--cameras must be at least 1, got {opts.cameras}")
     if not 0 < opts.outline_scale <= 1:
         raise ValueError(f"--outline-scale must lie in (0, 1], got {opts.outline_scale}")
+    if opts.refine_cameras not in REFINE_CAMERAS:
+        raise ValueError(
+            f"--refine-cameras must be one of {list(REFINE_CAMERAS)}, got {opts.refine_cameras!r}"
+        )
     opts.out.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, Any]] = {}
     if opts.workers >= 2 and len(opts.models) > 1:
@@ -347,6 +408,7 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
             "normal_check": opts.normal_check,
             "cull_back_faces": opts.cull_back_faces,
             "refine_cameras": opts.refine_cameras,
+            "fit_contour_offset": opts.fit_contour_offset,
         },
         "versions": versions(),
         "runs": {m: _combine(r) for m, r in results.items()},

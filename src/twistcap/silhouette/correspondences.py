@@ -94,6 +94,20 @@ class ContourIndex:
                 raise ValueError(f"an image contour's tangent {bad} is NaN or infinite: {t[bad]}")
         return cls(px, PointGrid.build(px), t)
 
+    def moved_inward(self, offset_px: float) -> ContourIndex:
+        """The contour with every pixel that has a tangent moved ``offset_px`` along its inward
+        normal ``(t_v, -t_u)`` (negative: outward); pixels without a tangent stay. This undoes a
+        segmentation that grows (``offset_px > 0``) or shrinks the silhouettes by that much (see
+        :mod:`twistcap.track.contour_offset`). ``self`` when the offset is 0."""
+        o = float(offset_px)
+        if not np.isfinite(o):
+            raise ValueError(f"a contour offset must be finite, got {offset_px}")
+        if o == 0.0 or self.tangents is None:
+            return self
+        t = self.tangents
+        px = self.pixels + o * np.stack([t[:, 1], -t[:, 0]], axis=1)  # zero rows stay
+        return ContourIndex(px, PointGrid.build(px), t)
+
     def tangents_or_zeros(self) -> Array:
         """``(N, 2)``: the tangents, or zero rows for a contour without them."""
         return np.zeros_like(self.pixels) if self.tangents is None else self.tangents

@@ -69,6 +69,7 @@ OPTIONS_BEFORE_THEY_EXISTED = {
     "tangent_planes": False,  # MatchOptions: rays
     "normal_check": False,  # MatchOptions
     "cull_back_faces": False,  # IcpOptions
+    "contour_offset_px": 0.0,  # IcpOptions
 }
 
 
@@ -131,6 +132,11 @@ class IcpOptions:
     # but one row, where it is better (2026-12-21; the worst joint is higher in a few rows), at
     # 0.80 of the time (the benchmark's arms, four alternating pairs): on by default since then.
     cull_back_faces: bool = True
+    # The image contours are moved this many pixels into their silhouettes before matching
+    # (ContourIndex.moved_inward; negative: outward): the correction of a segmentation that
+    # grows or shrinks every silhouette by that much, fitted per motion or run by
+    # twistcap.track.contour_offset (0: the contours as segmented).
+    contour_offset_px: float = 0.0
     min_rounds: int = 3
     pose_tol: float = 2e-4
     residual_rtol: float = 0.01
@@ -153,6 +159,10 @@ class IcpOptions:
             )
         if self.cues not in CUES:
             raise ValueError(f"IcpOptions.cues must be one of {CUES}, got {self.cues!r}")
+        if not np.isfinite(self.contour_offset_px):
+            raise ValueError(
+                f"IcpOptions.contour_offset_px must be finite, got {self.contour_offset_px}"
+            )
 
 
 @dataclass
@@ -308,7 +318,7 @@ class SilhouetteFitter:
         """The constraints one matching round makes at ``pose`` (what :meth:`fit` solves;
         arguments as there). Raises ``ValueError`` when no camera gives a correspondence."""
         keypoints = self._checked(contours, keypoints)
-        return self._round_constraints(contours, pose, keypoints)[0]
+        return self._round_constraints(self._moved(contours), pose, keypoints)[0]
 
     def _checked(
         self, contours: Sequence[ContourIndex | None], keypoints: NDArray[np.float64] | None
@@ -322,6 +332,11 @@ class SilhouetteFitter:
                 f"got contours for {len(contours)} cameras, the rig has {len(self.rig)}"
             )
         return keypoints
+
+    def _moved(self, contours: Sequence[ContourIndex | None]) -> list[ContourIndex | None]:
+        """The contours moved by ``IcpOptions.contour_offset_px`` (once per frame)."""
+        o = self.options.contour_offset_px
+        return [c if c is None else c.moved_inward(o) for c in contours]
 
     def _round_constraints(
         self,
@@ -403,6 +418,7 @@ class SilhouetteFitter:
         keypoints = self._checked(contours, keypoints)
         if self.options.max_rounds < 1:
             raise ValueError("IcpOptions.max_rounds must be at least 1")
+        contours = self._moved(contours)
         opt = self.options
         pose = start
         total = 0

@@ -1,0 +1,125 @@
+"""The contour offset: contours moved along their normals, and the segmentation bias measured
+from tracked frames against the studio's known erosion and dilation."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from twistcap.camera import studio_ring
+from twistcap.silhouette.views import observe
+from twistcap.synth.motions import fast_arm_rotations
+from twistcap.synth.noise import NoiseSpec, perturb_rig
+from twistcap.synth.studio import StudioSource
+from twistcap.track.contour_offset import fit_contour_offset_to_source
+from twistcap.track.icp import IcpOptions, SilhouetteFitter
+
+RIG = studio_ring()
+
+
+def _disc(radius: float, size: int = 200) -> np.ndarray:
+    v, u = np.mgrid[0:size, 0:size]
+    return (u - 100.3) ** 2 + (v - 99.6) ** 2 <= radius**2
+
+
+def test_moving_a_disc_contour_changes_its_radius_by_the_offset():
+    contour = observe(_disc(60.0)).contour
+    assert contour is not None and contour.tangents is not None
+    centre = np.array([100.3, 99.6])
+    r0 = np.linalg.norm(contour.pixels - centre, axis=1)
+    for offset in (1.5, -2.0):
+        moved = contour.moved_inward(offset)
+        r = np.linalg.norm(moved.pixels - centre, axis=1)
+        # the inward normal of a disc points at its centre: each pixel moves radially
+        np.testing.assert_allclose(r0 - r, offset, atol=0.02)
+        np.testing.assert_array_equal(moved.tangents, contour.tangents)
+        near = moved.grid.query(moved.pixels[:5], 1e-6)[1]
+        np.testing.assert_array_equal(near, np.arange(5))  # the search grid is the moved one
+    assert contour.moved_inward(0.0) is contour
+    with pytest.raises(ValueError, match="finite"):
+        contour.moved_inward(float("nan"))
+
+
+def test_pixels_without_a_tangent_are_not_moved():
+    contour = observe(_disc(30.0)).contour
+    assert contour is not None and contour.tangents is not None
+    t = contour.tangents.copy()
+    t[:10] = 0.0
+    bare = type(contour).build(contour.pixels, t)
+    moved = bare.moved_inward(2.0)
+    np.testing.assert_array_equal(moved.pixels[:10], contour.pixels[:10])
+    assert np.all(np.linalg.norm(moved.pixels[10:] - contour.pixels[10:], axis=1) > 1.99)
+
+
+def test_the_fitter_matches_the_moved_contours(human):
+    """IcpOptions.contour_offset_px gives the constraints of contours moved by hand."""
+    poses = fast_arm_rotations(human, 2)
+    source = StudioSource(human, RIG, poses, NoiseSpec(mask_px=2))
+    contours = [v.contour for v in source.views(1)]
+    start = poses[0]
+    by_option = SilhouetteFitter(human, RIG, IcpOptions(threads=1, contour_offset_px=1.7))
+    by_hand = SilhouetteFitter(human, RIG, IcpOptions(threads=1))
+    a = by_option.constraints_at(contours, start)
+    b = by_hand.constraints_at([c.moved_inward(1.7) for c in contours], start)
+    plain = by_hand.constraints_at(contours, start)
+    np.testing.assert_array_equal(a.point_index, b.point_index)
+    np.testing.assert_allclose(a.m, b.m, atol=1e-12)
+    assert a.m.shape != plain.m.shape or not np.allclose(a.m, plain.m)
+    with pytest.raises(ValueError, match="contour_offset_px"):
+        IcpOptions(contour_offset_px=float("inf"))
+
+
+@pytest.mark.parametrize(("mask_px", "lo", "hi"), [(0, -0.3, 0.3), (2, 1.5, 2.5), (-2, -2.5, -1.5)])
+def test_the_fitted_offset_is_the_studio_s_erosion_or_dilation(human, mask_px, lo, hi):
+    """Silhouettes grown (shrunk) by 2 px read as contours 2 px outside (inside) the model: the
+    offset that moves them back lies within half a pixel of the noise's radius, and a clean
+    studio needs none."""
+    poses = fast_arm_rotations(human, 3)
+    source = StudioSource(human, RIG, poses, NoiseSpec(mask_px=mask_px))
+    fit = fit_contour_offset_to_source(human, RIG, source, poses[0], IcpOptions(threads=1), 3)
+    assert fit.settled and fit.frames == 3 and fit.matches > 1000
+    assert lo < fit.offset_px < hi, fit  # measured: -0.02, 1.95 and -1.90 px on 5 frames
+
+
+def test_views_that_disagree_leave_the_offset_unsettled_and_at_zero(human):
+    """With cameras turned by 0.5 degrees no offset explains every view: each round moves it
+    on, and the fit falls back to the contours as segmented."""
+    poses = fast_arm_rotations(human, 3)
+    source = StudioSource(human, RIG, poses)
+    wrong = perturb_rig(RIG, np.random.default_rng(5), rotation_deg=0.5, translation_mm=10)
+    fit = fit_contour_offset_to_source(human, wrong, source, poses[0], IcpOptions(threads=1), 3)
+    assert not fit.settled and fit.offset_px == 0.0
+    assert abs(fit.rounds_px[-1]) > 2.0, fit  # measured: +3.4, +5.0, +5.9, +6.4 (past 6 px)
+    assert "did not settle" in fit.message("try X") and "try X" in fit.message("try X")
+
+
+def test_the_fit_starts_from_the_given_offset(human):
+    """Starting from the settled offset, one round is enough (it is a fixed point)."""
+    poses = fast_arm_rotations(human, 3)
+    source = StudioSource(human, RIG, poses, NoiseSpec(mask_px=2))
+    icp = IcpOptions(threads=1)
+    first = fit_contour_offset_to_source(human, RIG, source, poses[0], icp, 3)
+    again = fit_contour_offset_to_source(
+        human, RIG, source, poses[0], replace(icp, contour_offset_px=first.offset_px), 3
+    )
+    assert len(again.rounds_px) == 1 and abs(again.offset_px - first.offset_px) < 0.1
+
+
+def test_nothing_to_measure_leaves_the_contours_as_segmented(human):
+    """Every camera blind (its mask empty): no match, no offset, and the message says why."""
+    poses = fast_arm_rotations(human, 2)
+
+    class Blind:
+        keypoint_set = None
+
+        def __len__(self):
+            return 2
+
+        def views(self, k):
+            return [observe(np.zeros((cam.height, cam.width), bool)) for cam in RIG]
+
+    fit = fit_contour_offset_to_source(human, RIG, Blind(), poses[0], IcpOptions(threads=1), 2)
+    assert not fit.settled and fit.offset_px == 0.0 and fit.matches == 0
+    assert "no contour match" in fit.message()
