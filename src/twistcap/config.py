@@ -580,7 +580,8 @@ def _run_contour_offset(
     except ValueError as e:
         raise ConfigError(f"{cfg.path} [options] contour_offset_px: {e}") from None
     if progress or (warn and not fit.settled):
-        hint = "try [options] refine_cameras = true"
+        refined = (out / REFINED_CALIBRATION).exists()  # written by this run (or its first)
+        hint = "" if refined else "try [options] refine_cameras = true"
         print(("" if fit.settled else "warning: ") + fit.message(hint), file=sys.stderr)
     return with_(icp, contour_offset_px=fit.offset_px), fit.summary()
 

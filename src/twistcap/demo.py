@@ -189,8 +189,8 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                     cameras["because"] = {"contour_offset": first.summary()}
                     first = _contour_offset(body, rig_used, fit_views, poses[0], icp, opts)
                 if not first.settled:
-                    print(f"warning: {label}: {first.message('try --refine-cameras always')}",
-                          file=sys.stderr)  # fmt: skip
+                    hint = "" if cameras is not None else "try --refine-cameras always"
+                    print(f"warning: {label}: {first.message(hint)}", file=sys.stderr)
                 motion_icp = replace(icp, contour_offset_px=first.offset_px)
                 offset = first.summary()
             variant = three_revolute_variant(body) if kind == "revolute3" else None

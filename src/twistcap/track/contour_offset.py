@@ -65,9 +65,9 @@ class ContourOffsetFit:
                 "rounds_px": list(self.rounds_px), "frames": self.frames,
                 "matches": self.matches}  # fmt: skip
 
-    def message(self, refine_hint: str = "refine the cameras") -> str:
+    def message(self, refine_hint: str = "") -> str:
         """One line for the terminal (``refine_hint``: how the user turns the camera
-        refinement on)."""
+        refinement on, if it is not)."""
         n = len(self.rounds_px)
         if not self.matches:
             return (
@@ -78,10 +78,11 @@ class ContourOffsetFit:
             way = "in" if self.offset_px >= 0 else "out"
             return f"contour offset {self.offset_px:+.2f} px (the contours moved {way}; {n} rounds)"
         seen = ", ".join(f"{x:+.2f}" for x in self.rounds_px)
+        hint = f": {refine_hint}" if refine_hint else ""
         return (
             f"the contour offset did not settle ({seen} px over {n} rounds): the contours are "
-            f"used as segmented; views that disagree do this (a wrong calibration: "
-            f"{refine_hint})"
+            f"used as segmented; views that disagree do this (a wrong calibration{hint}), and so "
+            "do silhouettes that hold more than the body (shadows, loose clothes, objects)"
         )
 
 
