@@ -71,6 +71,25 @@ def test_the_fitter_matches_the_moved_contours(human):
         IcpOptions(contour_offset_px=float("inf"))
 
 
+def test_a_frame_fitted_with_the_offset_is_the_frame_fitted_to_the_moved_contours(human):
+    """fit() moves the contours by IcpOptions.contour_offset_px before matching: the same pose
+    as fitting the contours moved by hand, and not the pose without the offset."""
+    poses = fast_arm_rotations(human, 2)
+    source = StudioSource(human, RIG, poses, NoiseSpec(mask_px=2))
+    contours = [v.contour for v in source.views(1)]
+    with_offset = SilhouetteFitter(human, RIG, IcpOptions(threads=1, contour_offset_px=1.9))
+    plain = SilhouetteFitter(human, RIG, IcpOptions(threads=1))
+    a = with_offset.fit(contours, poses[0]).pose.to_vector(human.skeleton)
+    b = plain.fit([c.moved_inward(1.9) for c in contours], poses[0]).pose.to_vector(human.skeleton)
+    c = plain.fit(contours, poses[0]).pose.to_vector(human.skeleton)
+    np.testing.assert_allclose(a, b, atol=1e-12)
+    assert np.abs(a - c).max() > 1e-4
+    # fitting the same contours again reuses the moved ones (and gives the same pose)
+    np.testing.assert_allclose(
+        with_offset.fit(contours, poses[0]).pose.to_vector(human.skeleton), a, atol=1e-12
+    )
+
+
 @pytest.mark.parametrize(("mask_px", "lo", "hi"), [(0, -0.3, 0.3), (2, 1.5, 2.5), (-2, -2.5, -1.5)])
 def test_the_fitted_offset_is_the_studio_s_erosion_or_dilation(human, mask_px, lo, hi):
     """Silhouettes grown (shrunk) by 2 px read as contours 2 px outside (inside) the model: the

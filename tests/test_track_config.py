@@ -560,6 +560,15 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     again = json.loads((tmp_path / "auto" / "summary.json").read_text())["settings"]
     assert again["cameras_refined"]["reused_on_resume"] is True
     assert again["contour_offset"]["reused_on_resume"] is True
+    # an "auto" run whose refined cameras went missing is not resumed through the file's
+    (tmp_path / "auto" / "calibration_refined.json").unlink()
+    with pytest.raises(ConfigError, match="calibration_refined.json is missing"):
+        run_config(cfg, tmp_path / "auto", resume=True, progress=False)
+    # a run begun with refine_cameras = false (the default until "auto") resumes under "auto":
+    # it was not refined, and "auto" goes on unrefined
+    assert main(["track", str(cfg), "--out", str(tmp_path / "plain"), "--quiet", "--resume"]) == 0
+    again = json.loads((tmp_path / "plain" / "summary.json").read_text())["settings"]
+    assert again["cameras_refined"] is None and again["contour_offset"]["reused_on_resume"]
     for bad in ("1", '"maybe"'):
         cfg.write_text(text.replace('refine_cameras = "auto"', f"refine_cameras = {bad}"))
         with pytest.raises(ConfigError, match="'refine_cameras' must be true, false or \"auto\""):

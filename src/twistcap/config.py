@@ -377,6 +377,17 @@ def _save_subject(path: Path, model: BodyModel) -> None:
 REFINED_CALIBRATION = "calibration_refined.json"
 
 
+def _was_refined(out: Path) -> bool:
+    """Whether the run in ``out`` was tracked with refined cameras, as its settings say (for a
+    run from before they said so: whether its refined cameras are there)."""
+    from twistcap.io.run_folder import stored_settings
+
+    settings = stored_settings(out) or {}
+    if "cameras_refined" in settings:
+        return isinstance(settings["cameras_refined"], dict)
+    return (out / REFINED_CALIBRATION).exists()
+
+
 def _run_cameras(
     cfg: TrackConfig,
     refine: bool,
@@ -398,6 +409,11 @@ def _run_cameras(
 
     path = out / REFINED_CALIBRATION
     started = resume and (out / "poses.npz").exists()
+    if started and refine and not path.exists() and _was_refined(out):
+        raise ConfigError(
+            f"{cfg.path}: {out} was started with refined cameras, but {path} is missing; put it "
+            "back to resume, or start a new run"
+        )
     if started and path.exists() != refine:
         was = "with" if path.exists() else "without"
         raise ConfigError(
@@ -433,8 +449,8 @@ def _check_same_matching(cfg: TrackConfig, icp: IcpOptions, out: Path, resume: b
     """A resumed run goes on with the contour matches and outline renders its first session
     used. A run whose settings lack an option was made before it existed, as
     ``twistcap.track.icp.OPTIONS_BEFORE_THEY_EXISTED`` says (rays, no normal check, back faces
-    rendered, the contours as segmented); a run folder whose summary cannot be read is not checked (as in
-    :func:`_check_same_run`)."""
+    rendered, the contours as segmented); a run folder whose summary cannot be read is not
+    checked (as in :func:`_check_same_run`)."""
     from twistcap.io.run_folder import stored_settings
     from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED
 
@@ -448,9 +464,11 @@ def _check_same_matching(cfg: TrackConfig, icp: IcpOptions, out: Path, resume: b
     assert set(now) == set(OPTIONS_BEFORE_THEY_EXISTED)
 
     def toml(v: Any) -> str:
-        return (
-            str(v).lower() if isinstance(v, bool) else f'"{v}"' if isinstance(v, str) else f"{v:g}"
-        )
+        if isinstance(v, bool):
+            return str(v).lower()
+        if isinstance(v, int | float):
+            return f"{v:g}"
+        return f'"{v}"' if isinstance(v, str) else repr(v)
 
     differ = [f"{k} = {toml(old[k])}" for k in now if old[k] != now[k]]
     if differ:
@@ -533,6 +551,12 @@ def _check_same_run(cfg: TrackConfig, out: Path, resume: bool) -> dict[str, Any]
         from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED
 
         old = {**old, "options": {**OPTIONS_BEFORE_THEY_EXISTED, **old["options"]}}
+        if (
+            old["options"].get("refine_cameras") is False
+            and cfg.options["refine_cameras"] == "auto"
+            and not _was_refined(out)
+        ):  # "auto" goes on unrefined, as such a run began (the default was false until then)
+            old["options"]["refine_cameras"] = "auto"
     changed = settings_changed(old, new, nested=True)
     if changed:
         raise ConfigError(
@@ -565,6 +589,8 @@ def _run_contour_offset(
     from twistcap.track.contour_offset import fit_contour_offset_to_source
 
     asked = cfg.options["contour_offset_px"]
+    if cfg.options["cues"] == "keypoints":  # no contour is matched
+        return icp, {"offset_px": 0.0, "skipped": "cues = keypoints: no contour is matched"}
     if asked != "auto":
         return with_(icp, contour_offset_px=float(asked)), {"offset_px": float(asked)}
     started = resume and (out / "poses.npz").exists()
@@ -579,7 +605,7 @@ def _run_contour_offset(
         fit = fit_contour_offset_to_source(ball, rig, source, start, icp, cfg.girth_frames)
     except ValueError as e:
         raise ConfigError(f"{cfg.path} [options] contour_offset_px: {e}") from None
-    if progress or (warn and not fit.settled):
+    if (progress and fit.settled) or (warn and not fit.settled):
         refined = (out / REFINED_CALIBRATION).exists()  # written by this run (or its first)
         hint = "" if refined else "try [options] refine_cameras = true"
         print(("" if fit.settled else "warning: ") + fit.message(hint), file=sys.stderr)
@@ -813,11 +839,7 @@ def run_config(
         _check_same_matching(cfg, icp, Path(out), resume)
         file_rig, refine = rig, o["refine_cameras"]
         if refine == "auto":  # later, if the views disagree; a resumed run as its first session
-            refine = (
-                resume
-                and (Path(out) / "poses.npz").exists()
-                and (Path(out) / REFINED_CALIBRATION).exists()
-            )
+            refine = resume and (Path(out) / "poses.npz").exists() and _was_refined(Path(out))
         rig, cameras = _run_cameras(cfg, refine, ball, file_rig, source, start, icp, Path(out),
                                     resume)  # fmt: skip
         key = _check_same_run(cfg, Path(out), resume)
@@ -846,7 +868,8 @@ def run_config(
         auto = o["refine_cameras"] == "auto" and cameras is None
         icp_run, offset = _run_contour_offset(cfg, ball, rig, source, start, icp, Path(out),
                                               resume, progress, warn=not auto)  # fmt: skip
-        if auto and offset.get("settled") is False and offset.get("matches"):
+        disagree = offset.get("settled") is False and offset.get("matches")
+        if auto and disagree and not offset.get("reused_on_resume"):
             if progress:
                 seen = ", ".join(f"{x:+.2f}" for x in offset["rounds_px"])
                 print(f"the views disagree (the contour offset did not settle: {seen} px): the "

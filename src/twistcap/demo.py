@@ -143,51 +143,58 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
             recovery=RecoveryOptions(enabled=opts.recover_limbs),
         )
         out: dict[str, Any] = {}
-        # the fits before tracking use each motion's first girth_frames frames even when fewer
-        # are tracked, so that a run resumed with more frames goes on with the same fits
-        longer = replace(opts, frames=max(opts.frames, opts.girth_frames))
+        # the fits before tracking use each motion's first girth_frames (subject_frames) frames
+        # even when fewer are tracked, so that a run resumed with more frames goes on with the
+        # same fits
+        n_fit = max(opts.girth_frames, opts.subject_frames if opts.fit_subject else 0)
+        longer = replace(opts, frames=max(opts.frames, n_fit))
         for name, (long_poses, fps) in demo_motions(longer).items():
             poses = long_poses[: opts.frames]
             studio = StudioSource(rendered, rig, poses, opts.noise)
             fit_views = StudioSource(rendered, rig, long_poses, opts.noise)
             source: Any = studio
+            offset_source: Any = fit_views  # what the contour offset is fitted on
             body, girth, subject = tracked_ball, None, None
             if opts.keypoints_px is not None:
                 from twistcap.io.sources import WithKeypoints
                 from twistcap.synth.studio import SimulatedDetector
 
-                detector = SimulatedDetector(
-                    rendered, rig, poses, opts.keypoints_px, seed=opts.noise.seed
-                )
-                source = WithKeypoints(studio, detector)
-            if opts.fit_subject:
-                body, subject = _subject_fitted(body, tracker_rig, source, opts)
+                def detector(p: list[Pose]) -> Any:
+                    return SimulatedDetector(rendered, rig, p, opts.keypoints_px,
+                                             seed=opts.noise.seed)  # fmt: skip
+
+                source = WithKeypoints(studio, detector(poses))
+                offset_source = WithKeypoints(fit_views, detector(long_poses))
+                if opts.fit_subject:
+                    body, subject = _subject_fitted(body, tracker_rig, offset_source, opts)
+            subject_body = body
             cameras = None
             rig_used = tracker_rig
             if opts.refine_cameras == "always":
                 rig_used, cameras = _cameras_refined(
                     body, tracker_rig, fit_views, poses[0], icp, opts
                 )
-            lengths = None
-            if opts.fit_lengths:
-                body, lengths = _lengths_fitted(body, rig_used, fit_views, poses[0], icp, opts)
-            if opts.fit_girth:
-                body, girth = _girth_fitted(body, rig_used, fit_views, poses[0], icp, opts)
+            body, lengths, girth = _body_fits(
+                subject_body, rig_used, fit_views, poses[0], icp, opts
+            )
             motion_icp, offset = icp, None
             label = f"{kind} {name}"
             if opts.fit_contour_offset:
-                first = _contour_offset(body, rig_used, fit_views, poses[0], icp, opts)
+                first = _contour_offset(body, rig_used, offset_source, poses[0], icp, opts)
                 if _views_disagree(first) and opts.refine_cameras == "auto":
                     if opts.progress:
                         seen = ", ".join(f"{x:+.2f}" for x in first.rounds_px)
                         print(f"{label}: the views disagree (the contour offset did not settle: "
-                              f"{seen} px); the cameras are refined, then the offset is "
-                              "measured again", file=sys.stderr)  # fmt: skip
+                              f"{seen} px); the cameras are refined, then the body fits are made "
+                              "and the offset measured again", file=sys.stderr)  # fmt: skip
                     rig_used, cameras = _cameras_refined(
-                        body, tracker_rig, fit_views, poses[0], icp, opts
+                        subject_body, tracker_rig, fit_views, poses[0], icp, opts
                     )
                     cameras["because"] = {"contour_offset": first.summary()}
-                    first = _contour_offset(body, rig_used, fit_views, poses[0], icp, opts)
+                    body, lengths, girth = _body_fits(
+                        subject_body, rig_used, fit_views, poses[0], icp, opts
+                    )
+                    first = _contour_offset(body, rig_used, offset_source, poses[0], icp, opts)
                 if not first.settled:
                     hint = "" if cameras is not None else "try --refine-cameras always"
                     print(f"warning: {label}: {first.message(hint)}", file=sys.stderr)
@@ -263,6 +270,19 @@ def _resume_hint(old: dict[str, Any] | None, opts: DemoOptions, before: dict[str
         if opts.fit_contour_offset:
             flags.append("--no-fit-contour-offset")
     return f" ({' '.join(flags)})" if flags else ""
+
+
+def _body_fits(
+    body: BodyModel, rig: CameraRig, source: Any, start: Pose, icp: Any, opts: DemoOptions
+) -> tuple[BodyModel, dict[str, Any] | None, float | None]:
+    """``body`` with the lengths and then the girth fitted through ``rig`` if asked, and what
+    was fitted (``None`` where not asked)."""
+    lengths, girth = None, None
+    if opts.fit_lengths:
+        body, lengths = _lengths_fitted(body, rig, source, start, icp, opts)
+    if opts.fit_girth:
+        body, girth = _girth_fitted(body, rig, source, start, icp, opts)
+    return body, lengths, girth
 
 
 def _girth_fitted(

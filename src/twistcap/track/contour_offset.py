@@ -10,12 +10,20 @@ every camera), so it is measured once and the contours are moved back by it
 ``IcpOptions.contour_offset_px``).
 
 The measure: the first frames are tracked; at each fitted pose every contour match (as the
-tracker makes it, in every camera) gives the signed distance from the model's outline point to
-its image contour pixel along the contour's inward normal; the median of those is how far the
-contours lie inside (positive) or outside (negative) the model's outline. The offset is moved by
-that much and the frames are tracked again, until a round moves it by less than ``tol_px``.
+tracker makes it, in every camera, forward and backward) gives the signed distance from the
+model's outline point to its image contour pixel along the contour's inward normal; the median
+of those is how far the contours lie inside (positive) or outside (negative) the model's outline
+(why the backward matches are in it: :func:`signed_distances`). The offset is moved by
+that much (the contours moved in by ``o`` add ``o`` to every distance) and the frames are
+tracked again, until a round moves it by less than ``tol_px`` (then it has settled).
+
+An offset that keeps moving, or goes beyond ``LIMIT_PX``, is not a segmentation's bias: views
+that disagree (a wrong calibration) or silhouettes that hold more than the body leave every
+round with contours outside the model, whatever the offset. The fit then gives 0 (the contours
+as segmented) and says it did not settle; the callers may refine the cameras and fit again.
 A body of the wrong girth reads as an offset too, which is the correction the matches need, but
-not a fit of the body (see :mod:`twistcap.track.subject`).
+not a fit of the body (see :mod:`twistcap.track.subject`). The tolerance, the rounds and the
+limit were fixed after one probe of this fit on the studio's first frames (see the README).
 """
 
 from __future__ import annotations
@@ -30,9 +38,8 @@ from numpy.typing import NDArray
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
-from twistcap.silhouette.correspondences import ContourIndex, match_outline
+from twistcap.silhouette.correspondences import ContourIndex
 from twistcap.silhouette.views import CameraView
-from twistcap.synth.raster import rasterize
 
 if TYPE_CHECKING:
     from twistcap.track.icp import IcpOptions
@@ -92,27 +99,38 @@ def signed_distances(
     frames: Sequence[tuple[Pose, Sequence[CameraView]]],
     icp: IcpOptions,
 ) -> NDArray[np.float64]:
-    """``(K,)`` over every contour match of ``frames`` (pose, views), as the tracker matches them
-    with ``icp`` (its offset applied): the distance in pixels from the model's outline point to
-    its image contour pixel along the contour's inward normal (positive: the contour lies inside
-    the model's outline). Matches at contour pixels without a tangent are left out."""
+    """``(K,)`` over every contour match of ``frames`` (pose, views), rendered and matched as
+    the tracker does with ``icp`` (its offset applied to the contours, its outline scale,
+    culling and match options): the distance in pixels from the model's outline point to its
+    image contour pixel along the contour's inward normal (positive: the contour lies inside
+    the model's outline). Matches at contour pixels without a tangent are left out.
+
+    The backward matches start from contour pixels outside the model, so their distances are
+    negative by selection, and they pull the median outward where the silhouettes hold more than
+    the body: on the studio's first 5 frames at the fitted poses, three blobs and holes give
+    +0.39 / +0.29 px (CMU / arms) with them and -0.08 / -0.07 px with the forward matches alone.
+    They are kept because they are what tells views that disagree: with a 0.5 degree calibration
+    error the offset from all matches does not settle (+2.8, +4.8, +6.3 px), while the forward
+    matches alone settle at -0.50 / -0.29 px and would hide it (measured 2026-12-21)."""
+    from twistcap.track.icp import SilhouetteFitter
+
+    fitter = SilhouetteFitter(model, rig, replace(icp, threads=1, cues="silhouettes"))
     out = []
-    faces = model.mesh.faces
     for pose, views in frames:
         verts = model.vertices(pose)
-        for cam, view in zip(rig, views, strict=True):
+        for c, view in enumerate(views):
             if view.contour is None:
                 continue
             contour: ContourIndex = view.contour.moved_inward(icp.contour_offset_px)
-            r = rasterize(cam, verts, faces, crop=True, cull_back_faces=icp.cull_back_faces)
-            m = match_outline(cam, verts, faces, contour, r, icp.match)
+            m = fitter.matches_in(c, verts, contour)
             t = m.tangents
             has = np.any(t != 0.0, axis=1)
             if not has.any():
                 continue
-            px, _ = cam.project(verts[m.vertex[has]])
+            px, _ = rig[c].project(verts[m.vertex[has]])
             inward = np.stack([t[has, 1], -t[has, 0]], axis=1)
             out.append(np.sum((m.pixels[has] - px) * inward, axis=1))
+    fitter.close()
     return np.concatenate(out) if out else np.zeros(0)
 
 

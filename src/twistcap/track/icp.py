@@ -213,6 +213,10 @@ class SilhouetteFitter:
         # per camera: (contour, camera, tangent planes?, rays of every contour pixel), see
         # _contour_rays
         self._rays: dict[int, tuple[ContourIndex, Camera, bool, Rays]] = {}
+        # the last contours moved by the offset: (their ids, them, the moved ones), see _moved
+        self._moved_memo: (
+            tuple[tuple[int, ...], list[ContourIndex | None], list[ContourIndex | None]] | None
+        ) = None
         # seconds spent per stage over the fitter's lifetime (for benchmarks and diagnostics)
         self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0}
 
@@ -276,6 +280,26 @@ class SilhouetteFitter:
         self._rays[c] = (contour, camera, planes, rays)
         return rays
 
+    def matches_in(
+        self, c: int, vertices: Array, contour: ContourIndex, options: MatchOptions | None = None
+    ) -> Matches:
+        """Camera ``c``'s matches of the model posed at ``vertices`` ``(V, 3)`` to ``contour`` (as
+        given: not moved by ``contour_offset_px``), rendered and matched as a round does, with
+        ``options`` instead of the fitter's match options if given."""
+        opt = self.options
+        camera, rcam = self.rig[c], self.outline_cameras[c]
+        px, depth = camera.project(vertices)
+        s = opt.outline_scale
+        rpx = px if rcam is camera else s * (px + 0.5) - 0.5  # as Camera.scaled
+        faces = self.model.mesh.faces
+        r = rasterize_projected(
+            rpx, depth, faces, (rcam.width, rcam.height), crop=True,
+            cull_back_faces=opt.cull_back_faces,
+        )  # fmt: skip
+        return match_outline(
+            camera, vertices, faces, contour, r, options or opt.match, rcam, px, rpx
+        )
+
     def _match_camera(
         self, job: tuple[int, Array, ContourIndex]
     ) -> tuple[Matches, Rays, float, float, float]:
@@ -334,9 +358,23 @@ class SilhouetteFitter:
         return keypoints
 
     def _moved(self, contours: Sequence[ContourIndex | None]) -> list[ContourIndex | None]:
-        """The contours moved by ``IcpOptions.contour_offset_px`` (once per frame)."""
+        """The contours moved by ``IcpOptions.contour_offset_px``; the last frame's are kept, so
+        that fitting the same contours again (restarts, the camera refinement) reuses them and
+        their rays."""
         o = self.options.contour_offset_px
-        return [c if c is None else c.moved_inward(o) for c in contours]
+        if o == 0.0:
+            return list(contours)
+        key = tuple(id(c) for c in contours)
+        memo = self._moved_memo
+        if (
+            memo is not None
+            and memo[0] == key
+            and all(a is b for a, b in zip(memo[1], contours, strict=True))
+        ):
+            return list(memo[2])
+        moved = [c if c is None else c.moved_inward(o) for c in contours]
+        self._moved_memo = (key, list(contours), moved)
+        return list(moved)
 
     def _round_constraints(
         self,
