@@ -142,3 +142,39 @@ def test_nothing_to_measure_leaves_the_contours_as_segmented(human):
     fit = fit_contour_offset_to_source(human, RIG, Blind(), poses[0], IcpOptions(threads=1), 2)
     assert not fit.settled and fit.offset_px == 0.0 and fit.matches == 0
     assert "no contour match" in fit.message()
+
+
+@pytest.mark.parametrize("radius", [1, 2, 3, -1, -2])
+def test_a_grown_cropped_mask_is_the_studio_s_dilation_or_erosion(radius):
+    """CroppedMask.grown on a whole radius is erode_dilate's disc, also where the mask meets
+    the image border (which does not shrink it)."""
+    from twistcap.silhouette.views import CroppedMask
+    from twistcap.synth.noise import erode_dilate
+
+    v, u = np.mgrid[0:120, 0:150]
+    mask = ((u - 70) ** 2 / 30**2 + (v - 60) ** 2 / 20**2 <= 1) | (
+        (u > 30) & (u < 40) & (v > 20) & (v < 100)
+    )
+    at_border = mask | (u < 35)
+    for m in (mask, at_border):
+        got = CroppedMask.from_full(m).grown(float(radius))
+        np.testing.assert_array_equal(got.full(), erode_dilate(m, radius))
+    # a fractional radius lies between the whole ones
+    half = CroppedMask.from_full(mask).grown(1.5).area
+    assert erode_dilate(mask, 1).sum() < half < erode_dilate(mask, 2).sum()
+    assert CroppedMask.from_full(mask).grown(0.0).area == mask.sum()
+
+
+def test_scores_against_grown_silhouettes_undo_a_grown_segmentation(human):
+    """The model's silhouettes grown by the studio's 2 px dilation overlap the dilated masks as
+    the plain ones overlap clean masks; ungrown they do not (what the body fits score by)."""
+    from twistcap.track.subject import mean_iou
+
+    poses = fast_arm_rotations(human, 2)
+    frames_clean = [(p, StudioSource(human, RIG, poses).views(k)) for k, p in enumerate(poses)]
+    dilated = StudioSource(human, RIG, poses, NoiseSpec(mask_px=2))
+    frames_dilated = [(p, dilated.views(k)) for k, p in enumerate(poses)]
+    clean = mean_iou(human, RIG, frames_clean)
+    assert clean > 0.999  # the same rendering
+    assert mean_iou(human, RIG, frames_dilated) < clean - 0.03
+    assert mean_iou(human, RIG, frames_dilated, grow_px=2.0) > 0.999

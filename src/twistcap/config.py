@@ -882,6 +882,23 @@ def run_config(
             ball, start, subject = through_refined(ball, start, subject)
             icp_run, offset = _run_contour_offset(cfg, ball, rig, source, start, icp, Path(out),
                                                   resume, progress)  # fmt: skip
+        if (
+            (cfg.fit_girth or cfg.fit_lengths)
+            and offset.get("settled")
+            and not offset.get("reused_on_resume")
+        ):
+            # the body's silhouette fits again, tracked with the offset and scored against the
+            # model's silhouettes grown by it (a grown segmentation asks for no larger body)
+            if progress:
+                print("the body fitted again with the contour offset", file=sys.stderr)
+            before = offset
+            ball, start, subject = _subject_and_start(cfg, base, rig, source, icp_run, Path(out),
+                                                      resume, progress)  # fmt: skip
+            if subject is not None and cameras is not None:
+                subject = {**subject, "fitted_through": "refined cameras"}
+            icp_run, offset = _run_contour_offset(cfg, ball, rig, source, start, icp_run,
+                                                  Path(out), resume, progress)  # fmt: skip
+            offset["before_body_fits"] = before
         icp = icp_run
         variant = three_revolute_variant(ball) if cfg.model_kind == "revolute3" else None
         model = variant.model if variant else ball

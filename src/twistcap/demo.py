@@ -174,32 +174,41 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 rig_used, cameras = _cameras_refined(
                     body, tracker_rig, fit_views, poses[0], icp, opts
                 )
-            body, lengths, girth = _body_fits(
-                subject_body, rig_used, fit_views, poses[0], icp, opts
-            )
             motion_icp, offset = icp, None
             label = f"{kind} {name}"
+            fit: Any = None
             if opts.fit_contour_offset:
-                first = _contour_offset(body, rig_used, offset_source, poses[0], icp, opts)
-                if _views_disagree(first) and opts.refine_cameras == "auto":
+                fit = _contour_offset(subject_body, rig_used, offset_source, poses[0], icp, opts)
+                if _views_disagree(fit) and opts.refine_cameras == "auto":
                     if opts.progress:
-                        seen = ", ".join(f"{x:+.2f}" for x in first.rounds_px)
+                        seen = ", ".join(f"{x:+.2f}" for x in fit.rounds_px)
                         print(f"{label}: the views disagree (the contour offset did not settle: "
-                              f"{seen} px); the cameras are refined, then the body fits are made "
-                              "and the offset measured again", file=sys.stderr)  # fmt: skip
+                              f"{seen} px); the cameras are refined, then the offset is "
+                              "measured again", file=sys.stderr)  # fmt: skip
                     rig_used, cameras = _cameras_refined(
                         subject_body, tracker_rig, fit_views, poses[0], icp, opts
                     )
-                    cameras["because"] = {"contour_offset": first.summary()}
-                    body, lengths, girth = _body_fits(
-                        subject_body, rig_used, fit_views, poses[0], icp, opts
+                    cameras["because"] = {"contour_offset": fit.summary()}
+                    fit = _contour_offset(
+                        subject_body, rig_used, offset_source, poses[0], icp, opts
                     )
-                    first = _contour_offset(body, rig_used, offset_source, poses[0], icp, opts)
-                if not first.settled:
+                motion_icp = replace(icp, contour_offset_px=fit.offset_px)
+            # the body fits track with the offset and score against silhouettes grown by it
+            body, lengths, girth = _body_fits(
+                subject_body, rig_used, fit_views, poses[0], motion_icp, opts
+            )
+            if fit is not None:
+                before = None
+                if body is not subject_body:  # the body changed: its offset is measured again
+                    before = fit.summary()
+                    fit = _contour_offset(body, rig_used, offset_source, poses[0], motion_icp, opts)
+                if not fit.settled:
                     hint = "" if cameras is not None else "try --refine-cameras always"
-                    print(f"warning: {label}: {first.message(hint)}", file=sys.stderr)
-                motion_icp = replace(icp, contour_offset_px=first.offset_px)
-                offset = first.summary()
+                    print(f"warning: {label}: {fit.message(hint)}", file=sys.stderr)
+                motion_icp = replace(icp, contour_offset_px=fit.offset_px)
+                offset = fit.summary()
+                if before is not None:
+                    offset["before_body_fits"] = before
             variant = three_revolute_variant(body) if kind == "revolute3" else None
             model = variant.model if variant else body
             to_export = variant.to_ball_pose if variant else None

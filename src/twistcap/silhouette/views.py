@@ -58,6 +58,39 @@ class CroppedMask:
         o = (self.origin[0] + int(u0), self.origin[1] + int(v0))
         return CroppedMask(self.bits[v0:v1, u0:u1].copy(), o, self.image_size)
 
+    def grown(self, px: float) -> CroppedMask:
+        """The mask grown (``px > 0``) or shrunk (``px < 0``) by ``|px|`` pixels: grown, every
+        pixel whose centre lies within ``px`` of a mask pixel's centre is added; shrunk, a mask
+        pixel is kept when it lies farther than ``|px|`` from every pixel outside the mask (the
+        exact Euclidean distance of the centres; as ``twistcap.synth.noise.erode_dilate`` for a
+        whole radius). Clipped to the image; the image border does not shrink it."""
+        from scipy.ndimage import distance_transform_edt
+
+        if not np.isfinite(px):
+            raise ValueError(f"a mask can only grow by a finite number of pixels, got {px}")
+        if px == 0 or self.bits.size == 0:
+            return self
+        W, H = self.image_size
+        u0, v0 = self.origin
+        h, w = self.bits.shape
+        if px > 0:
+            r = int(np.ceil(px)) + 1
+            a, b = max(0, u0 - r), max(0, v0 - r)
+            c, d = min(W, u0 + w + r), min(H, v0 + h + r)
+            window = self.region((a, b), (d - b, c - a))
+            out = distance_transform_edt(~window) <= px
+            return CroppedMask(out, (a, b), self.image_size).tight()
+        # pad by one pixel of background, except where the crop touches the image border
+        pad = ((int(v0 > 0), int(v0 + h < H)), (int(u0 > 0), int(u0 + w < W)))
+        edge = ((1 - pad[0][0], 1 - pad[0][1]), (1 - pad[1][0], 1 - pad[1][1]))
+        window = np.pad(self.bits, pad, constant_values=False)
+        window = np.pad(window, edge, mode="edge")  # the border: mask continues beyond it
+        keep = distance_transform_edt(window) > -px
+        (t, _), (left, _) = pad[0], pad[1]
+        (et, _), (el, _) = edge[0], edge[1]
+        keep = keep[t + et : t + et + h, left + el : left + el + w]
+        return CroppedMask(keep & self.bits, self.origin, self.image_size).tight()
+
     @property
     def area(self) -> int:
         return int(self.bits.sum())

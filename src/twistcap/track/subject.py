@@ -51,9 +51,15 @@ class GirthFit:
 
 
 def mean_iou(
-    model: BodyModel, rig: CameraRig, frames: Sequence[tuple[Pose, Sequence[CameraView]]]
+    model: BodyModel,
+    rig: CameraRig,
+    frames: Sequence[tuple[Pose, Sequence[CameraView]]],
+    grow_px: float = 0.0,
 ) -> float:
-    """Mean silhouette IoU of ``model`` over the frames' poses and the cameras that see them."""
+    """Mean silhouette IoU of ``model`` over the frames' poses and the cameras that see them,
+    the model's silhouettes grown by ``grow_px`` (shrunk if negative): the contour offset the
+    segmentation is known to have (:mod:`twistcap.track.contour_offset`), so that a grown or
+    shrunk segmentation does not ask for a larger or smaller body."""
     scores = []
     for pose, views in frames:
         verts = model.vertices(pose)
@@ -61,7 +67,8 @@ def mean_iou(
             if view.mask is None or view.contour is None:
                 continue
             r = rasterize(cam, verts, model.mesh.faces, crop=True)
-            scores.append(iou(CroppedMask(r.mask, r.origin, (cam.width, cam.height)), view.mask))
+            rendered = CroppedMask(r.mask, r.origin, (cam.width, cam.height)).grown(grow_px)
+            scores.append(iou(rendered, view.mask))
     if not scores:
         raise ValueError("no camera view with a silhouette to fit the body to")
     return float(np.mean(scores))
@@ -72,12 +79,13 @@ def fit_girth(
     rig: CameraRig,
     frames: Sequence[tuple[Pose, Sequence[CameraView]]],
     grid: Sequence[float] = GIRTH_GRID,
+    grow_px: float = 0.0,
 ) -> GirthFit:
     """The girth factor of ``grid`` whose thickened model overlaps the silhouettes of ``frames``
-    (pose, views) best."""
+    (pose, views) best, its silhouettes grown by ``grow_px`` (see :func:`mean_iou`)."""
     scores: dict[float, float] = {}
     for g in grid:
-        scores[float(g)] = mean_iou(thickened_model(model, float(g)), rig, frames)
+        scores[float(g)] = mean_iou(thickened_model(model, float(g)), rig, frames, grow_px)
     best = max(scores, key=lambda g: scores[g])
     values: NDArray[np.float64] = np.asarray(list(scores))
     at_end = best in (float(values.min()), float(values.max()))
@@ -95,9 +103,10 @@ def fit_girth_to_source(
 ) -> GirthFit:
     """:func:`fit_girth` on the first ``n_frames`` frames of a frame source, their poses tracked
     from ``start`` with ``model`` itself (with the source's keypoints when it has them and
-    ``icp.cues`` asks for them); frames without any match are left out."""
+    ``icp.cues`` asks for them); frames without any match are left out. The silhouettes are
+    compared with the model's grown by ``icp.contour_offset_px``."""
     frames = tracked_frames(model, rig, source, start, icp, n_frames)
-    return fit_girth(model, rig, frames, grid)
+    return fit_girth(model, rig, frames, grid, icp.contour_offset_px)
 
 
 def tracked_frames(
@@ -170,6 +179,8 @@ def fit_lengths_to_source(
     the best pair's neighbours ``fine_step`` away (see the module docstring). Costs
     ``(len(grid)^2 + 8) n_frames`` frame fits. Every candidate starts from ``start`` as it is:
     a limb factor moves the feet (scaled_model keeps the pelvis), and the fit makes up for it.
+    Candidates are tracked with ``icp``'s contour offset and scored against their silhouettes
+    grown by it (see :func:`mean_iou`).
     A candidate is scored over the frames it could fit; ``ValueError`` when none could."""
     values = sorted(float(g) for g in grid)
     if not values or any(not g > 0 for g in values) or not fine_step > 0:
@@ -184,7 +195,9 @@ def fit_lengths_to_source(
         if key not in scores:
             m = scaled_model(model, key[0], key[1])
             frames = tracked_frames(m, rig, source, start, icp, n_frames)
-            scores[key] = mean_iou(m, rig, frames) if frames else float("-inf")
+            scores[key] = (
+                mean_iou(m, rig, frames, icp.contour_offset_px) if frames else float("-inf")
+            )
         return scores[key]
 
     coarse = max(((o, f) for o in values for f in values), key=score)
