@@ -159,10 +159,12 @@ def test_a_grown_cropped_mask_is_the_studio_s_dilation_or_erosion(radius):
     for m in (mask, at_border):
         got = CroppedMask.from_full(m).grown(float(radius))
         np.testing.assert_array_equal(got.full(), erode_dilate(m, radius))
-    # a fractional radius lies between the whole ones
-    half = CroppedMask.from_full(mask).grown(1.5).area
-    assert erode_dilate(mask, 1).sum() < half < erode_dilate(mask, 2).sum()
-    assert CroppedMask.from_full(mask).grown(0.0).area == mask.sum()
+    # a fractional radius is rounded to whole pixels, halves away from zero
+    whole = CroppedMask.from_full(mask)
+    np.testing.assert_array_equal(whole.grown(radius * 0.9).full(), erode_dilate(mask, radius))
+    np.testing.assert_array_equal(whole.grown(1.5).full(), erode_dilate(mask, 2))
+    np.testing.assert_array_equal(whole.grown(-0.5).full(), erode_dilate(mask, -1))
+    assert whole.grown(0.49) is whole and whole.grown(-0.3) is whole
 
 
 def test_scores_against_grown_silhouettes_undo_a_grown_segmentation(human):

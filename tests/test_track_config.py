@@ -562,7 +562,7 @@ def test_refine_cameras_turns_a_wrong_calibration_and_a_resumed_run_reuses_it(
     assert again["contour_offset"]["reused_on_resume"] is True
     # an "auto" run whose refined cameras went missing is not resumed through the file's
     (tmp_path / "auto" / "calibration_refined.json").unlink()
-    with pytest.raises(ConfigError, match="calibration_refined.json is missing"):
+    with pytest.raises(ConfigError, match=r"calibration_refined\.json is missing"):
         run_config(cfg, tmp_path / "auto", resume=True, progress=False)
     # a run begun with refine_cameras = false (the default until "auto") resumes under "auto":
     # it was not refined, and "auto" goes on unrefined

@@ -59,15 +59,18 @@ class CroppedMask:
         return CroppedMask(self.bits[v0:v1, u0:u1].copy(), o, self.image_size)
 
     def grown(self, px: float) -> CroppedMask:
-        """The mask grown (``px > 0``) or shrunk (``px < 0``) by ``|px|`` pixels: grown, every
-        pixel whose centre lies within ``px`` of a mask pixel's centre is added; shrunk, a mask
-        pixel is kept when it lies farther than ``|px|`` from every pixel outside the mask (the
-        exact Euclidean distance of the centres; as ``twistcap.synth.noise.erode_dilate`` for a
-        whole radius). Clipped to the image; the image border does not shrink it."""
+        """The mask grown (``px > 0``) or shrunk (``px < 0``) by ``|px|`` rounded to whole pixels
+        (halves away from zero; a mask of pixels moves its edge by whole pixels, and a radius
+        below 1 would change nothing): grown by ``r``, every pixel whose centre lies within
+        ``r`` of a mask pixel's centre is added; shrunk, a mask pixel is kept when it lies
+        farther than ``r`` from every pixel outside the mask (the exact Euclidean distance of
+        the centres, as ``twistcap.synth.noise.erode_dilate``). Clipped to the image; the image
+        border does not shrink it."""
         from scipy.ndimage import distance_transform_edt
 
         if not np.isfinite(px):
             raise ValueError(f"a mask can only grow by a finite number of pixels, got {px}")
+        px = float(np.copysign(np.floor(abs(px) + 0.5), px))
         if px == 0 or self.bits.size == 0:
             return self
         W, H = self.image_size
