@@ -180,3 +180,24 @@ def test_scores_against_grown_silhouettes_undo_a_grown_segmentation(human):
     assert clean > 0.999  # the same rendering
     assert mean_iou(human, RIG, frames_dilated) < clean - 0.03
     assert mean_iou(human, RIG, frames_dilated, grow_px=2.0) > 0.999
+
+
+def test_the_grown_iou_blends_the_whole_radii_around_a_fraction():
+    """At a whole radius grown_iou is the IoU of the grown mask; in between it moves smoothly
+    from one to the other (the blend's intersection and union), with no jump at the half."""
+    from twistcap.silhouette.views import CroppedMask, grown_iou, iou
+    from twistcap.synth.noise import erode_dilate
+
+    v, u = np.mgrid[0:120, 0:150]
+    model = (u - 70) ** 2 / 30**2 + (v - 60) ** 2 / 20**2 <= 1
+    observed = CroppedMask.from_full(erode_dilate(model, 2))
+    m = CroppedMask.from_full(model)
+    for r in (0, 1, 2, 3, -1):
+        want = iou(CroppedMask.from_full(erode_dilate(model, r)), observed)
+        assert grown_iou(m, observed, float(r)) == pytest.approx(want, abs=1e-12)
+    xs = np.linspace(0.0, 2.0, 41)
+    ys = np.array([grown_iou(m, observed, x) for x in xs])
+    assert np.all(np.diff(ys) > 0)  # nearer to the observed 2 px at every step
+    assert np.max(np.abs(np.diff(ys))) < 0.01  # no jump
+    with pytest.raises(ValueError, match="finite"):
+        grown_iou(m, observed, float("nan"))

@@ -123,14 +123,14 @@ class CroppedMask:
         return out
 
 
-def iou(a: CroppedMask, b: CroppedMask) -> float:
-    """Intersection over union of two cropped masks of the same image (1.0 when both are
-    empty), computed on the union of their boxes."""
+def overlap(a: CroppedMask, b: CroppedMask) -> tuple[int, int]:
+    """The pixel counts of the intersection and the union of two cropped masks of the same
+    image, computed on the union of their boxes."""
     if a.image_size != b.image_size:
         raise ValueError(f"masks of different images: {a.image_size} and {b.image_size}")
     boxes = [(m.origin, m.bits.shape) for m in (a, b) if m.bits.size]
     if not boxes:
-        return 1.0
+        return 0, 0
     u0 = min(o[0] for o, _ in boxes)
     v0 = min(o[1] for o, _ in boxes)
     u1 = max(o[0] + s[1] for o, s in boxes)
@@ -142,8 +142,33 @@ def iou(a: CroppedMask, b: CroppedMask) -> float:
         h, w = m.bits.shape
         du, dv = m.origin[0] - u0, m.origin[1] - v0
         canvas[i, dv : dv + h, du : du + w] = m.bits
-    union = np.logical_or(canvas[0], canvas[1]).sum()
-    return 1.0 if union == 0 else float(np.logical_and(canvas[0], canvas[1]).sum() / union)
+    inter = int(np.logical_and(canvas[0], canvas[1]).sum())
+    return inter, int(np.logical_or(canvas[0], canvas[1]).sum())
+
+
+def iou(a: CroppedMask, b: CroppedMask) -> float:
+    """Intersection over union of two cropped masks of the same image (1.0 when both are
+    empty), computed on the union of their boxes."""
+    inter, union = overlap(a, b)
+    return 1.0 if union == 0 else inter / union
+
+
+def grown_iou(model: CroppedMask, observed: CroppedMask, px: float) -> float:
+    """The IoU of ``observed`` and ``model`` grown by ``px`` pixels (shrunk if negative), for a
+    fractional ``px`` the IoU of the soft mask that blends the model grown by the two whole
+    radii around it (``(1 - f)`` of the nearer to zero, ``f`` of the farther, ``f`` the
+    fraction): its intersection and union are those blends of the two masks', so the score
+    moves smoothly with ``px`` (a mask's edge moves by whole pixels). 1.0 when both are
+    empty."""
+    if not np.isfinite(px):
+        raise ValueError(f"a mask can only grow by a finite number of pixels, got {px}")
+    near = float(np.trunc(px))
+    f = abs(px - near)
+    inter, union = overlap(model.grown(near), observed)
+    if f > 0:
+        far_i, far_u = overlap(model.grown(near + np.copysign(1.0, px)), observed)
+        inter, union = (1 - f) * inter + f * far_i, (1 - f) * union + f * far_u
+    return 1.0 if union == 0 else float(inter / union)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.body.proportions import scaled_model, thickened_model
 from twistcap.camera import CameraRig
-from twistcap.silhouette.views import CameraView, CroppedMask, iou
+from twistcap.silhouette.views import CameraView, CroppedMask, grown_iou
 from twistcap.synth.raster import rasterize
 
 if TYPE_CHECKING:
@@ -57,7 +57,8 @@ def mean_iou(
     grow_px: float = 0.0,
 ) -> float:
     """Mean silhouette IoU of ``model`` over the frames' poses and the cameras that see them,
-    the model's silhouettes grown by ``grow_px`` (shrunk if negative): the contour offset the
+    the model's silhouettes grown by ``grow_px`` (shrunk if negative; a fraction blends the two
+    whole radii, :func:`twistcap.silhouette.views.grown_iou`): the contour offset the
     segmentation is known to have (:mod:`twistcap.track.contour_offset`), so that a grown or
     shrunk segmentation does not ask for a larger or smaller body."""
     scores = []
@@ -67,8 +68,8 @@ def mean_iou(
             if view.mask is None or view.contour is None:
                 continue
             r = rasterize(cam, verts, model.mesh.faces, crop=True)
-            rendered = CroppedMask(r.mask, r.origin, (cam.width, cam.height)).grown(grow_px)
-            scores.append(iou(rendered, view.mask))
+            rendered = CroppedMask(r.mask, r.origin, (cam.width, cam.height))
+            scores.append(grown_iou(rendered, view.mask, grow_px))
     if not scores:
         raise ValueError("no camera view with a silhouette to fit the body to")
     return float(np.mean(scores))
