@@ -134,26 +134,29 @@ def test_demo_rejects_bad_options(tmp_path, capsys):
 
 @pytest.mark.parametrize(("noise", "thicker"), [("dilation", True), ("erosion", False)])
 def test_girth_fitting_follows_grown_and_shrunk_silhouettes(tmp_path, noise, thicker):
-    """With --fit-girth the tracked body thickens for silhouettes grown by 2 px and thins for
-    silhouettes shrunk by 2 px (the studio renders the default human: girth 1 is the truth)."""
-    out = tmp_path / "demo"
-    rc = main(["demo", "--out", str(out), "--frames", "3", "--cameras", "4", "--workers", "1",
-               "--motion", str(CLIP), "--no-video", "--quiet", "--models", "ball",
-               "--noise", noise, "--fit-girth"])  # fmt: skip
-    assert rc == 0
-    for motion in ("cmu_131_01_first40", "fast_arm_rotations"):
-        per = json.loads((out / "ball" / motion / "summary.json").read_text())
-        girth = per["settings"]["girth"]
+    """Without the contour offset, --fit-girth thickens the tracked body for silhouettes grown
+    by 2 px and thins it for silhouettes shrunk by 2 px (the studio renders the default human:
+    girth 1 is the truth). With the offset (the default) the bias is the offset's, and the
+    fitted girth lies closer to the truth than without it."""
+    common = ["--frames", "3", "--cameras", "4", "--workers", "1", "--motion", str(CLIP),
+              "--no-video", "--quiet", "--models", "ball", "--noise", noise]  # fmt: skip
+    motions = ("cmu_131_01_first40", "fast_arm_rotations")
+
+    def fitted(out, *flags):
+        assert main(["demo", "--out", str(out), *common, *flags]) == 0
+        return {m: json.loads((out / "ball" / m / "summary.json").read_text()) for m in motions}
+
+    without = fitted(tmp_path / "without", "--fit-girth", "--no-fit-contour-offset")
+    with_offset = fitted(tmp_path / "with", "--fit-girth")
+    for motion in motions:
+        girth = without[motion]["settings"]["girth"]
         assert (girth > 1.0) if thicker else (girth < 1.0), (motion, girth)
+        g_offset = with_offset[motion]["settings"]["girth"]
+        assert abs(g_offset - 1.0) < abs(girth - 1.0), (motion, g_offset, girth)
     if thicker:  # the fitted body is the one tracked: it covers the grown silhouettes better
-        plain = tmp_path / "plain"
-        main(["demo", "--out", str(plain), "--frames", "3", "--cameras", "4", "--workers", "1",
-              "--motion", str(CLIP), "--no-video", "--quiet", "--models", "ball",
-              "--noise", noise])  # fmt: skip
-        for motion in ("cmu_131_01_first40", "fast_arm_rotations"):
-            fitted = json.loads((out / "ball" / motion / "summary.json").read_text())
-            unfitted = json.loads((plain / "ball" / motion / "summary.json").read_text())
-            assert fitted["iou"]["mean"] > unfitted["iou"]["mean"] + 0.01
+        plain = fitted(tmp_path / "plain", "--no-fit-contour-offset")
+        for motion in motions:
+            assert without[motion]["iou"]["mean"] > plain[motion]["iou"]["mean"] + 0.01
 
 
 def test_simulated_detector_projects_the_rendered_keypoints():
