@@ -33,7 +33,11 @@ def test_demo_writes_both_runs_and_their_folders(tmp_path, capsys):
             assert run["motions"][motion]["mpjpe_mm"] == pytest.approx(per["mpjpe_mm"])
             for name in ("joints.csv", "poses.npz", "motion.bvh", "joints.trc", "joints.c3d"):
                 assert (folder / name).stat().st_size > 0
+            # by default the lengths are fitted: the rendered body's, on exact silhouettes
+            lengths = per["settings"]["lengths"]
+            assert (lengths["overall"], lengths["limbs"]) == (1.0, 1.0), (model, motion)
         assert run["mpjpe_mm"] < 20.0
+    assert summary["settings"]["fit_lengths"] is True
 
 
 def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
@@ -41,7 +45,7 @@ def test_demo_resume_goes_on_only_with_the_same_options(tmp_path, capsys):
     another noise or outline resolution it is refused, naming the setting."""
     out = tmp_path / "demo"
     base = ["demo", "--out", str(out), "--cameras", "4", "--workers", "1", "--models", "ball",
-            "--motion", str(CLIP), "--no-video", "--quiet"]  # fmt: skip
+            "--motion", str(CLIP), "--no-video", "--quiet", "--no-fit-lengths"]  # fmt: skip
     assert main([*base, "--frames", "2"]) == 0
     folder = out / "ball" / "fast_arm_rotations"
     with np.load(folder / "poses.npz") as z:
@@ -95,7 +99,7 @@ def test_demo_passes_the_matching_and_camera_options_on(tmp_path):
     rc = main(["demo", "--out", str(out), "--frames", "2", "--cameras", "4", "--workers", "1",
                "--motion", str(CLIP), "--models", "ball", "--no-tangent-planes",
                "--no-normal-check", "--no-cull-back-faces", "--outline-scale", "0.5",
-               "--refine-cameras", "--no-video",
+               "--refine-cameras", "--no-video", "--no-fit-lengths",
                "--quiet"])  # fmt: skip
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -139,7 +143,8 @@ def test_girth_fitting_follows_grown_and_shrunk_silhouettes(tmp_path, noise, thi
     girth 1 is the truth). With the offset (the default) the bias is the offset's, and the
     fitted girth lies closer to the truth than without it."""
     common = ["--frames", "3", "--cameras", "4", "--workers", "1", "--motion", str(CLIP),
-              "--no-video", "--quiet", "--models", "ball", "--noise", noise]  # fmt: skip
+              "--no-video", "--quiet", "--models", "ball", "--noise", noise,
+              "--no-fit-lengths"]  # fmt: skip
     motions = ("cmu_131_01_first40", "fast_arm_rotations")
 
     def fitted(out, *flags):
@@ -205,6 +210,9 @@ def test_demo_fits_the_body_to_simulated_keypoints(tmp_path, capsys):
     assert per["keypoint_px"]["max"] < 5.0
     assert main(["demo", "--out", str(out), "--fit-subject", "--frames", "2"]) == 2
     assert "--fit-subject needs keypoints" in capsys.readouterr().err
+    assert main(["demo", "--out", str(out), "--keypoints", "0", "--fit-subject",
+                 "--fit-lengths"]) == 2  # fmt: skip
+    assert "--fit-subject and --fit-lengths both fit" in capsys.readouterr().err
 
 
 def test_resume_hint_names_the_flags_an_older_run_needs():
@@ -219,7 +227,8 @@ def test_resume_hint_names_the_flags_an_older_run_needs():
     old = {"icp": {"match": {}}}
     hint = _resume_hint(old, opts, OPTIONS_BEFORE_THEY_EXISTED)
     assert hint == (
-        " (--no-tangent-planes --no-normal-check --no-cull-back-faces --no-fit-contour-offset)"
+        " (--no-tangent-planes --no-normal-check --no-cull-back-faces --no-fit-contour-offset"
+        " --no-fit-lengths)"
     )
     assert old["icp"] == {
         "match": {"tangent_planes": False, "normal_check": False},
@@ -227,14 +236,20 @@ def test_resume_hint_names_the_flags_an_older_run_needs():
         "contour_offset_px": 0.0,
     }
     assert old["contour_offset"] is None  # not fitted: the contours as segmented
+    assert old["lengths"] is None  # not fitted: the body as given
     same = {"icp": {"match": {"tangent_planes": True, "normal_check": True},
                     "cull_back_faces": True, "contour_offset_px": 1.2},
-            "contour_offset": {"offset_px": 1.2}}  # fmt: skip
+            "contour_offset": {"offset_px": 1.2}, "lengths": {"overall": 1.0}}  # fmt: skip
     assert _resume_hint(same, opts, OPTIONS_BEFORE_THEY_EXISTED) == ""
     before_offsets = {"icp": {"match": {"tangent_planes": True, "normal_check": True},
                               "cull_back_faces": True}}  # fmt: skip
-    unfitted = DemoOptions(fit_contour_offset=False)
+    unfitted = DemoOptions(fit_contour_offset=False, fit_lengths=False)
     assert _resume_hint(before_offsets, unfitted, OPTIONS_BEFORE_THEY_EXISTED) == ""
+    # keypoints fit the lengths (--fit-subject): the lengths fit is then off by default
+    with_keypoints = DemoOptions(keypoints_px=5.0, fit_subject=True)
+    assert not with_keypoints.lengths_fitted and DemoOptions().lengths_fitted
+    assert _resume_hint({**same, "lengths": None}, with_keypoints,
+                        OPTIONS_BEFORE_THEY_EXISTED) == ""  # fmt: skip
 
 
 def test_demo_refines_the_cameras_when_the_views_disagree(tmp_path):
@@ -247,7 +262,8 @@ def test_demo_refines_the_cameras_when_the_views_disagree(tmp_path):
                          ("no_offset", ["--no-fit-contour-offset"])):  # fmt: skip
         out = tmp_path / label
         rc = main(["demo", "--out", str(out), "--frames", "3", "--workers", "1", "--models",
-                   "ball", "--noise", "calibration", "--no-video", "--quiet", *extra])  # fmt: skip
+                   "ball", "--noise", "calibration", "--no-video", "--quiet", "--no-fit-lengths",
+                   *extra])  # fmt: skip
         assert rc == 0
         runs[label] = json.loads((out / "ball" / "fast_arm_rotations" / "summary.json").read_text())
     auto = runs["auto"]["settings"]

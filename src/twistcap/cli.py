@@ -510,10 +510,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument(
         "--fit-lengths",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=None,
         help="fit the tracked body's height and limb length to the first 5 frames' silhouettes "
-        "of each motion before tracking it (every candidate size tracked; slow: about 33 x 5 "
-        "frame fits per motion and model; default: the rendered body's)",
+        "of each motion before tracking it (33 candidate sizes, each tracked over those frames; "
+        "the default unless --fit-subject fits them to keypoints); --no-fit-lengths tracks the "
+        "body as given (the rendered one, or the one --noise body_model makes)",
     )
     demo.add_argument(
         "--recover-limbs",
@@ -573,7 +575,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="measure over each motion's first 5 frames how many pixels the silhouettes are "
         "grown or shrunk against the model and move the contours back by it (the default; "
-        "after the other fits); --no-fit-contour-offset matches the contours as segmented",
+        "before the body fits, and again after them for the new body); "
+        "--no-fit-contour-offset matches the contours as segmented",
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)

@@ -54,8 +54,9 @@ class DemoOptions:
     fit_girth: bool = False
     girth_frames: int = 5
     # fit the tracked body's height and limb length to the silhouettes of each motion's first
-    # frames (twistcap.track.subject.fit_lengths_to_source; before the girth when both are on)
-    fit_lengths: bool = False
+    # girth_frames frames (twistcap.track.subject.fit_lengths_to_source; before the girth when
+    # both are on); None: on unless fit_subject fits them to keypoints (see lengths_fitted)
+    fit_lengths: bool | None = None
     # a simulated keypoint detector (twistcap.synth.studio.SimulatedDetector) with this pixel
     # noise: keypoints join the silhouettes (cues "both"); None: silhouettes only
     keypoints_px: float | None = None
@@ -82,6 +83,12 @@ class DemoOptions:
     # (twistcap.track.contour_offset)
     fit_contour_offset: bool = True
 
+    @property
+    def lengths_fitted(self) -> bool:
+        """Whether the lengths are fitted to the silhouettes: ``fit_lengths``, or by default
+        unless ``fit_subject`` fits them to keypoints."""
+        return (not self.fit_subject) if self.fit_lengths is None else self.fit_lengths
+
 
 def default_clip_path() -> Path:
     return Path(str(resources.files("twistcap") / "data" / "motions" / DEFAULT_CLIP))
@@ -107,108 +114,144 @@ def demo_motions(opts: DemoOptions) -> dict[str, tuple[list[Pose], float]]:
     }
 
 
-def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]:
-    """Track every demo motion with one model (``threads`` per :class:`IcpOptions`); returns the
-    per-motion summaries."""
+@dataclass(frozen=True)
+class MotionPlan:
+    """What the fits before tracking decided for one demo motion. They fit the ball-joint body
+    whatever model tracks, so one plan serves every model (and is computed once)."""
+
+    name: str
+    fps: float
+    poses: list[Pose]  # the motion's first max(frames, fit frames) poses
+    body: BodyModel  # the tracked body (ball joints) after the body fits
+    rig: CameraRig  # the tracking cameras, refined or not
+    icp: Any  # IcpOptions with the motion's contour offset
+    fitted: dict[str, Any]  # contour_offset, girth, lengths, subject, cameras_refined
+
+
+def _icp_options(opts: DemoOptions, threads: int) -> Any:
+    from twistcap.silhouette.correspondences import MatchOptions
+    from twistcap.track.icp import IcpOptions
+
+    return IcpOptions(
+        outline_scale=opts.outline_scale, threads=threads,
+        cues="silhouettes" if opts.keypoints_px is None else "both",
+        cull_back_faces=opts.cull_back_faces,
+        match=MatchOptions(tangent_planes=opts.tangent_planes, normal_check=opts.normal_check),
+    )  # fmt: skip
+
+
+def _with_keypoints(source: Any, rendered: BodyModel, rig: CameraRig, poses: list[Pose],
+                    opts: DemoOptions) -> Any:  # fmt: skip
+    """``source`` with the simulated detector's keypoints of ``poses`` (if asked)."""
+    if opts.keypoints_px is None:
+        return source
+    from twistcap.io.sources import WithKeypoints
+    from twistcap.synth.studio import SimulatedDetector
+
+    detector = SimulatedDetector(rendered, rig, poses, opts.keypoints_px, seed=opts.noise.seed)
+    return WithKeypoints(source, detector)
+
+
+def _plan_motion(name: str, opts: DemoOptions, threads: int = 0) -> MotionPlan:
+    """The fits before tracking ``name`` (one of :func:`demo_motions`): the subject from
+    keypoints, the contour offset, the cameras (refined when asked, or when the offset does
+    not settle), the lengths and girth, and the offset again for the new body."""
+    from threadpoolctl import threadpool_limits
+
+    from twistcap.body import load_default_human
+    from twistcap.camera import studio_ring
+    from twistcap.synth.noise import apply_to_model, apply_to_rig
+    from twistcap.synth.studio import StudioSource
+
+    with threadpool_limits(1):  # small dense algebra; BLAS threads only contend here
+        rendered = load_default_human("decimated")
+        rig = studio_ring(opts.cameras)
+        body = apply_to_model(rendered, opts.noise)  # a body that may differ
+        tracker_rig = apply_to_rig(rig, opts.noise)  # a calibration that may be off
+        icp = _icp_options(opts, threads)
+        # the fits use each motion's first girth_frames (subject_frames) frames even when fewer
+        # are tracked, so that a run resumed with more frames goes on with the same fits
+        n_fit = max(opts.girth_frames, opts.subject_frames if opts.fit_subject else 0)
+        long_poses, fps = demo_motions(replace(opts, frames=max(opts.frames, n_fit)))[name]
+        fit_views = StudioSource(rendered, rig, long_poses, opts.noise)
+        offset_source = _with_keypoints(fit_views, rendered, rig, long_poses, opts)
+        start = long_poses[0]
+        subject = None
+        if opts.fit_subject:
+            body, subject = _subject_fitted(body, tracker_rig, offset_source, opts)
+        subject_body = body
+        cameras = None
+        rig_used = tracker_rig
+        if opts.refine_cameras == "always":
+            rig_used, cameras = _cameras_refined(body, tracker_rig, fit_views, start, icp, opts)
+        motion_icp, offset = icp, None
+        fit: Any = None
+        if opts.fit_contour_offset:
+            fit = _contour_offset(subject_body, rig_used, offset_source, start, icp, opts)
+            if _views_disagree(fit) and opts.refine_cameras == "auto":
+                if opts.progress:
+                    seen = ", ".join(f"{x:+.2f}" for x in fit.rounds_px)
+                    print(f"{name}: the views disagree (the contour offset did not settle: "
+                          f"{seen} px); the cameras are refined, then the offset is "
+                          "measured again", file=sys.stderr)  # fmt: skip
+                rig_used, cameras = _cameras_refined(
+                    subject_body, tracker_rig, fit_views, start, icp, opts
+                )
+                cameras["because"] = {"contour_offset": fit.summary()}
+                fit = _contour_offset(subject_body, rig_used, offset_source, start, icp, opts)
+            motion_icp = replace(icp, contour_offset_px=fit.offset_px)
+        # the body fits track with the offset and score against silhouettes grown by it
+        body, lengths, girth = _body_fits(subject_body, rig_used, fit_views, start, motion_icp,
+                                          opts)  # fmt: skip
+        if fit is not None:
+            before = None
+            if body is not subject_body:  # the body changed: its offset is measured again
+                before = fit.summary()
+                fit = _contour_offset(body, rig_used, offset_source, start, motion_icp, opts)
+            if not fit.settled:
+                hint = "" if cameras is not None else "try --refine-cameras always"
+                print(f"warning: {name}: {fit.message(hint)}", file=sys.stderr)
+            motion_icp = replace(icp, contour_offset_px=fit.offset_px)
+            offset = fit.summary()
+            if before is not None:
+                offset["before_body_fits"] = before
+    fitted = {"contour_offset": offset, "girth": girth, "lengths": lengths,
+              "subject": subject, "cameras_refined": cameras}  # fmt: skip
+    return MotionPlan(name, fps, long_poses, body, rig_used, motion_icp, fitted)
+
+
+def _run_model(
+    kind: str, opts: DemoOptions, plans: list[MotionPlan], threads: int = 0
+) -> dict[str, Any]:
+    """Track every demo motion, as planned, with one model (``threads`` per
+    :class:`IcpOptions`); returns the per-motion summaries."""
     from threadpoolctl import threadpool_limits
 
     from twistcap.body import load_default_human, three_revolute_variant
     from twistcap.camera import studio_ring
     from twistcap.io.run_folder import settings_changed, stored_settings
     from twistcap.pipeline import RunOptions, run_tracking
-    from twistcap.silhouette.correspondences import MatchOptions
-    from twistcap.synth.noise import apply_to_model, apply_to_rig
     from twistcap.synth.studio import StudioSource
-    from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED, IcpOptions
+    from twistcap.track.icp import OPTIONS_BEFORE_THEY_EXISTED
     from twistcap.track.recovery import RecoveryOptions
 
     with threadpool_limits(1):  # small dense algebra; BLAS threads only contend here
         rendered = load_default_human("decimated")
         rig = studio_ring(opts.cameras)
-        tracked_ball = apply_to_model(rendered, opts.noise)  # a body that may differ
-        tracker_rig = apply_to_rig(rig, opts.noise)  # a calibration that may be off
-        cues = "silhouettes" if opts.keypoints_px is None else "both"
-        icp = IcpOptions(
-            outline_scale=opts.outline_scale, threads=threads, cues=cues,
-            cull_back_faces=opts.cull_back_faces,
-            match=MatchOptions(
-                tangent_planes=opts.tangent_planes, normal_check=opts.normal_check
-            ),
-        )  # fmt: skip
         run_opts = RunOptions(
-            icp=icp,
+            icp=_icp_options(opts, threads),
             progress=opts.progress,
             progress_position=opts.models.index(kind),
             overlay_video=opts.overlay_video,
             recovery=RecoveryOptions(enabled=opts.recover_limbs),
         )
         out: dict[str, Any] = {}
-        # the fits before tracking use each motion's first girth_frames (subject_frames) frames
-        # even when fewer are tracked, so that a run resumed with more frames goes on with the
-        # same fits
-        n_fit = max(opts.girth_frames, opts.subject_frames if opts.fit_subject else 0)
-        longer = replace(opts, frames=max(opts.frames, n_fit))
-        for name, (long_poses, fps) in demo_motions(longer).items():
-            poses = long_poses[: opts.frames]
+        for plan in plans:
+            name, body = plan.name, plan.body
+            poses = plan.poses[: opts.frames]
             studio = StudioSource(rendered, rig, poses, opts.noise)
-            fit_views = StudioSource(rendered, rig, long_poses, opts.noise)
-            source: Any = studio
-            offset_source: Any = fit_views  # what the contour offset is fitted on
-            body, girth, subject = tracked_ball, None, None
-            if opts.keypoints_px is not None:
-                from twistcap.io.sources import WithKeypoints
-                from twistcap.synth.studio import SimulatedDetector
-
-                def detector(p: list[Pose]) -> Any:
-                    return SimulatedDetector(rendered, rig, p, opts.keypoints_px,
-                                             seed=opts.noise.seed)  # fmt: skip
-
-                source = WithKeypoints(studio, detector(poses))
-                offset_source = WithKeypoints(fit_views, detector(long_poses))
-                if opts.fit_subject:
-                    body, subject = _subject_fitted(body, tracker_rig, offset_source, opts)
-            subject_body = body
-            cameras = None
-            rig_used = tracker_rig
-            if opts.refine_cameras == "always":
-                rig_used, cameras = _cameras_refined(
-                    body, tracker_rig, fit_views, poses[0], icp, opts
-                )
-            motion_icp, offset = icp, None
-            label = f"{kind} {name}"
-            fit: Any = None
-            if opts.fit_contour_offset:
-                fit = _contour_offset(subject_body, rig_used, offset_source, poses[0], icp, opts)
-                if _views_disagree(fit) and opts.refine_cameras == "auto":
-                    if opts.progress:
-                        seen = ", ".join(f"{x:+.2f}" for x in fit.rounds_px)
-                        print(f"{label}: the views disagree (the contour offset did not settle: "
-                              f"{seen} px); the cameras are refined, then the offset is "
-                              "measured again", file=sys.stderr)  # fmt: skip
-                    rig_used, cameras = _cameras_refined(
-                        subject_body, tracker_rig, fit_views, poses[0], icp, opts
-                    )
-                    cameras["because"] = {"contour_offset": fit.summary()}
-                    fit = _contour_offset(
-                        subject_body, rig_used, offset_source, poses[0], icp, opts
-                    )
-                motion_icp = replace(icp, contour_offset_px=fit.offset_px)
-            # the body fits track with the offset and score against silhouettes grown by it
-            body, lengths, girth = _body_fits(
-                subject_body, rig_used, fit_views, poses[0], motion_icp, opts
-            )
-            if fit is not None:
-                before = None
-                if body is not subject_body:  # the body changed: its offset is measured again
-                    before = fit.summary()
-                    fit = _contour_offset(body, rig_used, offset_source, poses[0], motion_icp, opts)
-                if not fit.settled:
-                    hint = "" if cameras is not None else "try --refine-cameras always"
-                    print(f"warning: {label}: {fit.message(hint)}", file=sys.stderr)
-                motion_icp = replace(icp, contour_offset_px=fit.offset_px)
-                offset = fit.summary()
-                if before is not None:
-                    offset["before_body_fits"] = before
+            source = _with_keypoints(studio, rendered, rig, poses, opts)
+            motion_icp = replace(plan.icp, threads=threads)
             variant = three_revolute_variant(body) if kind == "revolute3" else None
             model = variant.model if variant else body
             to_export = variant.to_ball_pose if variant else None
@@ -221,14 +264,14 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                 "noise": str(opts.noise) or "clean",
                 # the threads change no result (so a resume may use others)
                 "icp": {k: v for k, v in asdict(motion_icp).items() if k != "threads"},
-                "threads": icp.threads,
-                "contour_offset": offset,
-                "girth": girth,
-                "lengths": lengths,
+                "threads": threads,
+                "contour_offset": plan.fitted["contour_offset"],
+                "girth": plan.fitted["girth"],
+                "lengths": plan.fitted["lengths"],
                 "keypoints_px": opts.keypoints_px,
-                "subject": subject,
+                "subject": plan.fitted["subject"],
                 "recover_limbs": opts.recover_limbs,
-                "cameras_refined": cameras,
+                "cameras_refined": plan.fitted["cameras_refined"],
             }
             folder = opts.out / kind / name
             old = stored_settings(folder) if opts.resume else None
@@ -240,7 +283,7 @@ def _run_model(kind: str, opts: DemoOptions, threads: int = 0) -> dict[str, Any]
                     f"resume it with the same options{hint}, or give another --out"
                 )
             out[name] = run_tracking(
-                model, rig_used, source, initial, folder, fps,
+                model, plan.rig, source, initial, folder, plan.fps,
                 replace(run_opts, icp=motion_icp), export_model=body, to_export=to_export,
                 truth=studio.truth(), resume=opts.resume, settings=settings,
                 label=f"{kind} {name}",
@@ -278,6 +321,8 @@ def _resume_hint(old: dict[str, Any] | None, opts: DemoOptions, before: dict[str
         old["contour_offset"] = None
         if opts.fit_contour_offset:
             flags.append("--no-fit-contour-offset")
+    if old.setdefault("lengths", None) is None and opts.lengths_fitted:
+        flags.append("--no-fit-lengths")  # tracked the body as given (the default until 12-21)
     return f" ({' '.join(flags)})" if flags else ""
 
 
@@ -287,7 +332,7 @@ def _body_fits(
     """``body`` with the lengths and then the girth fitted through ``rig`` if asked, and what
     was fitted (``None`` where not asked)."""
     lengths, girth = None, None
-    if opts.fit_lengths:
+    if opts.lengths_fitted:
         body, lengths = _lengths_fitted(body, rig, source, start, icp, opts)
     if opts.fit_girth:
         body, girth = _girth_fitted(body, rig, source, start, icp, opts)
@@ -387,6 +432,19 @@ def _combine(per_motion: dict[str, dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _in_parallel(job: Any, items: list[Any], opts: DemoOptions, *args: Any) -> list[Any]:
+    """``[job(item, opts, *args, threads) for item in items]``, in up to ``opts.workers``
+    processes sharing the cores (``threads = 0``, the default, when run in this process)."""
+    if opts.workers < 2 or len(items) < 2:
+        return [job(item, opts, *args) for item in items]
+    method = "fork" if sys.platform.startswith("linux") else "spawn"
+    n = min(opts.workers, len(items))
+    threads = max(1, usable_cores() // n)  # the processes share the cores
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context(method)) as pool:
+        futures = [pool.submit(job, item, opts, *args, threads) for item in items]
+        return [f.result() for f in futures]
+
+
 def run_demo(opts: DemoOptions) -> dict[str, Any]:
     """Run the demo (see the module docstring); writes and returns ``DIR/summary.json``."""
     from twistcap.io.run_folder import versions, write_json
@@ -400,6 +458,9 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
         raise ValueError(f"unknown model(s) {bad}; choose from {list(MODELS)}")
     if opts.fit_subject and opts.keypoints_px is None:
         raise ValueError("--fit-subject needs keypoints: add --keypoints SIGMA_PX")
+    if opts.fit_subject and opts.fit_lengths:
+        raise ValueError("--fit-subject and --fit-lengths both fit the height and limb lengths "
+                         "(to keypoints, to silhouettes): give one")  # fmt: skip
     if opts.keypoints_px is not None and not opts.keypoints_px >= 0:
         raise ValueError(f"--keypoints must be >= 0 px, got {opts.keypoints_px}")
     if opts.frames < 1:
@@ -413,17 +474,12 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
             f"--refine-cameras must be one of {list(REFINE_CAMERAS)}, got {opts.refine_cameras!r}"
         )
     opts.out.mkdir(parents=True, exist_ok=True)
-    results: dict[str, dict[str, Any]] = {}
-    if opts.workers >= 2 and len(opts.models) > 1:
-        method = "fork" if sys.platform.startswith("linux") else "spawn"
-        ctx = multiprocessing.get_context(method)
-        n = min(opts.workers, len(opts.models))
-        threads = max(1, usable_cores() // n)  # the processes share the cores
-        with ProcessPoolExecutor(n, mp_context=ctx) as pool:
-            futures = {m: pool.submit(_run_model, m, opts, threads) for m in opts.models}
-            results = {m: f.result() for m, f in futures.items()}
-    else:
-        results = {m: _run_model(m, opts) for m in opts.models}
+    names = list(demo_motions(replace(opts, frames=1)))
+    # first the fits of each motion (in parallel over the motions), then the tracking of every
+    # motion with each model (in parallel over the models)
+    plans = _in_parallel(_plan_motion, names, opts)
+    results = dict(zip(opts.models, _in_parallel(_run_model, list(opts.models), opts, plans),
+                       strict=True))  # fmt: skip
     summary = {
         "demo": "synthetic studio: default human, CMU clip and fast arm rotations",
         "settings": {
@@ -438,6 +494,7 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
             "cull_back_faces": opts.cull_back_faces,
             "refine_cameras": opts.refine_cameras,
             "fit_contour_offset": opts.fit_contour_offset,
+            "fit_lengths": opts.lengths_fitted,
         },
         "versions": versions(),
         "runs": {m: _combine(r) for m, r in results.items()},
