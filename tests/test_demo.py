@@ -36,6 +36,9 @@ def test_demo_writes_both_runs_and_their_folders(tmp_path, capsys):
             # by default the lengths are fitted: the rendered body's, on exact silhouettes
             lengths = per["settings"]["lengths"]
             assert (lengths["overall"], lengths["limbs"]) == (1.0, 1.0), (model, motion)
+            # ... through cameras refined first ("auto" refines before a lengths fit)
+            refined = per["settings"]["cameras_refined"]
+            assert refined["because"] == {"fit_lengths": True} and refined["rounds"] == 4
         assert run["mpjpe_mm"] < 20.0
     assert summary["settings"]["fit_lengths"] is True
 

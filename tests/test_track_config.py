@@ -750,3 +750,43 @@ def test_track_reports_what_the_summary_would_keep_unseen(capsys):
     assert f"covers the silhouettes poorly (mean IoU 0.11, below {POOR_IOU})" in err
     _warn_findings({"iou": {"mean": 0.82}, "settings": {}})
     assert capsys.readouterr().err == ""
+
+
+def test_auto_refines_the_cameras_before_a_lengths_fit(example, tmp_path, monkeypatch):
+    """refine_cameras = "auto" (the default) with fit_lengths = true refines the cameras even
+    where the contour offset would settle (a lengths fit takes a small disagreement of the views
+    for a body of other proportions), and the lengths are fitted again through them; "auto"
+    without fit_lengths leaves a good calibration alone. The lengths fit itself (33 candidates,
+    tested in test_keypoints) is replaced by one that keeps the body and records its cameras."""
+    import twistcap.track.subject as subject_mod
+    from twistcap.calibration import load_calibration
+
+    file_rig = load_calibration(example / "cameras.json")
+    calls = []
+
+    def keep_the_body(model, rig, source, start, icp, n_frames, *a, **k):
+        calls.append([cam.R_cam_world.copy() for cam in rig])
+        return subject_mod.LengthFit(model, 1.0, 1.0, {(1.0, 1.0): 0.9}, False)
+
+    monkeypatch.setattr(subject_mod, "fit_lengths_to_source", keep_the_body)
+    cfg = example / "track.toml"
+    text = cfg.read_text().replace("frames = [0, 5]", "frames = [0, 2]")
+    assert "fit_lengths = false" in text and 'refine_cameras = "auto"' in text
+    cfg.write_text(text.replace("fit_lengths = false", "fit_lengths = true"))
+    out = tmp_path / "lengths"
+    assert main(["track", str(cfg), "--out", str(out), "--quiet"]) == 0
+    settings = json.loads((out / "summary.json").read_text())["settings"]
+    assert settings["cameras_refined"]["because"] == {"fit_lengths": True}
+    assert settings["contour_offset"]["settled"] is True
+    assert (out / "calibration_refined.json").exists()
+    # first through the file's cameras (the refinement needs a body), last through the refined
+    assert all(
+        np.array_equal(R, cam.R_cam_world) for R, cam in zip(calls[0], file_rig, strict=True)
+    )
+    assert not all(
+        np.array_equal(R, cam.R_cam_world) for R, cam in zip(calls[-1], file_rig, strict=True)
+    )
+    cfg.write_text(text)
+    assert main(["track", str(cfg), "--out", str(tmp_path / "plain"), "--quiet"]) == 0
+    plain = json.loads((tmp_path / "plain" / "summary.json").read_text())["settings"]
+    assert plain["cameras_refined"] is None

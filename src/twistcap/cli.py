@@ -566,8 +566,10 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("auto", "always", "never"),
         help="turn every tracking camera about its centre to fit the first 5 frames' "
         "silhouettes (4 rounds of tracking and turning; for a calibration that is slightly "
-        "off): 'always' (the flag alone) before anything else, 'auto' (the default) only when "
-        "the contour offset does not settle, i.e. the views disagree, 'never'",
+        "off): 'always' (the flag alone) before anything else, 'auto' (the default) before the "
+        "lengths are fitted to the silhouettes (a lengths fit takes a small disagreement of "
+        "the views for a body of other proportions) and else only when the contour offset "
+        "does not settle, i.e. the views disagree, 'never'",
     )
     demo.add_argument(
         "--fit-contour-offset",

@@ -60,8 +60,9 @@ class TrackConfig:
 
 
 def _refine_cameras_option(options: dict[str, Any], where: str) -> bool | str:
-    """``[options] refine_cameras``: true, false or "auto" (the default: only when the contour
-    offset does not settle, i.e. the views disagree)."""
+    """``[options] refine_cameras``: true, false or "auto" (the default: before a lengths fit
+    to the silhouettes, ``fit_lengths``, and else only when the contour offset does not
+    settle, i.e. the views disagree)."""
     value = options.get("refine_cameras", "auto")
     if value == "auto" or isinstance(value, bool):
         return value
@@ -838,10 +839,15 @@ def run_config(
                                                   progress)  # fmt: skip
         _check_same_matching(cfg, icp, Path(out), resume)
         file_rig, refine = rig, o["refine_cameras"]
-        if refine == "auto":  # later, if the views disagree; a resumed run as its first session
-            refine = resume and (Path(out) / "poses.npz").exists() and _was_refined(Path(out))
+        if refine == "auto":  # now before a lengths fit to the silhouettes (which would take a
+            # small disagreement of the views for a body of other proportions), else later if
+            # the views disagree; a resumed run as its first session
+            started = resume and (Path(out) / "poses.npz").exists()
+            refine = _was_refined(Path(out)) if started else cfg.fit_lengths
         rig, cameras = _run_cameras(cfg, refine, ball, file_rig, source, start, icp, Path(out),
                                     resume)  # fmt: skip
+        if cameras and not cameras.get("reused_on_resume") and o["refine_cameras"] == "auto":
+            cameras.setdefault("because", {"fit_lengths": True})
         key = _check_same_run(cfg, Path(out), resume)
 
         def through_refined(

@@ -74,9 +74,10 @@ class DemoOptions:
     # render the model's outline with back faces skipped (IcpOptions.cull_back_faces)
     cull_back_faces: bool = True
     # turn the tracking cameras to fit the silhouettes of each motion's first girth_frames
-    # frames (twistcap.track.rig_fit): "always" before anything else, "auto" only when the
-    # contour offset does not settle (the views disagree), then the offset is fitted again;
-    # "never"
+    # frames (twistcap.track.rig_fit): "always" before anything else; "auto" first too when
+    # the lengths are fitted to the silhouettes (lengths_fitted: the lengths fit takes a small
+    # disagreement of the views for a body of other proportions), else only when the contour
+    # offset does not settle (the views disagree), then the offset is fitted again; "never"
     refine_cameras: str = "auto"
     # measure how far the segmentation grows or shrinks the silhouettes over each motion's
     # first girth_frames frames and move the contours back by it, after the other fits
@@ -182,13 +183,16 @@ def _plan_motion(name: str, opts: DemoOptions, threads: int = 0) -> MotionPlan:
         subject_body = body
         cameras = None
         rig_used = tracker_rig
-        if opts.refine_cameras == "always":
+        before_lengths = opts.refine_cameras == "auto" and opts.lengths_fitted
+        if opts.refine_cameras == "always" or before_lengths:
             rig_used, cameras = _cameras_refined(body, tracker_rig, fit_views, start, icp, opts)
+            if before_lengths:
+                cameras["because"] = {"fit_lengths": True}
         motion_icp, offset = icp, None
         fit: Any = None
         if opts.fit_contour_offset:
             fit = _contour_offset(subject_body, rig_used, offset_source, start, icp, opts)
-            if _views_disagree(fit) and opts.refine_cameras == "auto":
+            if _views_disagree(fit) and opts.refine_cameras == "auto" and cameras is None:
                 if opts.progress:
                     seen = ", ".join(f"{x:+.2f}" for x in fit.rounds_px)
                     print(f"{name}: the views disagree (the contour offset did not settle: "
