@@ -242,10 +242,15 @@ def test_resume_hint_names_the_flags_an_older_run_needs():
     assert old["lengths"] is None  # not fitted: the body as given
     same = {"icp": {"match": {"tangent_planes": True, "normal_check": True},
                     "cull_back_faces": True, "contour_offset_px": 1.2},
-            "contour_offset": {"offset_px": 1.2}, "lengths": {"overall": 1.0}}  # fmt: skip
+            "contour_offset": {"offset_px": 1.2}, "lengths": {"overall": 1.0},
+            "cameras_refined": {"because": {"fit_lengths": True}}}  # fmt: skip
     assert _resume_hint(same, opts, OPTIONS_BEFORE_THEY_EXISTED) == ""
     before_offsets = {"icp": {"match": {"tangent_planes": True, "normal_check": True},
                               "cull_back_faces": True}}  # fmt: skip
+    # a run that fitted the lengths without refining first ("auto" before it refined first)
+    fitted_unrefined = {**same, "cameras_refined": None}
+    hint = _resume_hint(fitted_unrefined, opts, OPTIONS_BEFORE_THEY_EXISTED)
+    assert hint == " (--refine-cameras never)"
     unfitted = DemoOptions(fit_contour_offset=False, fit_lengths=False)
     assert _resume_hint(before_offsets, unfitted, OPTIONS_BEFORE_THEY_EXISTED) == ""
     # keypoints fit the lengths (--fit-subject): the lengths fit is then off by default

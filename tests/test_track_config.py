@@ -755,11 +755,12 @@ def test_track_reports_what_the_summary_would_keep_unseen(capsys):
 def test_auto_refines_the_cameras_before_a_lengths_fit(example, tmp_path, monkeypatch):
     """refine_cameras = "auto" (the default) with fit_lengths = true refines the cameras even
     where the contour offset would settle (a lengths fit takes a small disagreement of the views
-    for a body of other proportions), and the lengths are fitted again through them; "auto"
+    for a body of other proportions), and fits the lengths only through them; "auto"
     without fit_lengths leaves a good calibration alone. The lengths fit itself (33 candidates,
     tested in test_keypoints) is replaced by one that keeps the body and records its cameras."""
     import twistcap.track.subject as subject_mod
     from twistcap.calibration import load_calibration
+    from twistcap.calibration.opencv_json import load_rig_json
 
     file_rig = load_calibration(example / "cameras.json")
     calls = []
@@ -779,13 +780,15 @@ def test_auto_refines_the_cameras_before_a_lengths_fit(example, tmp_path, monkey
     assert settings["cameras_refined"]["because"] == {"fit_lengths": True}
     assert settings["contour_offset"]["settled"] is True
     assert (out / "calibration_refined.json").exists()
-    # first through the file's cameras (the refinement needs a body), last through the refined
-    assert all(
-        np.array_equal(R, cam.R_cam_world) for R, cam in zip(calls[0], file_rig, strict=True)
-    )
-    assert not all(
-        np.array_equal(R, cam.R_cam_world) for R, cam in zip(calls[-1], file_rig, strict=True)
-    )
+    # the refinement turns the cameras with the body as given; the lengths are fitted only
+    # through the refined cameras (first straight after the refinement, then with the offset)
+    refined = load_rig_json(out / "calibration_refined.json")
+    assert calls
+    for rotations in calls:
+        assert not any(np.allclose(R, cam.R_cam_world, atol=1e-9)
+                       for R, cam in zip(rotations, file_rig, strict=True))  # fmt: skip
+        assert all(np.allclose(R, cam.R_cam_world, atol=1e-6)
+                   for R, cam in zip(rotations, refined, strict=True))  # fmt: skip
     cfg.write_text(text)
     assert main(["track", str(cfg), "--out", str(tmp_path / "plain"), "--quiet"]) == 0
     plain = json.loads((tmp_path / "plain" / "summary.json").read_text())["settings"]

@@ -641,10 +641,13 @@ def _subject_and_start(
     out: Path,
     resume: bool,
     progress: bool,
+    fit_lengths: bool = True,
 ) -> tuple[BodyModel, Pose, dict[str, Any] | None]:
     """The body (fitted to the person if asked), the first frame's pose and the subject
     settings. A resumed run reuses the body its first session fitted (``subject/model.json``),
-    so that it goes on with the same body; a new run without fitting removes a stale one."""
+    so that it goes on with the same body; a new run without fitting removes a stale one.
+    ``fit_lengths=False`` leaves out the lengths fit to the silhouettes (``cfg.fit_lengths``),
+    for a body that only serves to refine the cameras, through which it is fitted again."""
     from twistcap.body.model_file import load_model
     from twistcap.body.poses import t_pose
     from twistcap.io.run_folder import stored_settings
@@ -711,7 +714,7 @@ def _subject_and_start(
             raise ConfigError(f"{cfg.path}: cannot find the first pose; " + "; ".join(errors))
         if k:
             subject = {**(subject or {}), "initial_pose_from_frame": k}
-    if cfg.fit_lengths and fitting:
+    if cfg.fit_lengths and fitting and fit_lengths:
         from twistcap.track.subject import fit_lengths_to_source
 
         if progress:
@@ -835,15 +838,18 @@ def run_config(
             match=MatchOptions(tangent_planes=o["tangent_planes"], normal_check=o["normal_check"]),
         )  # fmt: skip
         base = ball
-        ball, start, subject = _subject_and_start(cfg, base, rig, source, icp, Path(out), resume,
-                                                  progress)  # fmt: skip
-        _check_same_matching(cfg, icp, Path(out), resume)
         file_rig, refine = rig, o["refine_cameras"]
+        started = resume and (Path(out) / "poses.npz").exists()
         if refine == "auto":  # now before a lengths fit to the silhouettes (which would take a
             # small disagreement of the views for a body of other proportions), else later if
             # the views disagree; a resumed run as its first session
-            started = resume and (Path(out) / "poses.npz").exists()
             refine = _was_refined(Path(out)) if started else cfg.fit_lengths
+        # cameras to be refined now: the lengths are fitted through them only (through_refined)
+        ball, start, subject = _subject_and_start(
+            cfg, base, rig, source, icp, Path(out), resume, progress,
+            fit_lengths=not (refine and not started),
+        )  # fmt: skip
+        _check_same_matching(cfg, icp, Path(out), resume)
         rig, cameras = _run_cameras(cfg, refine, ball, file_rig, source, start, icp, Path(out),
                                     resume)  # fmt: skip
         if cameras and not cameras.get("reused_on_resume") and o["refine_cameras"] == "auto":

@@ -177,6 +177,14 @@ def _plan_motion(name: str, opts: DemoOptions, threads: int = 0) -> MotionPlan:
         fit_views = StudioSource(rendered, rig, long_poses, opts.noise)
         offset_source = _with_keypoints(fit_views, rendered, rig, long_poses, opts)
         start = long_poses[0]
+        if opts.progress:
+            what = [w for w, on in (("the subject", opts.fit_subject),
+                                    ("the contour offset", opts.fit_contour_offset),
+                                    ("the lengths", opts.lengths_fitted),
+                                    ("the girth", opts.fit_girth)) if on]  # fmt: skip
+            if what:
+                print(f"{name}: fitting {', '.join(what)} to the first "
+                      f"{max(opts.girth_frames, n_fit)} frames", file=sys.stderr)  # fmt: skip
         subject = None
         if opts.fit_subject:
             body, subject = _subject_fitted(body, tracker_rig, offset_source, opts)
@@ -327,6 +335,9 @@ def _resume_hint(old: dict[str, Any] | None, opts: DemoOptions, before: dict[str
             flags.append("--no-fit-contour-offset")
     if old.setdefault("lengths", None) is None and opts.lengths_fitted:
         flags.append("--no-fit-lengths")  # tracked the body as given (the default until 12-21)
+    elif old["lengths"] is not None and old.get("cameras_refined") is None:
+        if opts.refine_cameras == "auto" and opts.lengths_fitted:  # "auto" refines first now
+            flags.append("--refine-cameras never")
     return f" ({' '.join(flags)})" if flags else ""
 
 
