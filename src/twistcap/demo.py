@@ -178,12 +178,15 @@ def _plan_motion(name: str, opts: DemoOptions, threads: int = 0) -> MotionPlan:
         offset_source = _with_keypoints(fit_views, rendered, rig, long_poses, opts)
         start = long_poses[0]
         if opts.progress:
+            first = opts.refine_cameras == "always" or opts.lengths_fitted
             what = [w for w, on in (("the subject", opts.fit_subject),
+                                    ("the cameras", opts.refine_cameras != "never" and first),
                                     ("the contour offset", opts.fit_contour_offset),
-                                    ("the lengths", opts.lengths_fitted),
+                                    ("the height and limb length", opts.lengths_fitted),
                                     ("the girth", opts.fit_girth)) if on]  # fmt: skip
             if what:
-                print(f"{name}: fitting {', '.join(what)} to the first "
+                listed = " and ".join([", ".join(what[:-1]), what[-1]] if len(what) > 1 else what)
+                print(f"{name}: fitting {listed} to the first "
                       f"{max(opts.girth_frames, n_fit)} frames", file=sys.stderr)  # fmt: skip
         subject = None
         if opts.fit_subject:
