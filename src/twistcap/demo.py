@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import sys
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
@@ -95,24 +96,34 @@ def default_clip_path() -> Path:
     return Path(str(resources.files("twistcap") / "data" / "motions" / DEFAULT_CLIP))
 
 
-def demo_motions(opts: DemoOptions) -> dict[str, tuple[list[Pose], float]]:
-    """The demo's motions of the default human: name -> (poses, fps), ``opts.frames`` each."""
+def demo_motion_names(opts: DemoOptions) -> list[str]:
+    """The names of the demo's motions: the clip's file stem, then ``fast_arm_rotations``."""
+    return [Path(opts.motion or default_clip_path()).stem, "fast_arm_rotations"]
+
+
+def demo_motions(
+    opts: DemoOptions, names: Sequence[str] | None = None
+) -> dict[str, tuple[list[Pose], float]]:
+    """The demo's motions of the default human (those of ``names``, default all): name ->
+    (poses, fps), ``opts.frames`` each."""
     from twistcap.body import load_default_human
     from twistcap.synth.bvh import load_bvh
     from twistcap.synth.motions import fast_arm_rotations
     from twistcap.synth.retarget import retarget_bvh
 
+    clip, arms = demo_motion_names(opts)
+    wanted = (clip, arms) if names is None else tuple(names)
     model = load_default_human("decimated")
-    path = opts.motion or default_clip_path()
-    bvh = load_bvh(path)
-    stride = max(1, round(bvh.fps / TARGET_FPS))
-    # only the frames used are retargeted
-    rt = retarget_bvh(bvh, model, frames=slice(0, opts.frames * stride), stride=stride)
-    name = Path(path).stem
-    return {
-        name: (rt.poses[: opts.frames], rt.fps),
-        "fast_arm_rotations": (fast_arm_rotations(model, opts.frames, TARGET_FPS), TARGET_FPS),
-    }
+    out: dict[str, tuple[list[Pose], float]] = {}
+    if clip in wanted:
+        bvh = load_bvh(opts.motion or default_clip_path())
+        stride = max(1, round(bvh.fps / TARGET_FPS))
+        # only the frames used are retargeted
+        rt = retarget_bvh(bvh, model, frames=slice(0, opts.frames * stride), stride=stride)
+        out[clip] = (rt.poses[: opts.frames], rt.fps)
+    if arms in wanted:
+        out[arms] = (fast_arm_rotations(model, opts.frames, TARGET_FPS), TARGET_FPS)
+    return out
 
 
 @dataclass(frozen=True)
@@ -173,7 +184,8 @@ def _plan_motion(name: str, opts: DemoOptions, threads: int = 0) -> MotionPlan:
         # the fits use each motion's first girth_frames (subject_frames) frames even when fewer
         # are tracked, so that a run resumed with more frames goes on with the same fits
         n_fit = max(opts.girth_frames, opts.subject_frames if opts.fit_subject else 0)
-        long_poses, fps = demo_motions(replace(opts, frames=max(opts.frames, n_fit)))[name]
+        longer = replace(opts, frames=max(opts.frames, n_fit))
+        long_poses, fps = demo_motions(longer, [name])[name]
         fit_views = StudioSource(rendered, rig, long_poses, opts.noise)
         offset_source = _with_keypoints(fit_views, rendered, rig, long_poses, opts)
         start = long_poses[0]
@@ -492,7 +504,7 @@ def run_demo(opts: DemoOptions) -> dict[str, Any]:
             f"--refine-cameras must be one of {list(REFINE_CAMERAS)}, got {opts.refine_cameras!r}"
         )
     opts.out.mkdir(parents=True, exist_ok=True)
-    names = list(demo_motions(replace(opts, frames=1)))
+    names = demo_motion_names(opts)
     # first the fits of each motion (in parallel over the motions), then the tracking of every
     # motion with each model (in parallel over the models)
     plans = _in_parallel(_plan_motion, names, opts)

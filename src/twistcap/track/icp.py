@@ -41,7 +41,7 @@ from twistcap.solve import (
     pixel_rays,
     solve_pose,
 )
-from twistcap.synth.raster import rasterize_projected
+from twistcap.synth.raster import Raster, rasterize_projected
 
 Array = NDArray[np.float64]
 # world rays (n, m) (K, 3) and, with tangent planes, their world tangents (K, 3)
@@ -286,19 +286,25 @@ class SilhouetteFitter:
         """Camera ``c``'s matches of the model posed at ``vertices`` ``(V, 3)`` to ``contour`` (as
         given: not moved by ``contour_offset_px``), rendered and matched as a round does, with
         ``options`` instead of the fitter's match options if given."""
+        px, rpx, r = self._outline_render(c, vertices)
+        return match_outline(
+            self.rig[c], vertices, self.model.mesh.faces, contour, r,
+            options or self.options.match, self.outline_cameras[c], px, rpx,
+        )  # fmt: skip
+
+    def _outline_render(self, c: int, vertices: Array) -> tuple[Array, Array, Raster]:
+        """Camera ``c``'s render of the model posed at ``vertices`` ``(V, 3)`` for its outline:
+        the vertices' pixels ``(V, 2)`` at full and at outline resolution, and the raster."""
         opt = self.options
         camera, rcam = self.rig[c], self.outline_cameras[c]
         px, depth = camera.project(vertices)
         s = opt.outline_scale
         rpx = px if rcam is camera else s * (px + 0.5) - 0.5  # as Camera.scaled
-        faces = self.model.mesh.faces
         r = rasterize_projected(
-            rpx, depth, faces, (rcam.width, rcam.height), crop=True,
+            rpx, depth, self.model.mesh.faces, (rcam.width, rcam.height), crop=True,
             cull_back_faces=opt.cull_back_faces,
         )  # fmt: skip
-        return match_outline(
-            camera, vertices, faces, contour, r, options or opt.match, rcam, px, rpx
-        )
+        return px, rpx, r
 
     def _match_camera(
         self, job: tuple[int, Array, ContourIndex]
@@ -308,19 +314,11 @@ class SilhouetteFitter:
         and on the rays (runs in a thread: the rasteriser and the nearest-point queries release the
         GIL)."""
         c, verts, contour = job
-        opt = self.options
-        camera, rcam = self.rig[c], self.outline_cameras[c]
         t0 = time.perf_counter()
-        px, depth = camera.project(verts)
-        s = opt.outline_scale
-        rpx = px if rcam is camera else s * (px + 0.5) - 0.5  # as Camera.scaled
-        faces = self.model.mesh.faces
-        r = rasterize_projected(
-            rpx, depth, faces, (rcam.width, rcam.height), crop=True,
-            cull_back_faces=opt.cull_back_faces,
-        )  # fmt: skip
+        px, rpx, r = self._outline_render(c, verts)
         t1 = time.perf_counter()
-        m = match_outline(camera, verts, faces, contour, r, opt.match, rcam, px, rpx)
+        m = match_outline(self.rig[c], verts, self.model.mesh.faces, contour, r,
+                          self.options.match, self.outline_cameras[c], px, rpx)  # fmt: skip
         t2 = time.perf_counter()
         n, mo, t = self._contour_rays(c, contour)
         rows = m.contour_row
