@@ -465,8 +465,12 @@ def main() -> int:
                     help="also time the grid without hinge limits (about 8 minutes more)")  # fmt: skip
     ap.add_argument("--only", default="",
                     help="comma-separated benchmarks to run (lie, model_load, body, solver, "
-                    "raster, nearest, icp_round, tracking, recording, grid); default: all")  # fmt: skip
+                    "raster, nearest, icp_round, tracking, recording, grid, viewer); "
+                    "default: all")  # fmt: skip
     args = ap.parse_args()
+    sys.path.insert(0, str(Path(__file__).parent))
+    from viewer import bench_viewer
+
     print(
         f"twistcap benchmarks on {platform.machine()}, Python {platform.python_version()}, "
         f"numpy {np.__version__}"
@@ -477,6 +481,7 @@ def main() -> int:
         "icp_round": bench_icp_round,
         "tracking": bench_tracking, "recording": bench_recording,
         "grid": lambda: bench_grid(args.workers, args.grid_both),
+        "viewer": lambda: bench_viewer(report, measure),
     }  # fmt: skip
     only = [b for b in args.only.split(",") if b] or list(benches)
     unknown = sorted(set(only) - set(benches))

@@ -1,18 +1,18 @@
 """The exported BVH in Blender itself: its own importer, with its defaults, must put every bone
 head where the model's joint centre is, frame by frame (run when ``TWISTCAP_BLENDER_PYTHON``
-names a Python with Blender as a module, ``pip install bpy``, in an environment of its own;
-skipped otherwise)."""
+names a Python with Blender as a module, ``pip install bpy``, in an environment of its own,
+or where ``blender`` is on the PATH; skipped otherwise)."""
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.viewers import blender_command
 from twistcap.app.demo import default_clip_path
 from twistcap.body import load_default_human
 from twistcap.export.bvh import write_bvh
@@ -20,12 +20,7 @@ from twistcap.synth.bvh import load_bvh
 from twistcap.synth.motions import fast_arm_rotations
 from twistcap.synth.retarget import retarget_bvh
 
-BLENDER_PYTHON = os.environ.get("TWISTCAP_BLENDER_PYTHON")
 TOOL = Path(__file__).parents[1] / "tools" / "blender_bvh_heads.py"
-
-pytestmark = pytest.mark.skipif(
-    not BLENDER_PYTHON, reason="set TWISTCAP_BLENDER_PYTHON to a Python with bpy to run"
-)
 
 
 @pytest.mark.parametrize("motion", ["fast_arm_rotations", "cmu"])
@@ -37,8 +32,8 @@ def test_blender_puts_the_bone_heads_on_the_joint_centres(motion, tmp_path):
     else:
         poses = fast_arm_rotations(model, 20)
     write_bvh(tmp_path / "motion.bvh", model, poses, fps=60.0)
-    subprocess.run([BLENDER_PYTHON, str(TOOL), str(tmp_path / "motion.bvh"),
-                    str(tmp_path / "heads.json")], check=True, capture_output=True)  # fmt: skip
+    command = blender_command(TOOL, str(tmp_path / "motion.bvh"), str(tmp_path / "heads.json"))
+    subprocess.run(command, check=True, capture_output=True)
     got = json.loads((tmp_path / "heads.json").read_text())
     names = model.skeleton.names
     assert sorted(got["heads"]) == sorted(names)

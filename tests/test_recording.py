@@ -296,3 +296,27 @@ def test_a_resumed_run_keeps_the_fitted_body(detections, tmp_path):
     # a new run without the fits leaves no stale preparation behind
     plain = track(with_(cfg, preparation={"fit_girth": False, "fit_lengths": "off"}), out)
     assert plain["prepared"]["lengths"] is None and plain["prepared"]["girth"] is None
+
+
+def test_the_recording_s_glb_and_report(detections, tmp_path):
+    """The example recording's motion.glb passes the Khronos validator and puts its joints on
+    joints.csv; its report opens in Chromium without errors, with the overlay still."""
+    from tests.viewers import Glb, browser, joints_csv, open_report, validate_gltf
+
+    _, cache, _, _ = detections
+    out = tmp_path / "run"
+    track(example_config(cache), out)
+    report = validate_gltf(out / "motion.glb")
+    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
+    assert report["issues"]["numWarnings"] == 0, report["issues"]["messages"]
+    names, joints = joints_csv(out / "joints.csv")
+    glb = Glb(out / "motion.glb")
+    assert max(np.abs(glb.joints_world(k, names) - joints[k]).max() for k in range(FRAMES)) < 1e-5
+    driver = browser()
+    try:
+        open_report(driver, out / "report.html")
+        assert driver.execute_script("return window.twistcap.error") is None
+        assert driver.find_element("id", "still").get_attribute("src").endswith(".png")
+        assert [e for e in driver.get_log("browser") if e["level"] == "SEVERE"] == []
+    finally:
+        driver.quit()

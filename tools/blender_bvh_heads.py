@@ -3,9 +3,11 @@ per frame, as JSON: a check of ``twistcap.export.bvh`` against the tool it write
 
 Run with a Python that has Blender as a module (``pip install bpy``; bpy 5.0 wheels are for
 CPython 3.11, and bpy pins its own numpy, so use a virtual environment of its own, not the
-project's): ``python tools/blender_bvh_heads.py motion.bvh heads.json``. The importer runs with
+project's): ``python tools/blender_bvh_heads.py motion.bvh heads.json``; or with Blender
+itself, ``blender --background --factory-startup --python tools/blender_bvh_heads.py --
+motion.bvh heads.json``. The importer runs with
 its defaults (forward -Z, up Y, scale 1, native Euler order), as a user's File > Import would.
-``tests/test_bvh_blender.py`` runs this when ``TWISTCAP_BLENDER_PYTHON`` names such a Python.
+``tests/test_bvh_blender.py`` runs this (see ``tests.viewers.blender_command``).
 """
 
 from __future__ import annotations
@@ -14,10 +16,24 @@ import json
 import sys
 
 
+def _open_without_universal_newlines() -> None:
+    """Debian's Blender 3.4 importer opens the file in mode 'rU', which its Python (3.11) no
+    longer accepts; give the importer an ``open`` that drops the 'U'."""
+    import builtins
+
+    try:
+        import io_anim_bvh.import_bvh as importer
+    except ImportError:  # a Blender whose importer lives elsewhere has no such problem
+        return
+    importer.open = lambda file, mode="r", *a, **k: builtins.open(file, mode.replace("U", ""),
+                                                                   *a, **k)  # fmt: skip
+
+
 def main(bvh: str, out: str) -> None:
     import bpy
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
+    _open_without_universal_newlines()
     scene = bpy.context.scene
     bpy.ops.import_anim.bvh(filepath=bvh, frame_start=1)  # the defaults otherwise
     arm = next(o for o in scene.objects if o.type == "ARMATURE")
@@ -33,4 +49,6 @@ def main(bvh: str, out: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    # `python this.py BVH OUT` (bpy as a module) or `blender -b --python this.py -- BVH OUT`
+    args = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else sys.argv[1:]
+    main(*args)

@@ -171,6 +171,12 @@ def run_demo(cfg: DemoConfig, out: Path, resume: bool = False,
         "wall_s": time.perf_counter() - t0,
     }
     write_json(out / "summary.json", summary)
+    if cfg.run.report:
+        from twistcap.run.report import write_index
+
+        write_index(out, {f"{kind}/{name}": s for kind, r in zip(cfg.studio.models, per_model,
+                                                                  strict=True)
+                          for name, s in r.items()})  # fmt: skip
     return summary
 
 

@@ -12,8 +12,8 @@ from typing import Any
 
 from twistcap.config import RESOLVED, ConfigError, differences, to_dict, to_toml
 from twistcap.prepare import Prepared
-from twistcap.run.folder import POSES, RUN_FILES
-from twistcap.run.tracking import RUN_FORMAT, Display, Exported, RunOptions, run_tracking
+from twistcap.run.folder import POSES, RUN_FILES, RUN_FORMAT
+from twistcap.run.tracking import Display, Exported, RunOptions, run_tracking
 from twistcap.sources.base import FrameSource
 from twistcap.sources.truth import GroundTruth
 from twistcap.textfiles import tomllib

@@ -109,6 +109,13 @@ def _warn_missing_views(summary: dict) -> None:
               "cameras_sat_out in summary.json", file=sys.stderr)  # fmt: skip
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from twistcap.run.report import write_report
+
+    print(write_report(args.run_dir))
+    return 0
+
+
 def add_run_commands(sub: Any) -> None:
     from twistcap.config import DemoConfig, TrackConfig
     from twistcap.config.flags import add_flags
@@ -146,3 +153,13 @@ def add_run_commands(sub: Any) -> None:
                        "without it, or with a larger N, goes on)")  # fmt: skip
     add_flags(track, TrackConfig, TRACK_SECTIONS, overrides_file=True)
     track.set_defaults(func=cmd_track)
+    report = sub.add_parser(
+        "report",
+        help="(re)build a run folder's report.html, the page to look at a run in a browser",
+        description="Write RUN_DIR/report.html from the run folder's files: the tracked body "
+        "(motion.glb) and its skeleton in 3-D with the cameras, the overlay stills, the "
+        "per-frame plots and the summary, in one file that opens from disk in a browser. "
+        "Works on an interrupted run too (it shows the frames there are).",
+    )
+    report.add_argument("run_dir", metavar="RUN_DIR", help="a run folder of twistcap track or demo")
+    report.set_defaults(func=cmd_report)

@@ -28,6 +28,8 @@ Layout (``DIR/``):
   (OpenSim's y-up axes; see :mod:`twistcap.export.trc`).
 * ``joints.c3d``: the same points as C3D, the labs' binary format (our z-up axes, millimetres;
   see :mod:`twistcap.export.c3d`).
+* ``motion.glb``: the skinned body, its skeleton and the cameras, animated, as glTF 2.0 (see
+  :mod:`twistcap.export.gltf`).
 * ``plots/`` and ``overlays/``: written at the end (see :mod:`twistcap.export.figures`).
 """
 
@@ -44,6 +46,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
+from twistcap.camera import CameraRig
 from twistcap.textfiles import atomic_write, write_json
 
 Array = NDArray[np.float64]
@@ -55,7 +58,10 @@ DIAGNOSTICS = "diagnostics.csv"
 MOTION = "motion.bvh"
 MARKERS = "joints.trc"
 MARKERS_C3D = "joints.c3d"
-RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D)
+MOTION_GLB = "motion.glb"
+REPORT = "report.html"
+RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB, REPORT)
+RUN_FORMAT = 1  # summary.json's run_format: the layout of a run folder that --resume continues
 
 
 @dataclass(frozen=True)
@@ -105,19 +111,39 @@ def _input_step(frames: NDArray[np.int64], index: NDArray[np.int64]) -> int:
     return 1
 
 
+def run_times_s(index: NDArray[np.int64], fps: float) -> Array:
+    """``(N,)`` seconds from the run's first frame: positions in the run's input over its rate
+    (``arange`` when they do not increase, which no run writes)."""
+    steps = index - index[0] if index.size and np.all(np.diff(index) > 0) else np.arange(index.size)
+    return steps / fps
+
+
+def camera_arrays(rig: CameraRig) -> dict[str, np.ndarray]:
+    """The calibration as ``poses.npz`` keeps it: ``camera_K`` ``(C, 3, 3)``, ``camera_dist``
+    ``(C, 5)``, ``camera_R_cam_world`` ``(C, 3, 3)``, ``camera_t_cam_world`` ``(C, 3)``,
+    ``camera_size`` ``(C, 2)`` (width, height, pixels)."""
+    return {
+        "camera_K": np.array([c.K for c in rig]),
+        "camera_dist": np.array([c.dist for c in rig]),
+        "camera_R_cam_world": np.array([c.R_cam_world for c in rig]),
+        "camera_t_cam_world": np.array([c.t_cam_world for c in rig]),
+        "camera_size": np.array([(c.width, c.height) for c in rig], dtype=np.int64),
+    }
+
+
 class RunFolder:
-    """Writes (and, with ``resume``, reopens) one run folder for ``model`` seen by cameras named
-    ``camera_names``; ``ground_truth`` adds the error columns, ``keypoints`` the keypoint
-    reprojection columns. ``poses.npz`` holds ``model``'s parameters; ``joints.csv``,
-    ``motion.bvh``, ``joints.trc`` and ``joints.c3d`` are written for ``export_model`` (default
-    ``model``), whose pose ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a
-    three-revolute pose), and ``FrameRecord.joints_world`` must follow its joint order."""
+    """Writes (and, with ``resume``, reopens) one run folder for ``model`` seen by ``rig``;
+    ``ground_truth`` adds the error columns, ``keypoints`` the keypoint reprojection columns.
+    ``poses.npz`` holds ``model``'s parameters; ``joints.csv``, ``motion.bvh``, ``joints.trc``
+    and ``joints.c3d`` are written for ``export_model`` (default ``model``), whose pose
+    ``to_export`` makes from ``model``'s (e.g. the ball-joint form of a three-revolute pose),
+    and ``FrameRecord.joints_world`` must follow its joint order."""
 
     def __init__(
         self,
         path: str | Path,
         model: BodyModel,
-        camera_names: Sequence[str],
+        rig: CameraRig,
         fps: float,
         ground_truth: bool = False,
         resume: bool = False,
@@ -130,7 +156,8 @@ class RunFolder:
         self.model = model
         self.export_model = export_model or model
         self.to_export = to_export or (lambda p: p)
-        self.cameras = tuple(camera_names)
+        self.rig = rig
+        self.cameras = rig.names
         self.fps = float(fps)
         self.ground_truth = ground_truth
         self.records: list[FrameRecord] = []
@@ -141,7 +168,8 @@ class RunFolder:
         if resume and (self.path / POSES).exists():
             self._reopen()
         else:
-            for name in (JOINTS, DIAGNOSTICS, POSES, MOTION, MARKERS, MARKERS_C3D):
+            for name in (JOINTS, DIAGNOSTICS, POSES, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB,
+                         REPORT):  # fmt: skip
                 (self.path / name).unlink(missing_ok=True)
             # a new run over an old folder: the old run's figures go too (not a resumed run's,
             # whose figures are rewritten at the end anyway)
@@ -323,6 +351,7 @@ class RunFolder:
             "index": stack(lambda r: r.index, (), np.int64),
             "notes": np.array([r.notes for r in recs], dtype=str),
             "export_joint_names": np.array(self.export_model.skeleton.names),
+            "export_joint_parents": self.export_model.skeleton.parents.astype(np.int64),
             "joints_world": stack(lambda r: r.joints_world, (Je, 3)),
             "rounds": stack(lambda r: r.rounds, (), np.int64),
             "iterations": stack(lambda r: r.iterations, (), np.int64),
@@ -334,6 +363,7 @@ class RunFolder:
             "joint_names": np.array(sk.names),
             "dof_labels": np.array(sk.dof_labels()),
             "camera_names": np.array(self.cameras),
+            **camera_arrays(self.rig),
             "fps": np.float64(self.fps),
         }
         if self.ground_truth:
@@ -359,13 +389,14 @@ class RunFolder:
         atomic_write(self.path / POSES, write)
 
     def write_motion(self) -> dict[str, str]:
-        """``motion.bvh``, ``joints.trc`` and ``joints.c3d`` from every frame done. An export that
-        cannot hold the run (e.g. C3D's 65535 frames) or cannot be written is left out, not
-        raised: the run's other files and its summary are still written. Returns the file names
-        left out, each with why. With a stride (every n-th input frame), the TRC's times and the
-        C3D's frame numbers stay on the input's clock."""
+        """``motion.bvh``, ``joints.trc``, ``joints.c3d`` and ``motion.glb`` from every frame
+        done. An export that cannot hold the run (e.g. C3D's 65535 frames) or cannot be written is
+        left out, not raised: the run's other files and its summary are still written.
+        Returns the file names left out, each with why. With a stride (every n-th input
+        frame), the TRC's times and the C3D's frame numbers stay on the input's clock."""
         from twistcap.export.bvh import write_bvh
         from twistcap.export.c3d import write_c3d
+        from twistcap.export.gltf import write_glb
         from twistcap.export.trc import write_trc
 
         skipped: dict[str, str] = {}
@@ -375,13 +406,16 @@ class RunFolder:
         names = self.export_model.skeleton.names
         joints = np.array([r.joints_world for r in self.records])
         frames = np.array([r.frame for r in self.records], dtype=np.int64)
-        step = _input_step(frames, np.array([r.index for r in self.records], dtype=np.int64))
+        index = np.array([r.index for r in self.records], dtype=np.int64)
+        step = _input_step(frames, index)
+        times_s = run_times_s(index, self.fps)
         exports = (
             (MOTION, lambda p: write_bvh(p, self.export_model, poses, self.fps)),
             # rows at the run's rate, times on the input's clock
             (MARKERS, lambda p: write_trc(p, names, joints, self.fps, frames, self.fps * step)),
             # C3D's frames are consecutive samples at its rate: the run's, numbered as the input's
             (MARKERS_C3D, lambda p: write_c3d(p, names, joints, self.fps, frames // step)),
+            (MOTION_GLB, lambda p: write_glb(p, self.export_model, poses, times_s, self.rig)),
         )
         for name, write in exports:
             try:

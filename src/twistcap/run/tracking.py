@@ -41,7 +41,7 @@ from twistcap.options import Checked, OptionError, option
 from twistcap.provenance import versions
 from twistcap.render.raster import rasterize
 from twistcap.run.ahead import FramesAhead, Loaded
-from twistcap.run.folder import FrameRecord, RunFolder
+from twistcap.run.folder import RUN_FORMAT, FrameRecord, RunFolder
 from twistcap.run.overlays import write_figures
 from twistcap.run.summary import (
     LOST_FRACTION,
@@ -71,7 +71,6 @@ Image = NDArray[np.uint8]
 # Read frame k + 1 (views and keypoints) in a background thread while frame k is tracked (see
 # FramesAhead); the result is the same either way.
 READ_AHEAD = True
-RUN_FORMAT = 1  # summary.json's run_format: the layout of a run folder that --resume continues
 
 
 @dataclass(frozen=True)
@@ -90,6 +89,13 @@ class RunOptions(Checked):
         25,
         doc="a PNG overlay every this many frames (and of the worst frame)",
         why="how many stills you want to look through",
+        resume_may_change=True,
+    )
+    report: bool = option(
+        True,
+        doc="write report.html (the motion in 3-D, the overlays, the per-frame plots and the "
+        "summary, one file for a browser); twistcap report RUN_DIR writes it later",
+        why="batch runs on a cluster where nobody opens a browser",
         resume_may_change=True,
     )
     stop_when_lost: bool = option(
@@ -160,7 +166,7 @@ def run_tracking(
     kset = getattr(source, "keypoint_set", None)
     fitter, kset = _fitter(model, rig, icp, kset)
     folder = RunFolder(
-        out, model, rig.names, fps, ground_truth=truth is not None, resume=resume,
+        out, model, rig, fps, ground_truth=truth is not None, resume=resume,
         export_model=exported.model, to_export=exported.from_tracked, keypoints=kset is not None,
     )  # fmt: skip
     if folder.frames_done > n_frames:
@@ -192,9 +198,25 @@ def run_tracking(
             )
             folder.write_summary(summary)
             raise
+    if run.report and folder.records:
+        _write_report(folder, summary)
     if failure is not None:
         raise failure
     return summary
+
+
+def _write_report(folder: RunFolder, summary: dict[str, Any]) -> None:
+    """``report.html``; a report that cannot be written is said in the summary, not raised (the
+    run's files are all there)."""
+    from twistcap.run.report import ReportError, write_report
+
+    t0 = time.perf_counter()
+    try:
+        write_report(folder.path)
+    except (ReportError, OSError) as e:
+        summary["report_skipped"] = f"{type(e).__name__}: {e}"
+    summary.setdefault("timings", {})["report_s_this_session"] = time.perf_counter() - t0
+    folder.write_summary(summary)
 
 
 def _check_inputs(
