@@ -33,6 +33,7 @@ bench: install
 results: install
 	$(BIN)/twistcap demo --out twistcap-out/demo --quiet
 	$(BIN)/twistcap track examples/pose2sim-demo/track.toml --out twistcap-out/pose2sim --quiet
+	$(BIN)/python tools/screenshot_report.py twistcap-out/pose2sim twistcap-out/pose2sim/report_frame50.png 50
 	$(BIN)/twistcap experiment convergence --out twistcap-out/convergence
 	$(BIN)/twistcap experiment grid --out twistcap-out/grid
 	$(BIN)/python benchmarks/run.py

@@ -4,6 +4,7 @@ as `twistcap track`, on tiny settings."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -48,7 +49,8 @@ def test_demo_writes_both_runs_and_their_folders(tmp_path, capsys):
             per = _per(out, model, motion)
             assert per["status"] == "complete" and per["frames"] == 3
             assert run["motions"][motion]["mpjpe_mm"] == pytest.approx(per["mpjpe_mm"])
-            for name in ("joints.csv", "poses.npz", "motion.bvh", "joints.trc", "joints.c3d"):
+            for name in ("joints.csv", "poses.npz", "motion.bvh", "joints.trc", "joints.c3d",
+                         "motion.glb", "report.html"):  # fmt: skip
                 assert (folder / name).stat().st_size > 0
             # by default the lengths are fitted to the silhouettes: the rendered body's ...
             lengths = per["prepared"]["lengths"]
@@ -60,6 +62,12 @@ def test_demo_writes_both_runs_and_their_folders(tmp_path, capsys):
         assert run["mpjpe_mm"] < 20.0
     for motion in MOTIONS:
         assert (out / "prepared" / motion / "prepared.json").exists()
+    # the index links every run's report, each to a file that is there
+    index = (out / "index.html").read_text()
+    links = re.findall(r'href="([^"]+)"', index)
+    assert sorted(links) == sorted(f"{m}/{n}/report.html" for m in ("ball", "revolute3")
+                                   for n in MOTIONS)  # fmt: skip
+    assert all((out / link).is_file() for link in links)
     # the results page's tables are made from this summary
     import importlib.util
 

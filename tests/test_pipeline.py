@@ -215,6 +215,8 @@ def test_resume_gives_the_uninterrupted_result(human, motion, tmp_path):
         _run(human, motion, tmp_path / "part", _Interrupted(StudioSource(human, RIG, motion), 3))
     part = json.loads((tmp_path / "part" / "summary.json").read_text())
     assert part["status"] == "interrupted" and part["frames"] == 3
+    page = (tmp_path / "part" / "report.html").read_text()  # the frames there are, and why
+    assert "This run is incomplete (the run was interrupted): 3 of 6 frames" in page
     # a killed process may leave a half-written row behind: resume must not keep it
     with open(tmp_path / "part" / "joints.csv", "a") as f:
         f.write("3,Hips,0.01")

@@ -210,6 +210,15 @@ def test_report_refuses_what_is_not_a_run(tmp_path, capsys):
         write_report(tmp_path)
 
 
+def test_no_report_when_asked_and_one_later(studio_config, tmp_path, capsys):
+    out = tmp_path / "run"
+    track(with_(studio_config, input={"end": 2}, run={"report": False}), out)
+    assert (out / "motion.glb").is_file() and not (out / "report.html").exists()
+    assert main(["report", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == str(out / "report.html")
+    assert "This run is incomplete" not in (out / "report.html").read_text()
+
+
 def test_the_demo_index_links_every_run(tmp_path):
     """write_index as the demo calls it: one row and one link per run."""
     from twistcap.run.report import write_index

@@ -163,6 +163,7 @@ def glance(demo: dict | None, rec: dict | None, conv: dict | None) -> list[str]:
 # docs/figures/<name>: made by a command of make results (the run folder's or experiment's file)
 FIGURES = {
     "pose2sim_frame50.jpg": OUT / "pose2sim" / "overlays" / "frame_00050.png",
+    "report.jpg": OUT / "pose2sim" / "report_frame50.png",  # tools/screenshot_report.py
     "error_vs_iterations.png": OUT / "convergence" / "error_vs_iterations.png",
     "revolute_angles.png": OUT / "convergence" / "revolute_angles.png",
     "ball_scaled_axis.png": OUT / "convergence" / "ball_scaled_axis.png",

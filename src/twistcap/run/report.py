@@ -29,6 +29,7 @@ Array = NDArray[np.float64]
 
 BACKGROUND = "#eef0f3"  # the 3-D view's background (the browser test looks for other pixels)
 FRUSTUM_DEPTH_M = 0.5  # how far the drawn camera frusta reach
+FOLD_CHARS = 400  # a summary entry longer than this is folded in the table
 _GLTF_FROM_OURS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 _STILL = re.compile(r"frame_(\d+)(_worst)?\.png$")
 
@@ -146,25 +147,39 @@ def _banners(run_dir: Path, summary: dict[str, Any], n_frames: int) -> list[str]
     return out
 
 
-def _cell(value: Any) -> str:
+def _rounded(value: Any) -> Any:
+    """``value`` with every float to 4 significant digits, for reading."""
     if isinstance(value, float):
-        return f"{value:.4g}"
+        return float(f"{value:.4g}")
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    return value
+
+
+def _cell(value: Any) -> str:
     if isinstance(value, list) and len(value) > 12:
-        return f"{len(value)} items: {json.dumps(value[:12])} …"
-    return value if isinstance(value, str) else json.dumps(value)
+        return f"{len(value)} items: {json.dumps(_rounded(value[:12]))} …"
+    return value if isinstance(value, str) else json.dumps(_rounded(value))
 
 
 def summary_table(summary: dict[str, Any]) -> str:
-    """The summary's entries as an HTML table, nested objects one level deep."""
+    """The summary's entries as an HTML table, nested objects one level deep; a long entry
+    (the preparation's record, the versions) folded."""
     rows = []
     for key, value in summary.items():
         if key in ("versions", "prepared") or not isinstance(value, dict):
-            text = json.dumps(value, indent=1) if isinstance(value, dict) else _cell(value)
-            rows.append((key, text))
+            rows.append((key, _cell(value)))
             continue
         rows += [(f"{key}.{k}", _cell(v)) for k, v in value.items()]
-    body = "\n".join(f"<tr><th>{html.escape(k)}</th><td><pre style='margin:0'>"
-                     f"{html.escape(v)}</pre></td></tr>" for k, v in rows)  # fmt: skip
+
+    def cell(text: str) -> str:
+        body = f"<pre>{html.escape(text)}</pre>"
+        return f"<details><summary>{len(text)} characters</summary>{body}</details>" if len(
+            text) > FOLD_CHARS else body  # fmt: skip
+
+    body = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{cell(v)}</td></tr>" for k, v in rows)
     return f"<table>\n{body}\n</table>"
 
 

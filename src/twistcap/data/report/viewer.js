@@ -26,7 +26,13 @@
   const camera = new THREE.PerspectiveCamera(40, 1, 0.05, 200);
   const controls = new THREE.OrbitControls(camera, renderer.domElement);
   const centre = new THREE.Vector3(...data.look_at);
-  camera.position.set(centre.x + 1.2, centre.y + 0.9, centre.z + 4.2);
+  // start from behind the first calibrated camera (its view of the person, with the others'
+  // frusta in sight); without cameras, from the front
+  const eye = data.cameras.length ? new THREE.Vector3(...data.cameras[0].points[0])
+    : centre.clone().add(new THREE.Vector3(0, 0, 4));
+  eye.sub(centre).multiplyScalar(1.7).add(centre);
+  eye.y = Math.max(eye.y, centre.y + 0.8);
+  camera.position.copy(eye);
   controls.target.copy(centre);
   controls.update();
 
