@@ -243,3 +243,22 @@ def test_blender_s_gltf_importer_puts_the_bones_on_the_joints(run, tmp_path):
     assert got["keys"] == list(range(FRAMES))
     heads = np.stack([np.array(got["heads"][n]) for n in names], axis=1)
     assert np.abs(heads - joints).max() < 1e-3
+
+
+def test_a_demo_run_s_glb_and_index(tmp_path):
+    """``twistcap demo``'s runs, both models: each glb passes the validator, and its joints are
+    the run's."""
+    from tests.test_demo import TINY
+    from twistcap.app.demo import run_demo
+
+    out = tmp_path / "demo"
+    run_demo(TINY, out, progress=False)
+    for glb_path in sorted(out.glob("*/*/motion.glb")):
+        report = validate_gltf(glb_path)
+        assert report["issues"]["numErrors"] == 0, (glb_path, report["issues"]["messages"])
+        assert report["issues"]["numWarnings"] == 0, (glb_path, report["issues"]["messages"])
+        names, joints = joints_csv(glb_path.parent / "joints.csv")
+        glb = Glb(glb_path)
+        assert max(np.abs(glb.joints_world(k, names) - joints[k]).max()
+                   for k in range(len(joints))) < 1e-5  # fmt: skip
+    assert len(list(out.glob("*/*/motion.glb"))) == 4  # 2 models x 2 motions
