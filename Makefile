@@ -32,6 +32,7 @@ bench: install
 # Every figure of docs/results.md and the README's table, measured again, then the pages written.
 results: install
 	$(BIN)/twistcap demo --out twistcap-out/demo --quiet
+	rm -rf twistcap-out/pose2sim  # from an empty folder: the segmentation is measured, not its cache
 	$(BIN)/twistcap track examples/pose2sim-demo/track.toml --out twistcap-out/pose2sim --quiet
 	$(BIN)/python tools/screenshot_report.py twistcap-out/pose2sim twistcap-out/pose2sim/report_frame50.png 50
 	$(BIN)/twistcap experiment convergence --out twistcap-out/convergence

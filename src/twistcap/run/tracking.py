@@ -207,13 +207,13 @@ def run_tracking(
 
 def _write_report(folder: RunFolder, summary: dict[str, Any]) -> None:
     """``report.html``; a report that cannot be written is said in the summary, not raised (the
-    run's files are all there)."""
-    from twistcap.run.report import ReportError, write_report
+    run's files are all there, and ``twistcap report`` can try again)."""
+    from twistcap.run.report import write_report
 
     t0 = time.perf_counter()
     try:
         write_report(folder.path)
-    except (ReportError, OSError) as e:
+    except Exception as e:  # the page is a view of the run: never the reason a run fails
         summary["report_skipped"] = f"{type(e).__name__}: {e}"
     summary.setdefault("timings", {})["report_s_this_session"] = time.perf_counter() - t0
     folder.write_summary(summary)

@@ -26,11 +26,12 @@
   const camera = new THREE.PerspectiveCamera(40, 1, 0.05, 200);
   const controls = new THREE.OrbitControls(camera, renderer.domElement);
   const centre = new THREE.Vector3(...data.look_at);
-  // start from behind the first calibrated camera (its view of the person, with the others'
-  // frusta in sight); without cameras, from the front
+  // start beside the first calibrated camera, turned 30 degrees about the vertical (its side
+  // of the person, with its own frustum out of the way); without cameras, from the front
   const eye = data.cameras.length ? new THREE.Vector3(...data.cameras[0].points[0])
     : centre.clone().add(new THREE.Vector3(0, 0, 4));
-  eye.sub(centre).multiplyScalar(1.7).add(centre);
+  eye.sub(centre).applyAxisAngle(new THREE.Vector3(0, 1, 0), Math.PI / 6);
+  eye.multiplyScalar(1.5).add(centre);
   eye.y = Math.max(eye.y, centre.y + 0.8);
   camera.position.copy(eye);
   controls.target.copy(centre);
@@ -124,8 +125,11 @@
       `<span style="color:${colours[i % colours.length]}">&#9644; ${l.name}</span>`).join(" ");
     box.appendChild(legend);
     document.getElementById("plots").appendChild(box);
-    const finite = spec.lines.flatMap((l) => l.values.filter((v) => v !== null));
-    let lo = Math.min(0, ...finite), hi = Math.max(...finite, lo + 1e-9);
+    let lo = 0, hi = -Infinity; // a loop, not Math.max(...values): long runs have many
+    for (const l of spec.lines) for (const v of l.values) if (v !== null) {
+      lo = Math.min(lo, v); hi = Math.max(hi, v);
+    }
+    hi = Math.max(hi, lo + 1e-9);
     const ctx = canvas.getContext("2d");
     const L = 44, R = 6, T = 6, B = 16, w = canvas.width - L - R, h = canvas.height - T - B;
     const x = (k) => L + (N > 1 ? (k / (N - 1)) * w : 0);
