@@ -37,10 +37,16 @@ def trial(cfg: TrackConfig, frames: int | None) -> TrackConfig:
 
 
 def run_track(
-    cfg: TrackConfig, out: Path, where: str, resume: bool = False, progress: bool = True
+    cfg: TrackConfig,
+    out: Path,
+    where: str,
+    resume: bool = False,
+    progress: bool = True,
+    label: str = "",
 ) -> dict[str, Any]:
     """Track what ``cfg`` (read from ``where``) describes into the run folder ``out``; returns
-    the run's summary."""
+    the run's summary. ``label`` names the run in its figures (default: the model and the
+    configuration file's name)."""
     rig, findings = open_calibration(cfg, where)
     body = open_body(cfg)  # before begin(), which may clear an earlier run's preparation
     resuming = begin(out, cfg, resume, [out])
@@ -58,7 +64,8 @@ def run_track(
         summary = track_prepared(
             cfg.model.kind, prepared, tracked, out, cfg.input.fps / cfg.input.stride,
             cfg.tracking, cfg.run, truth=ground_truth(cfg, prepared.body, tracked),
-            resume=resuming, described=described, label=f"{cfg.model.kind} {Path(where).stem}",
+            resume=resuming, described=described,
+            label=label or f"{cfg.model.kind} {Path(where).stem}",
             display=Display(progress, whole_frames=cfg.input.kind != "masks"),
         )  # fmt: skip
     finally:

@@ -116,6 +116,33 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_batch(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from twistcap.app.batch import run_batch
+
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    if args.workers is not None and args.scheduler:
+        raise ValueError("--workers sizes a local cluster; a running cluster (--scheduler) has "
+                         "its own workers")  # fmt: skip
+    rows = run_batch(Path(args.session), Path(args.out) if args.out else None, args.scheduler,
+                     args.workers, args.resume, [t for t in args.only.split(",") if t],
+                     progress=not args.quiet)  # fmt: skip
+    width = max(len(r["trial"]) for r in rows)
+    for r in rows:
+        iou = r["iou_mean"] if r["iou_mean"] is not None else float("nan")
+        kept = " (kept from the last batch)" if r["kept"] else ""
+        what = (
+            r["error"] if r["status"] == "failed" else f"{r['frames']} frames, IoU {iou:.3f}{kept}"
+        )
+        print(f"{r['trial']:{width}s}  {r['status']:10s}  {what}")
+    failed = sum(1 for r in rows if r["status"] == "failed")
+    out = Path(args.out) if args.out else Path(args.session) / "results"
+    print(f"wrote {out}/session.csv ({len(rows) - failed} trials tracked, {failed} failed)")
+    return 1 if failed else 0
+
+
 def add_run_commands(sub: Any) -> None:
     from twistcap.config import DemoConfig, TrackConfig
     from twistcap.config.flags import add_flags
@@ -163,3 +190,29 @@ def add_run_commands(sub: Any) -> None:
     )
     report.add_argument("run_dir", metavar="RUN_DIR", help="a run folder of twistcap track or demo")
     report.set_defaults(func=cmd_report)
+    _add_batch(sub)
+
+
+def _add_batch(sub: Any) -> None:
+    batch = sub.add_parser(
+        "batch",
+        help="track every trial of a session folder, on this machine or a Dask cluster",
+        description="A session folder holds session.toml (any configuration key), "
+        "calibration/ (the calibration, when session.toml names none) and one folder per "
+        "trial with its inputs and an optional trial.toml overriding session.toml. Each trial "
+        "is tracked into SESSION_DIR/results/<trial>/ as twistcap track would, one Dask task "
+        "per trial; then results/session.csv and results/index.html. Needs the batch extra.",
+    )
+    batch.add_argument("session", metavar="SESSION_DIR", help="the session folder")
+    batch.add_argument("--out", default=None, help="the results folder (default: "
+                       "SESSION_DIR/results)")  # fmt: skip
+    batch.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="a running Dask scheduler, e.g. tcp://host:8786 (default: a local "
+                       "cluster)")  # fmt: skip
+    batch.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local cluster: worker processes (default: one per core)")  # fmt: skip
+    batch.add_argument("--resume", action="store_true",
+                       help="keep the complete trials and resume the others")  # fmt: skip
+    batch.add_argument("--only", default="", metavar="TRIAL,...", help="only these trials")
+    batch.add_argument("--quiet", action="store_true", help="no progress lines")
+    batch.set_defaults(func=cmd_batch)
