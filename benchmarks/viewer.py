@@ -29,12 +29,11 @@ def _folder(path: Path, n_frames: int) -> RunFolder:
     rig = studio_ring(8)
     folder = RunFolder(path, model, rig, FPS)
     C = len(rig)
-    for k, pose in enumerate(fast_arm_rotations(model, n_frames)):
-        rec = FrameRecord(k, pose, model.joint_centres(pose), 5, 12, 0.8, 40.0, 0.1,
-                          np.full(C, 900), np.full(C, 0.95))  # fmt: skip
-        folder.records.append(rec)
-        folder._params.append(pose.to_vector(model.skeleton))
-    folder._save_poses()  # once, not after every frame as a run does
+    folder.write_many([
+        FrameRecord(k, pose, model.joint_centres(pose), 5, 12, 0.8, 40.0, 0.1, np.full(C, 900),
+                    np.full(C, 0.95))
+        for k, pose in enumerate(fast_arm_rotations(model, n_frames))
+    ])  # fmt: skip
     folder.write_summary({"run_format": RUN_FORMAT, "status": "complete", "frames": n_frames,
                           "frames_total": n_frames})  # fmt: skip
     return folder

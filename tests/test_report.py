@@ -18,6 +18,7 @@ from tests.viewers import Glb, blender_command, browser, joints_csv, open_report
 from twistcap.body import load_model
 from twistcap.cli import main
 from twistcap.export.gltf import GLTF_FROM_OURS, top_influences
+from twistcap.run.folder import RUN_FORMAT
 from twistcap.run.report import BACKGROUND, ReportError, write_report
 
 FRAMES = 8
@@ -138,12 +139,12 @@ def test_the_report_in_chromium(run):
         assert min(on_body) > 30, on_body
         assert np.abs(first[:10, :10].astype(int) - bg).max() <= 2
         still_0 = driver.find_element("id", "still").get_attribute("src")
-        for k in (3, FRAMES - 1):  # three.js's bones against joints.csv
-            _set_slider(driver, k)
+        for k in (3, FRAMES - 1, 2, FRAMES - 1, 0):  # three.js's bones against joints.csv,
+            _set_slider(driver, k)  # back again after the clip's end too
             bones = driver.execute_script("return window.twistcap.boneWorld()")
             got = np.array([bones[n] for n in names]) @ np.linalg.inv(GLTF_FROM_OURS).T
             assert np.abs(got - joints[k]).max() < 1e-3
-        assert driver.execute_script("return window.twistcap.frame") == FRAMES - 1
+        _set_slider(driver, FRAMES - 1)
         last = _canvas(driver)
         assert np.abs(last.astype(int) - first.astype(int)).max() > 30
         assert driver.find_element("id", "still").get_attribute("src") != still_0
@@ -162,8 +163,11 @@ def test_report_of_an_interrupted_run_shows_its_frames(run, tmp_path):
     the 5 frames' skeleton and says the run is incomplete; in the browser it loads."""
     killed = tmp_path / "killed"
     shutil.copytree(run, killed)
-    with np.load(killed / "poses.npz") as z:
-        cut = {k: (z[k][:5] if z[k].ndim and z[k].shape[0] == FRAMES else z[k]) for k in z.files}
+    with np.load(killed / "poses.npz") as z:  # the arrays with one row per frame, cut
+        per_frame = {k for k in z.files if z[k].ndim and z[k].shape[0] == z["frame"].shape[0]
+                     and not k.startswith(("camera_", "export_", "joint_names", "dof_"))}  # fmt: skip
+        cut = {k: z[k][:5] if k in per_frame else z[k] for k in z.files}
+    assert "rotations" in per_frame and "camera_K" not in per_frame
     np.savez(killed / "poses.npz", **cut)
     summary = json.loads((killed / "summary.json").read_text())
     summary["status"] = "running"
@@ -180,7 +184,9 @@ def test_report_of_an_interrupted_run_shows_its_frames(run, tmp_path):
     try:
         open_report(driver, killed / "report.html")
         assert driver.execute_script("return window.twistcap.error") is None
-        _set_slider(driver, 7)  # past the end: the last frame there is
+        driver.execute_script("window.twistcap.setFrame(7)")  # past the end: the last there is
+        assert driver.execute_script("return window.twistcap.frame") == 4
+        _set_slider(driver, 7)  # the slider's own end
         assert driver.execute_script("return window.twistcap.frame") == 4
     finally:
         driver.quit()
@@ -198,13 +204,13 @@ def test_report_refuses_what_is_not_a_run(tmp_path, capsys):
         write_report(tmp_path)
     assert main(["report", str(tmp_path / "nowhere")]) == 2
     assert "not a folder" in capsys.readouterr().err
-    (tmp_path / "summary.json").write_text('{"run_format": 1, "status": "running"}')
+    (tmp_path / "summary.json").write_text(json.dumps({"run_format": RUN_FORMAT}))
     with pytest.raises(ReportError, match="no frames yet"):
         write_report(tmp_path)
     (tmp_path / "summary.json").write_text('{"run_format": 99}')
     with pytest.raises(ReportError, match="run format 99"):
         write_report(tmp_path)
-    (tmp_path / "summary.json").write_text('{"run_format": 1}')
+    (tmp_path / "summary.json").write_text(json.dumps({"run_format": RUN_FORMAT}))
     (tmp_path / "poses.npz").write_bytes(b"not a zip")
     with pytest.raises(ReportError, match=r"poses\.npz: cannot be read"):
         write_report(tmp_path)
@@ -220,14 +226,17 @@ def test_no_report_when_asked_and_one_later(studio_config, tmp_path, capsys):
 
 
 def test_the_demo_index_links_every_run(tmp_path):
-    """write_index as the demo calls it: one row and one link per run."""
+    """write_index as the demo calls it: one row per run, a link where it has a report."""
     from twistcap.run.report import write_index
 
     runs = {"ball/a": {"status": "complete", "frames": 3, "iou": {"mean": 0.91}},
             "revolute3/a": {"status": "failed"}}  # fmt: skip
+    (tmp_path / "ball" / "a").mkdir(parents=True)
+    (tmp_path / "ball" / "a" / "report.html").write_text("")  # the failed run has none
     page = write_index(tmp_path, runs).read_text()
     assert page.count("<tr>") == 3
-    assert 'href="ball/a/report.html"' in page and 'href="revolute3/a/report.html"' in page
+    assert 'href="ball/a/report.html"' in page and 'href="revolute3/a' not in page
+    assert "<td>revolute3/a</td>" in page
     assert "0.91" in page
 
 
@@ -245,7 +254,7 @@ def test_blender_s_gltf_importer_puts_the_bones_on_the_joints(run, tmp_path):
     assert np.abs(heads - joints).max() < 1e-3
 
 
-def test_a_demo_run_s_glb_and_index(tmp_path):
+def test_a_demo_run_s_glb(tmp_path):
     """``twistcap demo``'s runs, both models: each glb passes the validator, and its joints are
     the run's."""
     from tests.test_demo import TINY

@@ -14,6 +14,7 @@ import pytest
 from tests.helpers import EXAMPLES, track, with_
 from twistcap.cli import main
 from twistcap.config import RESOLVED, CameraInput, ConfigError, load_config, to_toml
+from twistcap.run.folder import RUN_FORMAT
 
 
 def _read_joints(path):
@@ -34,7 +35,7 @@ def test_the_example_tracks_the_studio_recording(studio_config, tmp_path):
     assert summary["mpjpe_mm"] == pytest.approx(np.mean(err), abs=1e-3)
     assert summary["mpjpe_mm"] < 20.0
     # the run keeps its configuration, which reads back as the one it ran with
-    assert summary["config"] == RESOLVED and summary["run_format"] == 1
+    assert summary["config"] == RESOLVED and summary["run_format"] == RUN_FORMAT
     assert load_config(out / RESOLVED) == studio_config
     # and its preparation: the contour offset (the studio's masks are exact), nothing else
     prepared = json.loads((out / "prepared" / "prepared.json").read_text())
@@ -222,7 +223,7 @@ def test_resume_refuses_another_configuration_and_lists_what_differs(studio_conf
     summary = json.loads((out / "summary.json").read_text())
     (out / "summary.json").write_text(json.dumps({**summary, "run_format": 0}))
     with pytest.raises(
-        ConfigError, match="a run folder of format 0; this twistcap resumes format 1"
+        ConfigError, match=f"a run folder of format 0; this twistcap resumes format {RUN_FORMAT}"
     ):
         track(studio_config, out, resume=True)
 

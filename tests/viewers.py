@@ -6,6 +6,7 @@ chromium-driver) through selenium. Each ``need_*`` skips with what to install.""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import time
@@ -16,15 +17,23 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 TOOLS_JS = Path(__file__).parents[1] / "tools" / "js"
+# .ci/run sets it: there the programs are installed, and a missing one fails instead of skipping
+REQUIRED = os.environ.get("TWISTCAP_REQUIRE_VIEWERS") == "1"
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 # glTF (y up) to ours (z up): the inverse of (x, y, z) -> (x, z, -y)
 OURS_FROM_GLTF = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
+def _missing(why: str) -> None:
+    if REQUIRED:
+        pytest.fail(f"TWISTCAP_REQUIRE_VIEWERS=1 but {why}")
+    pytest.skip(why)
+
+
 def validate_gltf(path: Path) -> dict:
     """The Khronos validator's report of ``path`` (skips where it is not installed)."""
     if shutil.which("node") is None or not (TOOLS_JS / "node_modules" / "gltf-validator").is_dir():
-        pytest.skip("the glTF validator is not installed: make install (npm ci in tools/js)")
+        _missing("the glTF validator is not installed: make install (npm ci in tools/js)")
     done = subprocess.run(["node", str(TOOLS_JS / "validate_gltf.mjs"), str(path)],
                           cwd=TOOLS_JS, check=True, capture_output=True, text=True)  # fmt: skip
     return json.loads(done.stdout)
@@ -115,15 +124,13 @@ def blender_command(tool: Path, *args: str) -> list[str]:
     """The command that runs a Blender script ``tool`` with ``args``: with the Python that
     ``TWISTCAP_BLENDER_PYTHON`` names (bpy as a module), else with ``blender`` on the PATH
     (Debian's package; .ci/run installs it); skips without either."""
-    import os
-
     python = os.environ.get("TWISTCAP_BLENDER_PYTHON")
     if python:
         return [python, str(tool), *args]
     blender = shutil.which("blender")
     if blender is None:
-        pytest.skip("no Blender: apt-get install blender python3-numpy, or set "
-                    "TWISTCAP_BLENDER_PYTHON to a Python with bpy")  # fmt: skip
+        _missing("no Blender: apt-get install blender python3-numpy, or set "
+                 "TWISTCAP_BLENDER_PYTHON to a Python with bpy")  # fmt: skip
     return [blender, "--background", "--factory-startup", "--python", str(tool), "--", *args]
 
 
@@ -134,7 +141,7 @@ def browser():
     from selenium.webdriver.chrome.service import Service
 
     if not (Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()):
-        pytest.skip("no Chromium: apt-get install chromium chromium-driver (.ci/run does)")
+        _missing("no Chromium: apt-get install chromium chromium-driver (.ci/run does)")
     options = webdriver.ChromeOptions()
     options.binary_location = CHROMIUM
     for flag in ("--headless=new", "--no-sandbox", "--use-angle=swiftshader",

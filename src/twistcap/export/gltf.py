@@ -15,7 +15,7 @@ Conventions:
   root node's translation is animated (``g_root`` applied to its rest centre), every joint's
   rotation is animated (its :func:`~twistcap.body.kinematics.local_rotations`).
 * **Skin.** The mesh's four largest weights per vertex, renormalised (glTF viewers read one set
-  of four; the default human has a fifth weight on about 3 % of its vertices).
+  of four; the default human has a fifth weight on 5 of its 4,001 vertices).
 * **Time.** Sample ``k`` is at ``times[k]`` seconds (the caller's clock: the run's frames from
   zero), interpolation ``LINEAR`` (slerp for rotations); quaternions are kept on one
   hemisphere from frame to frame so that the interpolation takes the short way.

@@ -61,7 +61,7 @@ MARKERS_C3D = "joints.c3d"
 MOTION_GLB = "motion.glb"
 REPORT = "report.html"
 RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB, REPORT)
-RUN_FORMAT = 1  # summary.json's run_format: the layout of a run folder that --resume continues
+RUN_FORMAT = 2  # summary.json's run_format: the layout of a run folder that --resume continues
 
 
 @dataclass(frozen=True)
@@ -328,9 +328,15 @@ class RunFolder:
 
     def write(self, rec: FrameRecord) -> None:
         """Append one frame to every per-frame file."""
-        self._append_csv([rec])
-        self.records.append(rec)
-        self._params.append(rec.pose.to_vector(self.model.skeleton))
+        self.write_many([rec])
+
+    def write_many(self, recs: Sequence[FrameRecord]) -> None:
+        """Append frames to every per-frame file, ``poses.npz`` rewritten once (a run writes
+        each frame as it is done: :meth:`write`)."""
+        self._append_csv(recs)
+        for rec in recs:
+            self.records.append(rec)
+            self._params.append(rec.pose.to_vector(self.model.skeleton))
         self._save_poses()
 
     def _save_poses(self) -> None:

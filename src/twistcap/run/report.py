@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from twistcap.export.gltf import GLTF_FROM_OURS
 from twistcap.run.folder import MOTION_GLB, POSES, REPORT, RUN_FORMAT, SUMMARY, run_times_s
 from twistcap.textfiles import atomic_write, json_ready, read_json
 
@@ -30,7 +31,8 @@ Array = NDArray[np.float64]
 BACKGROUND = "#eef0f3"  # the 3-D view's background (the browser test looks for other pixels)
 FRUSTUM_DEPTH_M = 0.5  # how far the drawn camera frusta reach
 FOLD_CHARS = 400  # a summary entry longer than this is folded in the table
-_GLTF_FROM_OURS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+SPREAD_KEYS = 12  # an object of the summary with at most this many keys gets a row per key
+_WHOLE = {"versions", "prepared"}  # objects shown whole (folded) in the table
 _STILL = re.compile(r"frame_(\d+)(_worst)?\.png$")
 
 
@@ -85,7 +87,7 @@ def _frusta(a: dict[str, np.ndarray]) -> list[dict[str, Any]]:
         points = np.vstack([np.zeros(3), corners_cam]) - t
         points_world = points @ R  # R^T (x - t) per row
         out.append({"name": str(name),
-                    "points": np.round(points_world @ _GLTF_FROM_OURS.T, 4).tolist()})  # fmt: skip
+                    "points": np.round(points_world @ GLTF_FROM_OURS.T, 4).tolist()})  # fmt: skip
     return out
 
 
@@ -125,16 +127,24 @@ def _stills(run_dir: Path, frames: np.ndarray) -> list[dict[str, Any]]:
     return out
 
 
+_INCOMPLETE = {
+    "running": "summary.json still says 'running': the run is going on, or it was killed",
+    "interrupted": "the run was interrupted",
+    "lost": "the run stopped where it lost the person",
+}
+_RESUMABLE = {"running", "interrupted"}  # statuses that --resume continues
+
+
 def _banners(run_dir: Path, summary: dict[str, Any], n_frames: int) -> list[str]:
-    status = summary.get("status")
-    total = summary.get("frames_total")
+    status = str(summary.get("status"))
     out = []
     if status != "complete":
-        why = {"running": "summary.json still says 'running': the run is going on, or it was "
-               "killed", "interrupted": "the run was interrupted", "lost": "the run stopped "
-               "where it lost the person", "failed": f"the run failed: {summary.get('error')}"}  # fmt: skip
-        out.append(f"This run is incomplete ({why.get(str(status), f'status {status!r}')}): "
-                   f"{n_frames} of {total} frames tracked. `--resume` continues it.")  # fmt: skip
+        why = _INCOMPLETE.get(status, f"status {status!r}")
+        if status == "failed":
+            why = f"the run failed: {summary.get('error')}"
+        then = " `--resume` continues it." if status in _RESUMABLE else ""
+        out.append(f"This run is incomplete ({why}): {n_frames} of {summary.get('frames_total')} "
+                   f"frames tracked.{then}")  # fmt: skip
     glb = run_dir / MOTION_GLB
     if not glb.is_file():
         out.append(f"No {MOTION_GLB} (it is written when a run ends): the skeleton only.")
@@ -164,29 +174,30 @@ def _cell(value: Any) -> str:
     return value if isinstance(value, str) else json.dumps(_rounded(value))
 
 
+def _folded(text: str) -> str:
+    body = f"<pre>{html.escape(text)}</pre>"
+    if len(text) <= FOLD_CHARS:
+        return body
+    return f"<details><summary>{len(text)} characters</summary>{body}</details>"
+
+
 def summary_table(summary: dict[str, Any]) -> str:
-    """The summary's entries as an HTML table, nested objects one level deep; a long entry
-    (the preparation's record, the versions) folded."""
+    """The summary's entries as an HTML table, small objects one row per key; a long entry
+    (the preparation's record, a per-frame record) folded."""
     rows = []
     for key, value in summary.items():
-        if key in ("versions", "prepared") or not isinstance(value, dict):
+        if isinstance(value, dict) and len(value) <= SPREAD_KEYS and key not in _WHOLE:
+            rows += [(f"{key}.{k}", _cell(v)) for k, v in value.items()]
+        else:
             rows.append((key, _cell(value)))
-            continue
-        rows += [(f"{key}.{k}", _cell(v)) for k, v in value.items()]
-
-    def cell(text: str) -> str:
-        body = f"<pre>{html.escape(text)}</pre>"
-        return f"<details><summary>{len(text)} characters</summary>{body}</details>" if len(
-            text) > FOLD_CHARS else body  # fmt: skip
-
-    body = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{cell(v)}</td></tr>" for k, v in rows)
+    body = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{_folded(v)}</td></tr>" for k, v in rows)
     return f"<table>\n{body}\n</table>"
 
 
 def report_data(run_dir: Path, summary: dict[str, Any], a: dict[str, np.ndarray]) -> dict:
     """What the viewer reads (see ``viewer.js``): frames, times, joints and cameras in glTF
     axes, the per-frame series, the stills and ``motion.glb`` as base64."""
-    joints = a["joints_world"] @ _GLTF_FROM_OURS.T
+    joints = a["joints_world"] @ GLTF_FROM_OURS.T
     frames = a["frame"]
     glb = run_dir / MOTION_GLB
     return {
@@ -239,13 +250,15 @@ def write_report(run_dir: str | Path) -> Path:
 
 def write_index(out_dir: str | Path, runs: dict[str, dict[str, Any]]) -> Path:
     """``out_dir/index.html``: one row per run (its folder relative to ``out_dir`` → its
-    summary) with its main figures and a link to its report."""
+    summary) with its main figures and a link to its report where it has one."""
     out_dir = Path(out_dir)
     keys = ("status", "frames", "fps", "mpjpe_mm", "max_joint_error_mm", "frames_over_100mm")
     head = "".join(f"<th>{k}</th>" for k in ("run", *keys, "IoU"))
     rows = []
     for rel, s in runs.items():
-        cells = [f'<a href="{html.escape(rel)}/{REPORT}">{html.escape(rel)}</a>']
+        has_report = (out_dir / rel / REPORT).is_file()
+        cells = [f'<a href="{html.escape(rel)}/{REPORT}">{html.escape(rel)}</a>' if has_report
+                 else html.escape(rel)]  # fmt: skip
         cells += [html.escape(_cell(s.get(k))) for k in keys]
         cells.append(html.escape(_cell((s.get("iou") or {}).get("mean"))))
         rows.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
