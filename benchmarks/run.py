@@ -465,10 +465,11 @@ def main() -> int:
                     help="also time the grid without hinge limits (about 8 minutes more)")  # fmt: skip
     ap.add_argument("--only", default="",
                     help="comma-separated benchmarks to run (lie, model_load, body, solver, "
-                    "raster, nearest, icp_round, tracking, recording, grid, viewer); "
+                    "raster, nearest, icp_round, tracking, recording, grid, viewer, batch); "
                     "default: all")  # fmt: skip
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))
+    from batch import bench_batch
     from viewer import bench_viewer
 
     print(
@@ -482,6 +483,7 @@ def main() -> int:
         "tracking": bench_tracking, "recording": bench_recording,
         "grid": lambda: bench_grid(args.workers, args.grid_both),
         "viewer": lambda: bench_viewer(report, measure),
+        "batch": lambda: bench_batch(report),
     }  # fmt: skip
     only = [b for b in args.only.split(",") if b] or list(benches)
     unknown = sorted(set(only) - set(benches))

@@ -142,6 +142,11 @@ def dask_cluster(tmp_path):
     """``dask scheduler`` and two ``dask worker`` processes on localhost; the address."""
     file = tmp_path / "scheduler.json"
     common = ["--no-dashboard"]
+    config = tmp_path / "dask-config"  # the workers' configuration docs/sessions.md gives
+    config.mkdir()
+    (config / "twistcap.yaml").write_text("distributed:\n  nanny:\n    pre-spawn-environ:\n"
+                                          "      MALLOC_TRIM_THRESHOLD_: null\n")  # fmt: skip
+    env = {**os.environ, "DASK_CONFIG": str(config)}
     procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
                                "0", "--scheduler-file", str(file), *common],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
@@ -154,7 +159,7 @@ def dask_cluster(tmp_path):
             procs.append(subprocess.Popen(
                 [str(BIN / "dask"), "worker", "--scheduler-file", str(file), "--nthreads", "1",
                  "--nworkers", "1", *common], stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL))  # fmt: skip
+                stderr=subprocess.DEVNULL, env=env))  # fmt: skip
         yield json.loads(file.read_text())["address"]
     finally:
         for p in reversed(procs):
@@ -196,6 +201,7 @@ def test_a_running_scheduler_and_a_killed_worker(dask_cluster, tmp_path):
     killed = _kill_a_worker_mid_trial(dask_cluster, results)
     _, err = batch.communicate(timeout=300)
     assert batch.returncode == 0, err
+    assert "MALLOC_TRIM_THRESHOLD_" not in err  # the documented configuration unsets it
     rows = _session_rows(results)
     assert [rows[t]["status"] for t in ("ball", "rev")] == ["complete", "complete"]
     # the killed trial, run again by Dask, is the trial run alone
@@ -274,7 +280,10 @@ def test_bad_sessions_are_named(tmp_path, capsys):
 def test_a_session_folder_a_worker_cannot_see_is_refused(tmp_path):
     class Client:  # what client.run gives when one machine lacks the shared file system
         def run(self, fn, *args):
-            return {"tcp://10.0.0.1:1": (True, True), "tcp://10.0.0.2:1": (False, False)}
+            return {
+                "tcp://10.0.0.1:1": (True, True, None),
+                "tcp://10.0.0.2:1": (False, False, None),
+            }
 
     with pytest.raises(BatchError, match=r"tcp://10\.0\.0\.2:1.*cannot see the session folder"):
         _check_reach(Client(), tmp_path, tmp_path / "results")

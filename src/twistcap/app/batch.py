@@ -29,15 +29,23 @@ from twistcap.config import ConfigError
 CONNECT_TIMEOUT_S = 5  # a scheduler that does not answer within this is an error
 WORKERS_TIMEOUT_S = 30  # a scheduler without workers for this long is an error
 PROGRESS_EVERY_S = 5.0
+# Dask's nanny sets this in its workers by default; any value also fixes glibc's mmap threshold,
+# so that every image-sized array is mapped and unmapped again: a trial of the example recording
+# took 26 s instead of 15 s in a process with it set (13 s of system time). Local clusters start
+# without it; a running cluster's workers are checked and warned about.
+TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
+TRIM_KEY = f"distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}"
 
 
 class BatchError(ConfigError):
     """A batch that cannot start: its message names the scheduler, worker or folder."""
 
 
-def _can_reach(session: str, results: str) -> tuple[bool, bool]:
-    """On a worker: whether it sees the session folder and can write the results folder."""
-    return os.path.isdir(session), os.path.isdir(results) and os.access(results, os.W_OK)
+def _can_reach(session: str, results: str) -> tuple[bool, bool, str | None]:
+    """On a worker: whether it sees the session folder and can write the results folder, and
+    its :data:`TRIM_VARIABLE`."""
+    writable = os.path.isdir(results) and os.access(results, os.W_OK)
+    return os.path.isdir(session), writable, os.environ.get(TRIM_VARIABLE)
 
 
 def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
@@ -60,10 +68,13 @@ def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
             raise BatchError(f"--scheduler {scheduler}: no worker joined within "
                              f"{WORKERS_TIMEOUT_S} s") from None  # fmt: skip
         return client, None
+    import dask
+
     from twistcap.track.icp import usable_cores
 
-    cluster = LocalCluster(n_workers=workers or usable_cores(), threads_per_worker=1,
-                           processes=True, dashboard_address=None)  # fmt: skip
+    with dask.config.set({TRIM_KEY: None}):  # see TRIM_VARIABLE
+        cluster = LocalCluster(n_workers=workers or usable_cores(), threads_per_worker=1,
+                               processes=True, dashboard_address=None)  # fmt: skip
     return Client(cluster), cluster
 
 
@@ -76,14 +87,20 @@ def _peak_rss_mb() -> float:
 
 def _check_reach(client: Any, session: Path, results: Path) -> None:
     seen = client.run(_can_reach, str(session), str(results))
-    blind = sorted(w for w, (s, _) in seen.items() if not s)
+    blind = sorted(w for w, (s, _, _) in seen.items() if not s)
     if blind:
         raise BatchError(f"{session}: the worker(s) {blind} cannot see the session folder; on a "
                          "cluster it must be on a file system every worker mounts at this "
                          "path")  # fmt: skip
-    readonly = sorted(w for w, (_, r) in seen.items() if not r)
+    readonly = sorted(w for w, (_, r, _) in seen.items() if not r)
     if readonly:
         raise BatchError(f"{results}: the worker(s) {readonly} cannot write the results")
+    trimmed = sorted(w for w, (_, _, t) in seen.items() if t is not None)
+    if trimmed:
+        print(f"warning: the worker(s) {trimmed} run with {TRIM_VARIABLE} set (Dask's default), "
+              "which slows twistcap's trials by about 70 %; unset it in the workers' Dask "
+              f"configuration (distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}: null; see "
+              "docs/sessions.md)", file=sys.stderr)  # fmt: skip
 
 
 def _state(out: Path, t_start: float) -> tuple[str, str]:

@@ -18,7 +18,10 @@ session other than ``calibration``, ``results`` and hidden ones.
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -34,6 +37,7 @@ RESULTS_DIR = "results"
 _NOT_TRIALS = {CALIBRATION_DIR, RESULTS_DIR}
 # what a calibration file may be called in calibration/ (twistcap.calibration reads them)
 _CALIBRATION_SUFFIXES = (".toml", ".json", ".txt", ".yml", ".yaml")
+_DECODER_OPTIONS = "OPENCV_FFMPEG_CAPTURE_OPTIONS"  # read by OpenCV when it opens a video
 
 
 def find_trials(session: Path, only: list[str] | None = None) -> list[str]:
@@ -95,6 +99,26 @@ def _kept(out: Path, cfg: TrackConfig) -> dict[str, Any] | None:
     return summary if same and summary.get("status") == "complete" else None
 
 
+@contextmanager
+def _one_opencv_thread() -> Iterator[None]:
+    """One worker, one core: OpenCV's own thread pool and its video decoder in one thread (a
+    trial of the example recording otherwise keeps about 1.15 cores busy, and two workers on two
+    cores slow each other down)."""
+    import cv2
+
+    before, decoder = cv2.getNumThreads(), os.environ.get(_DECODER_OPTIONS)
+    cv2.setNumThreads(1)
+    os.environ[_DECODER_OPTIONS] = "threads;1"
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+        if decoder is None:
+            os.environ.pop(_DECODER_OPTIONS, None)
+        else:
+            os.environ[_DECODER_OPTIONS] = decoder
+
+
 def run_trial(session: str, trial: str, out: str, resume: bool) -> dict[str, Any]:
     """Track one trial into ``out`` (a Dask task: plain arguments, the result a row of
     ``session.csv``); an error is the row's, not raised."""
@@ -109,9 +133,8 @@ def run_trial(session: str, trial: str, out: str, resume: bool) -> dict[str, Any
         kept = _kept(Path(out), cfg) if resume else None
         if kept is not None:
             return row(trial, kept, out, 0.0, kept=True)
-        # one worker, one core: the cameras in turn and one thread for the numeric libraries
-        cfg = replace(cfg, tracking=replace(cfg.tracking, threads=1))
-        with threadpool_limits(1):
+        cfg = replace(cfg, tracking=replace(cfg.tracking, threads=1))  # the cameras in turn
+        with threadpool_limits(1), _one_opencv_thread():
             summary = run_track(cfg, Path(out), str(where if where.is_file() else
                                                     Path(session) / SESSION_FILE),
                                 resume=resume, progress=False,

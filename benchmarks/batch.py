@@ -1,0 +1,61 @@
+"""``twistcap batch`` on 1 and on 2 workers: the wall time of a 4-trial session of the example
+recording (frames 0-19, 20-39, 40-59 and 60-79, each trial with its four videos, segmented from
+scratch: each batch writes to a results folder of its own), the 2-worker time against the
+1-worker time of the same run (goal: ratio <= 0.6), and each worker's peak memory."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from twistcap.app.batch import run_batch
+
+DEMO = Path(__file__).parents[1] / "examples" / "pose2sim-demo"
+CAMERAS = ("cam01", "cam02", "cam03", "cam04")
+TRIAL_FRAMES = 20
+TRIALS = 4
+
+
+def _session(root: Path) -> Path:
+    session = root / "session"
+    (session / "calibration").mkdir(parents=True)
+    shutil.copy(DEMO / "Calib.qca.txt", session / "calibration")
+    text = (DEMO / "track.toml").read_text().replace('file = "Calib.qca.txt"', "")
+    (session / "session.toml").write_text(text)
+    for t in range(TRIALS):
+        folder = session / f"trial{t + 1}"
+        folder.mkdir()
+        for c in CAMERAS:
+            shutil.copy(DEMO / f"{c}.mp4", folder)
+        first = t * TRIAL_FRAMES
+        (folder / "trial.toml").write_text(f"[input]\nfirst = {first}\n"
+                                           f"end = {first + TRIAL_FRAMES}\n")  # fmt: skip
+    return session
+
+
+def bench_batch(report: Callable[..., None]) -> None:
+    times, memory, frames = {}, {}, 0
+    with tempfile.TemporaryDirectory() as tmp:
+        session = _session(Path(tmp))
+        for workers in (1, 2):
+            out = Path(tmp) / f"results-{workers}"
+            t0 = time.perf_counter()
+            rows = run_batch(session, out, workers=workers, progress=False)
+            times[workers] = time.perf_counter() - t0
+            failed = [r["trial"] for r in rows if r["status"] != "complete"]
+            if failed:
+                raise RuntimeError(f"the benchmark's trials {failed} did not complete: {rows}")
+            frames = sum(r["frames"] for r in rows)
+            memory[workers] = max(json.loads((out / "session.json").read_text())
+                                  ["workers_peak_rss_mb"].values())  # fmt: skip
+    for workers in (1, 2):
+        report(f"twistcap batch, recording, {TRIALS} trials x {frames // TRIALS} frames, "
+               f"{workers} worker(s)", times[workers], times[workers],
+               goal="goal: 2 workers / 1 worker <= 0.6" if workers == 2 else "",
+               baseline=times[1] if workers == 2 else None,
+               note=f"peak memory per worker {memory[workers]:.0f} MB; one batch each, so best "
+               "= median")  # fmt: skip
