@@ -51,11 +51,11 @@ def bench_batch(report: Callable[..., None]) -> None:
                 raise RuntimeError(f"the benchmark's trials {failed} did not complete: {rows}")
             frames = sum(r["frames"] for r in rows)
             memory[workers] = max(json.loads((out / "session.json").read_text())
-                                  ["workers_peak_rss_mb"].values())  # fmt: skip
+                                  ["workers_peak_rss_mib"].values())  # fmt: skip
     for workers in (1, 2):
         report(f"twistcap batch, recording, {TRIALS} trials x {frames // TRIALS} frames, "
                f"{workers} worker(s)", times[workers], times[workers],
                goal="goal: 2 workers / 1 worker <= 0.6" if workers == 2 else "",
                baseline=times[1] if workers == 2 else None,
-               note=f"peak memory per worker {memory[workers]:.0f} MB; one batch each, so best "
+               note=f"peak memory per worker {memory[workers]:.0f} MiB; one batch each, so best "
                "= median")  # fmt: skip

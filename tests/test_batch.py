@@ -29,6 +29,8 @@ STUDIO = EXAMPLES / "studio"
 BIN = Path(sys.executable).parent
 # the files a run writes that hold no timing: equal byte for byte for the same inputs
 DATA_FILES = ("joints.csv", "motion.bvh", "joints.trc", "joints.c3d", "motion.glb")
+PREPARED_FILES = ("prepared/body.json", "prepared/body.decimated.npz", "prepared/cameras.json",
+                  "prepared/start_pose.npz")  # fmt: skip
 
 
 def studio_session(root: Path, trials: dict[str, str], frames: int = 6) -> Path:
@@ -53,9 +55,12 @@ def studio_session(root: Path, trials: dict[str, str], frames: int = 6) -> Path:
 
 
 def same_run(a: Path, b: Path) -> None:
-    """Two run folders hold the same tracking: the data files byte for byte, every array of
-    poses.npz but the seconds, diagnostics.csv but its seconds column."""
-    for name in DATA_FILES:
+    """Two run folders hold the same tracking: the data files, the figures and the preparation
+    byte for byte, every array of poses.npz but the seconds, diagnostics.csv but its seconds
+    column (summary.json and report.html hold timings; config.resolved.toml the paths)."""
+    figures = sorted(p.relative_to(a) for p in a.glob("*/*.png"))
+    assert figures == sorted(p.relative_to(b) for p in b.glob("*/*.png")) and figures
+    for name in (*DATA_FILES, *figures, *PREPARED_FILES):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     with np.load(a / "poses.npz") as x, np.load(b / "poses.npz") as y:
         assert set(x.files) == set(y.files)
@@ -116,7 +121,7 @@ def test_a_session_on_a_local_cluster_gives_what_track_gives(recording_session, 
     assert float(listed["t1"]["iou_mean"]) == pytest.approx(rows["t1"]["iou_mean"])
     index = (results / "index.html").read_text()
     assert 'href="t1/report.html"' in index and "failed: " in index
-    # twistcap track on one trial's inputs (its videos, frames and the batch's detections)
+    # twistcap track on one trial's inputs (its videos and frames)
     demo_text = (EXAMPLES / "pose2sim-demo" / "track.toml").read_text()
     for trial, first in (("t1", 0), ("t2", 4)):
         folder = session / trial
@@ -125,8 +130,7 @@ def test_a_session_on_a_local_cluster_gives_what_track_gives(recording_session, 
         for c in ("cam01", "cam02", "cam03", "cam04"):
             standalone = standalone.replace(f'"{c}.mp4"', f'"{folder}/{c}.mp4"')
         standalone = standalone.replace("overlay_every = 25", "overlay_every = 2")
-        cache = results / trial / "detections"  # the batch's: the same masks, not redetected
-        frames = f'first = {first}\nend = {first + 4}\ncache = "{cache}"\n'
+        frames = f"first = {first}\nend = {first + 4}\n"  # segmented anew, in its own folder
         standalone = standalone.replace("[input]\n", f"[input]\n{frames}")
         (tmp_path / f"{trial}.toml").write_text(standalone)
         assert main(["track", str(tmp_path / f"{trial}.toml"), "--out", str(tmp_path / trial),
@@ -198,8 +202,12 @@ def test_a_running_scheduler_and_a_killed_worker(dask_cluster, tmp_path):
     batch = subprocess.Popen([str(BIN / "twistcap"), "batch", str(session), "--scheduler",
                               dask_cluster, "--quiet"], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)  # fmt: skip
-    killed = _kill_a_worker_mid_trial(dask_cluster, results)
-    _, err = batch.communicate(timeout=300)
+    try:
+        killed = _kill_a_worker_mid_trial(dask_cluster, results)
+        _, err = batch.communicate(timeout=300)
+    finally:
+        if batch.poll() is None:
+            batch.kill()
     assert batch.returncode == 0, err
     assert "MALLOC_TRIM_THRESHOLD_" not in err  # the documented configuration unsets it
     rows = _session_rows(results)
@@ -209,7 +217,7 @@ def test_a_running_scheduler_and_a_killed_worker(dask_cluster, tmp_path):
     row = run_trial(str(session), killed, str(alone), resume=False)
     assert row["status"] == "complete" and row["frames"] == 24
     same_run(results / killed, alone)
-    memory = json.loads((results / "session.json").read_text())["workers_peak_rss_mb"]
+    memory = json.loads((results / "session.json").read_text())["workers_peak_rss_mib"]
     assert len(memory) == 2 and all(mb > 50 for mb in memory.values())
 
 
@@ -230,8 +238,9 @@ def test_resume_after_the_client_was_killed_redoes_no_complete_trial(tmp_path):
                 a = json.loads((results / "a" / "summary.json").read_text())["status"]
             except (OSError, ValueError, KeyError):
                 a = None
-            if a == "complete" and (results / "b" / "diagnostics.csv").exists():
-                break
+            b = results / "b" / "diagnostics.csv"
+            if a == "complete" and b.exists() and len(b.read_text().splitlines()) >= 3:
+                break  # a done, b two frames in
             assert time.monotonic() < t_end and batch.poll() is None, "the batch did not get on"
             time.sleep(0.05)
     finally:
@@ -244,7 +253,8 @@ def test_resume_after_the_client_was_killed_redoes_no_complete_trial(tmp_path):
     assert {p.name: p.stat().st_mtime_ns for p in (results / "a").iterdir()
             if p.is_file()} == stamps  # fmt: skip
     resumed_from = json.loads((results / "b" / "summary.json").read_text())["resumed_from_frame"]
-    assert resumed_from is None or 0 < resumed_from < 24
+    assert 2 <= resumed_from < 24  # b went on from its frames
+    assert (results / "a" / "report.html").is_file() and list((results / "a").glob("plots/*"))
     same_run(results / "b", _alone(session, "b", tmp_path / "alone"))
 
 
@@ -274,7 +284,69 @@ def test_bad_sessions_are_named(tmp_path, capsys):
     t0 = time.monotonic()
     assert main(["batch", str(session), "--scheduler", "tcp://127.0.0.1:9", "--quiet"]) == 2
     assert time.monotonic() - t0 < 15
-    assert "tcp://127.0.0.1:9: no answer within" in capsys.readouterr().err
+    assert "tcp://127.0.0.1:9: no Dask scheduler answered within" in capsys.readouterr().err
+    shared = studio_session(tmp_path / "shared", {"x": "", "y": ""})
+    text = (shared / "session.toml").read_text().replace("[input]\n", '[input]\ncache = "../c"\n')
+    (shared / "session.toml").write_text(text)
+    with pytest.raises(ConfigError, match=r"may not share a detection cache.*\['x', 'y'\]"):
+        run_batch(shared, progress=False)
+
+
+def test_a_peer_that_takes_the_connection_and_says_nothing(tmp_path):
+    """A web server on the scheduler's port (e.g. the dashboard's by mistake): an error within
+    seconds, not a hang."""
+    import socket
+
+    from twistcap.app.batch import CONNECT_TIMEOUT_S
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        session = studio_session(tmp_path, {"t": ""})
+        t0 = time.monotonic()
+        with pytest.raises(BatchError, match="no Dask scheduler answered"):
+            run_batch(session, scheduler=f"tcp://127.0.0.1:{port}", progress=False)
+        assert time.monotonic() - t0 < CONNECT_TIMEOUT_S + 5
+
+
+def test_a_scheduler_without_workers(tmp_path, monkeypatch):
+    import twistcap.app.batch as batch
+
+    file = tmp_path / "scheduler.json"
+    scheduler = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
+                                  "--port", "0", "--scheduler-file", str(file),
+                                  "--no-dashboard"], stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        t_end = time.monotonic() + 60
+        while not file.exists():
+            assert time.monotonic() < t_end, "the scheduler did not start"
+            time.sleep(0.1)
+        monkeypatch.setattr(batch, "WORKERS_TIMEOUT_S", 2)
+        session = studio_session(tmp_path, {"t": ""})
+        with pytest.raises(BatchError, match="no worker joined within 2 s"):
+            run_batch(session, scheduler=json.loads(file.read_text())["address"],
+                      progress=False)  # fmt: skip
+    finally:
+        scheduler.terminate()
+        scheduler.wait(timeout=20)
+
+
+def test_a_bad_trial_fails_and_the_others_run(tmp_path):
+    """Through the batch: the trial with an unknown key is a failed row naming its file and
+    key; the other trial is tracked; a calibration named in session.toml needs no tidy
+    calibration/ folder."""
+    session = studio_session(tmp_path, {"typo": "[tracking]\nmax_roundz = 3\n", "ok": ""})
+    (session / "calibration" / "notes.txt").write_text("calibration/ alone would be ambiguous")
+    text = (session / "session.toml").read_text()
+    (session / "session.toml").write_text(f'[calibration]\nfile = "calibration/cameras.json"\n'
+                                          f"{text}")  # fmt: skip
+    rows = {r["trial"]: r for r in run_batch(session, workers=1, progress=False)}
+    assert rows["ok"]["status"] == "complete" and rows["ok"]["frames"] == 6
+    assert rows["typo"]["status"] == "failed"
+    assert "typo/trial.toml:2: [tracking] max_roundz: unknown key" in rows["typo"]["error"]
+    assert _session_rows(session / "results")["typo"]["status"] == "failed"
 
 
 def test_a_session_folder_a_worker_cannot_see_is_refused(tmp_path):

@@ -1,7 +1,7 @@
 """``twistcap batch SESSION_DIR``: every trial of a session folder (:mod:`twistcap.app.trials`)
 as one Dask task, on a ``LocalCluster`` of one single-threaded worker process per core, or on a
 running cluster by its scheduler's address; then ``results/session.csv``, ``index.html`` and
-``session.json`` (the scheduler, each worker's peak memory, the wall time).
+``session.json`` (the scheduler, each worker's peak memory in MiB, the wall time).
 
 A trial that fails is a row with its error; the others go on. A task whose worker dies is run
 again by Dask (up to ``distributed.scheduler.allowed-failures`` times) into the same run folder,
@@ -14,6 +14,7 @@ batch checks before it submits anything.
 
 from __future__ import annotations
 
+import asyncio
 import csv
 import json
 import os
@@ -23,7 +24,14 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from twistcap.app.trials import RESULTS_DIR, ROW_COLUMNS, find_trials, row, run_trial
+from twistcap.app.trials import (
+    RESULTS_DIR,
+    ROW_COLUMNS,
+    failed_row,
+    find_trials,
+    run_trial,
+    shared_caches,
+)
 from twistcap.config import ConfigError
 
 CONNECT_TIMEOUT_S = 5  # a scheduler that does not answer within this is an error
@@ -48,6 +56,32 @@ def _can_reach(session: str, results: str) -> tuple[bool, bool, str | None]:
     return os.path.isdir(session), writable, os.environ.get(TRIM_VARIABLE)
 
 
+def _connect(client_type: type, scheduler: str) -> Any:
+    """A client of the scheduler at ``scheduler``, within :data:`CONNECT_TIMEOUT_S`. Dask's own
+    timeout does not cover a peer that accepts the connection and never answers (a web server
+    on that port waits for the client to speak first), so the connection is made in a daemon
+    thread that is left behind if it does not return in time."""
+    import threading
+
+    result: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            result["client"] = client_type(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except BaseException as e:  # whatever the peer's answer made of the handshake
+            result["error"] = e
+
+    thread = threading.Thread(target=connect, daemon=True, name="twistcap-connect")
+    thread.start()
+    thread.join(CONNECT_TIMEOUT_S + 1)
+    if "client" in result:
+        return result["client"]
+    error = result.get("error")
+    why = f"{type(error).__name__}: {error}" if error else "it took the connection, said nothing"
+    raise BatchError(f"--scheduler {scheduler}: no Dask scheduler answered within "
+                     f"{CONNECT_TIMEOUT_S} s ({why})")  # fmt: skip
+
+
 def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
     """A Dask client and the cluster it owns (``None`` for a running cluster's)."""
     try:
@@ -56,14 +90,10 @@ def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
         raise BatchError("twistcap batch needs the batch extra: pip install "
                          "'twistcap[batch]' (dask and distributed)") from None  # fmt: skip
     if scheduler:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError) as e:
-            raise BatchError(f"--scheduler {scheduler}: no answer within {CONNECT_TIMEOUT_S} s "
-                             f"({type(e).__name__}: {e})") from None  # fmt: skip
+        client = _connect(Client, scheduler)
         try:
             client.wait_for_workers(1, timeout=WORKERS_TIMEOUT_S)
-        except (OSError, TimeoutError):
+        except (OSError, TimeoutError, asyncio.TimeoutError):
             client.close()
             raise BatchError(f"--scheduler {scheduler}: no worker joined within "
                              f"{WORKERS_TIMEOUT_S} s") from None  # fmt: skip
@@ -72,17 +102,34 @@ def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
 
     from twistcap.track.icp import usable_cores
 
-    with dask.config.set({TRIM_KEY: None}):  # see TRIM_VARIABLE
-        cluster = LocalCluster(n_workers=workers or usable_cores(), threads_per_worker=1,
-                               processes=True, dashboard_address=None)  # fmt: skip
-    return Client(cluster), cluster
+    environ = dict(os.environ)  # the nannies set their workers' variables here too: undo it
+    try:
+        with dask.config.set({TRIM_KEY: None}):  # see TRIM_VARIABLE
+            cluster = LocalCluster(n_workers=workers or usable_cores(), threads_per_worker=1,
+                                   processes=True, dashboard_address=None)  # fmt: skip
+    finally:
+        os.environ.clear()
+        os.environ.update(environ)
+    try:
+        return Client(cluster), cluster
+    except BaseException:
+        cluster.close()
+        raise
 
 
-def _peak_rss_mb() -> float:
-    """On a worker: its process's peak resident memory, MB (Linux reports kilobytes)."""
+def _peak_rss_mib() -> float:
+    """On a worker: its process's peak resident memory, MiB (Linux reports KiB)."""
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _workers_memory(client: Any) -> dict[str, float]:
+    """Each worker's peak memory, MiB; empty when a worker cannot answer (the rows are kept)."""
+    try:
+        return {w: round(mib, 1) for w, mib in client.run(_peak_rss_mib).items()}
+    except Exception:  # a worker gone at the end: the session's rows matter more
+        return {}
 
 
 def _check_reach(client: Any, session: Path, results: Path) -> None:
@@ -99,8 +146,7 @@ def _check_reach(client: Any, session: Path, results: Path) -> None:
     if trimmed:
         print(f"warning: the worker(s) {trimmed} run with {TRIM_VARIABLE} set (Dask's default), "
               "which slows twistcap's trials by about 70 %; unset it in the workers' Dask "
-              f"configuration (distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}: null; see "
-              "docs/sessions.md)", file=sys.stderr)  # fmt: skip
+              f"configuration ({TRIM_KEY}: null; see docs/sessions.md)", file=sys.stderr)  # fmt: skip
 
 
 def _state(out: Path, t_start: float) -> tuple[str, str]:
@@ -131,15 +177,14 @@ def _wait(futures: dict[str, Any], results: Path, progress: bool) -> dict[str, d
         pending = [f for n, f in futures.items() if n not in rows]
         try:
             wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
-        except TimeoutError:  # none ended within the second: say how they are doing
+        except (TimeoutError, asyncio.TimeoutError):  # none ended within the second
             pass
         for name, fut in futures.items():
             if name not in rows and fut.done():
                 try:
                     rows[name] = fut.result()
                 except Exception as e:  # the task itself failed, e.g. its workers kept dying
-                    rows[name] = {**row(name, {}, str(results / name), 0.0),
-                                  "status": "failed", "error": f"{type(e).__name__}: {e}"}  # fmt: skip
+                    rows[name] = failed_row(name, str(results / name), e)
         if progress and (time.time() - last >= PROGRESS_EVERY_S or len(rows) == len(futures)):
             last = time.time()
             print(_progress_line(futures, rows, results, t_start), file=sys.stderr)
@@ -167,17 +212,20 @@ def run_batch(session: Path, out: Path | None = None, scheduler: str | None = No
     t0 = time.perf_counter()
     session = session.absolute()
     results = (out or session / RESULTS_DIR).absolute()
-    names = find_trials(session, only)
+    names = find_trials(session, only, results)
+    shared = shared_caches(session, names)
+    if shared:
+        raise BatchError("trials may not share a detection cache ([input] cache): they would "
+                         f"overwrite each other's: {shared}")  # fmt: skip
     results.mkdir(parents=True, exist_ok=True)
     client, cluster = _client(scheduler, workers)
     try:
         _check_reach(client, session, results)
         batch = uuid.uuid4().hex[:8]  # task keys unique to this batch
         futures = {n: client.submit(run_trial, str(session), n, str(results / n), resume,
-                                    key=f"twistcap-trial-{n}-{batch}", pure=False)
-                   for n in names}  # fmt: skip
+                                    key=f"twistcap-trial-{n}-{batch}") for n in names}  # fmt: skip
         rows = _wait(futures, results, progress)
-        memory = {w: round(mb, 1) for w, mb in client.run(_peak_rss_mb).items()}
+        memory = _workers_memory(client)
     finally:
         client.close()
         if cluster is not None:
@@ -194,7 +242,7 @@ def _write_session_json(results: Path, scheduler: str | None, memory: dict[str, 
     from twistcap.textfiles import write_json
 
     write_json(results / "session.json", {
-        "scheduler": scheduler or "local cluster", "workers_peak_rss_mb": memory,
+        "scheduler": scheduler or "local cluster", "workers_peak_rss_mib": memory,
         "wall_s": wall_s, "versions": versions()})  # fmt: skip
 
 

@@ -40,12 +40,15 @@ _CALIBRATION_SUFFIXES = (".toml", ".json", ".txt", ".yml", ".yaml")
 _DECODER_OPTIONS = "OPENCV_FFMPEG_CAPTURE_OPTIONS"  # read by OpenCV when it opens a video
 
 
-def find_trials(session: Path, only: list[str] | None = None) -> list[str]:
-    """The session's trial names, sorted (``only``: those, each checked to exist)."""
+def find_trials(session: Path, only: list[str] | None = None,
+                results: Path | None = None) -> list[str]:  # fmt: skip
+    """The session's trial names, sorted (``only``: those, each checked to exist; ``results``:
+    a results folder inside the session, which is not a trial)."""
     if not (session / SESSION_FILE).is_file():
         raise ConfigError(f"{session}: not a session folder (no {SESSION_FILE})")
+    skip = _NOT_TRIALS | ({results.name} if results and results.parent == session else set())
     names = sorted(p.name for p in session.iterdir()
-                   if p.is_dir() and p.name not in _NOT_TRIALS and not p.name.startswith("."))  # fmt: skip
+                   if p.is_dir() and p.name not in skip and not p.name.startswith("."))  # fmt: skip
     if not names:
         raise ConfigError(f"{session}: the session has no trials (one folder per trial, "
                           f"beside {SESSION_FILE})")  # fmt: skip
@@ -80,9 +83,36 @@ def trial_config(session: Path, trial: str) -> TrackConfig:
     layers = [Layer(session / SESSION_FILE, session, input_base=folder)]
     if (folder / TRIAL_FILE).is_file():
         layers.append(Layer(folder / TRIAL_FILE, folder))
-    calibration = session_calibration(session)
+    calibration = None if _names_calibration(layers) else session_calibration(session)
     extra = {"calibration": {"file": calibration}} if calibration else None
     return load_layers(layers, TrackConfig, extra)
+
+
+def _names_calibration(layers: list[Layer]) -> bool:
+    """Whether a layer sets ``[calibration] file`` (a file that cannot be read says so later,
+    in load_layers)."""
+    for layer in layers:
+        try:
+            if "file" in (tomllib.loads(layer.path.read_text()).get("calibration") or {}):
+                return True
+        except (OSError, ValueError):
+            pass
+    return False
+
+
+def shared_caches(session: Path, trials: list[str]) -> dict[str, list[str]]:
+    """Detection caches that several trials would write (``[input] cache`` resolved to one
+    folder): the folder → its trials. Trials whose configuration does not load are left to
+    their task, which reports it."""
+    users: dict[str, list[str]] = {}
+    for trial in trials:
+        try:
+            cfg = trial_config(session, trial)
+        except (ConfigError, OSError):
+            continue
+        if cfg.input.cache:
+            users.setdefault(cfg.input.cache, []).append(trial)
+    return {cache: names for cache, names in users.items() if len(names) > 1}
 
 
 def _kept(out: Path, cfg: TrackConfig) -> dict[str, Any] | None:
@@ -96,7 +126,8 @@ def _kept(out: Path, cfg: TrackConfig) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None
     same = not differences(old, to_dict(cfg), TrackConfig)
-    return summary if same and summary.get("status") == "complete" else None
+    done = summary.get("status") == "complete" and summary.get("outputs_written")
+    return summary if same and done else None
 
 
 @contextmanager
@@ -140,9 +171,14 @@ def run_trial(session: str, trial: str, out: str, resume: bool) -> dict[str, Any
                                 resume=resume, progress=False,
                                 label=f"{cfg.model.kind} {trial}")  # fmt: skip
     except Exception as e:  # the trial fails, the batch goes on
-        return {**row(trial, {}, out, time.perf_counter() - t0), "status": "failed",
-                "error": f"{type(e).__name__}: {e}"}  # fmt: skip
+        return failed_row(trial, out, e, time.perf_counter() - t0)
     return row(trial, summary, out, time.perf_counter() - t0)
+
+
+def failed_row(trial: str, out: str, error: BaseException, wall_s: float = 0.0) -> dict:
+    """The row of a trial that failed with ``error``."""
+    return {**row(trial, {}, out, wall_s), "status": "failed",
+            "error": f"{type(error).__name__}: {error}"}  # fmt: skip
 
 
 ROW_COLUMNS = ("trial", "status", "frames", "frames_total", "fps", "iou_mean",

@@ -120,6 +120,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from twistcap.app.batch import run_batch
+    from twistcap.app.trials import RESULTS_DIR
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
@@ -138,7 +139,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         )
         print(f"{r['trial']:{width}s}  {r['status']:10s}  {what}")
     failed = sum(1 for r in rows if r["status"] == "failed")
-    out = Path(args.out) if args.out else Path(args.session) / "results"
+    out = Path(args.out) if args.out else Path(args.session) / RESULTS_DIR
     print(f"wrote {out}/session.csv ({len(rows) - failed} trials tracked, {failed} failed)")
     return 1 if failed else 0
 

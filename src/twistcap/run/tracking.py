@@ -200,6 +200,8 @@ def run_tracking(
             raise
     if run.report and folder.records:
         _write_report(folder, summary)
+    summary["outputs_written"] = True  # last: every file of the run is there
+    folder.write_summary(summary)
     if failure is not None:
         raise failure
     return summary
@@ -216,7 +218,6 @@ def _write_report(folder: RunFolder, summary: dict[str, Any]) -> None:
     except Exception as e:  # the page is a view of the run: never the reason a run fails
         summary["report_skipped"] = f"{type(e).__name__}: {e}"
     summary.setdefault("timings", {})["report_s_this_session"] = time.perf_counter() - t0
-    folder.write_summary(summary)
 
 
 def _check_inputs(
