@@ -349,6 +349,49 @@ def test_a_bad_trial_fails_and_the_others_run(tmp_path):
     assert _session_rows(session / "results")["typo"]["status"] == "failed"
 
 
+def test_a_worker_that_cannot_see_the_session_folder(tmp_path):
+    """A real worker in a mount namespace of its own, where a tmpfs hides the folder that holds
+    the session (as a machine without the shared file system would): the batch refuses to
+    start and names that worker."""
+    from distributed import Client
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare (util-linux) for a mount namespace")
+    hidden = tmp_path / "shared"
+    session = studio_session(hidden, {"t": ""})
+    file = tmp_path / "scheduler.json"
+    dask = str(BIN / "dask")
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--scheduler-file", str(file), "--no-dashboard"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
+    try:
+        t_end = time.monotonic() + 60
+        while not file.exists():
+            assert time.monotonic() < t_end, "the scheduler did not start"
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        worker = [dask, "worker", address, "--nthreads", "1", "--no-dashboard", "--name"]
+        procs.append(subprocess.Popen([*worker, "sees"], stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL))  # fmt: skip
+        blind = f"mount -t tmpfs none {hidden} && exec {' '.join(worker)} blind"
+        procs.append(subprocess.Popen(["unshare", "--mount", "sh", "-c", blind],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip
+        with Client(address, timeout=10) as client:
+            client.wait_for_workers(2, timeout=60)
+            names = {w["name"]: a for a, w in client.scheduler_info()["workers"].items()}
+        with pytest.raises(BatchError, match="cannot see the session folder") as e:
+            run_batch(session, scheduler=address, progress=False)
+        assert names["blind"] in str(e.value) and names["sees"] not in str(e.value)
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
 def test_a_session_folder_a_worker_cannot_see_is_refused(tmp_path):
     class Client:  # what client.run gives when one machine lacks the shared file system
         def run(self, fn, *args):
