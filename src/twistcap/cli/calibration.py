@@ -87,6 +87,50 @@ def cmd_calibration_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibration_intrinsics(args: argparse.Namespace) -> int:
+    import cv2
+
+    from twistcap.calibration import detect_format, load_calibration, save_calibration
+    from twistcap.calibration.board import parse_board
+    from twistcap.calibration.intrinsics import (
+        calibrate_intrinsics,
+        corner_figure,
+        frames,
+        with_intrinsics,
+    )
+
+    out = Path(args.out)
+    fmt = args.to or (detect_format(out) if out.exists() else
+                      "opencv-json" if out.suffix.lower() == ".json" else "toml")  # fmt: skip
+    rig = load_calibration(out) if out.exists() else None
+    result = calibrate_intrinsics(parse_board(args.board), args.inputs, args.every)
+    for name, why in result.rejected.items():
+        print(f"left out {name}: {why}", file=sys.stderr)
+    K = result.K
+    print(f"{args.camera}: {len(result.view_rms_px)} views, reprojection RMS "
+          f"{result.rms_px:.3f} px; fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} cx {K[0, 2]:.1f} "
+          f"cy {K[1, 2]:.1f}; k1 k2 p1 p2 k3 {' '.join(f'{d:.4g}' for d in result.dist)}"
+          + (" (k3 fixed: few views)" if result.k3_fixed else ""))  # fmt: skip
+    for name, rms in result.view_rms_px.items():
+        print(f"  {name}: {rms:.3f} px")
+    if args.figures:
+        folder = Path(args.figures)
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, gray in frames(args.inputs, args.every):
+            if name in result.reprojected:
+                from twistcap.calibration.board import detect
+
+                found = detect(parse_board(args.board), gray)
+                img = corner_figure(gray, found[0], result.reprojected[name],
+                                    f"{name}: {result.view_rms_px[name]:.2f} px")  # fmt: skip
+                cv2.imwrite(str(folder / f"{Path(name).stem}_corners.jpg"), img)
+    save_calibration(out, with_intrinsics(rig, args.camera, result), fmt)
+    kept = "merged into" if rig is not None else "wrote"
+    print(f"{kept} {out} ({fmt})" + ("" if rig is not None and args.camera in rig.names else
+                                     f"; {args.camera}'s pose is unknown (at the origin)"))  # fmt: skip
+    return 0
+
+
 def add_calibration_commands(sub: Any) -> None:
     cal = sub.add_parser(
         "calibration",
@@ -127,3 +171,25 @@ def add_calibration_commands(sub: Any) -> None:
     conv_cal.add_argument("--format", default=None, choices=FORMAT_NAMES,
                           help="the input's format, if detection fails")  # fmt: skip
     conv_cal.set_defaults(func=cmd_calibration_convert)
+    intr = csub.add_parser(
+        "intrinsics",
+        help="one camera's intrinsics from images or a video of a board",
+        description="Find the board in each image (or in a video's frames, one every --every "
+        "seconds), leave out the views where it is not found, seen in part, blurred or nearly "
+        "parallel to the image plane (each said), calibrate fx, fy, cx, cy, k1, k2, p1, p2 "
+        "(and k3 from 15 views), print the reprojection error per view, and write the camera "
+        "into --out: merged into the file when it exists (its pose kept), else a new file.",
+    )
+    intr.add_argument("inputs", nargs="+", metavar="IMAGE_OR_VIDEO")
+    intr.add_argument("--board", required=True, metavar="SPEC",
+                      help="checkerboard:COLSxROWS:SQUARE (inner corners, e.g. checkerboard:4x7:"
+                      "60mm) or charuco:COLSxROWS:SQUARE:MARKER[:DICT] (squares)")  # fmt: skip
+    intr.add_argument("--camera", required=True, help="the camera's name in the calibration")
+    intr.add_argument("--out", required=True, help="the calibration file to write or merge into")
+    intr.add_argument("--to", default=None, choices=["easymocap", "opencv-json", "toml"],
+                      help="the format to write (default: the file's, or from its name)")  # fmt: skip
+    intr.add_argument("--every", type=float, default=1.0, metavar="SECONDS",
+                      help="videos: a frame every this many seconds (default: %(default)s)")  # fmt: skip
+    intr.add_argument("--figures", default=None, metavar="DIR",
+                      help="write each used view with its corners and their reprojections")  # fmt: skip
+    intr.set_defaults(func=cmd_calibration_intrinsics)
