@@ -465,11 +465,13 @@ def main() -> int:
                     help="also time the grid without hinge limits (about 8 minutes more)")  # fmt: skip
     ap.add_argument("--only", default="",
                     help="comma-separated benchmarks to run (lie, model_load, body, solver, "
-                    "raster, nearest, icp_round, tracking, recording, grid, viewer, batch); "
+                    "raster, nearest, icp_round, tracking, recording, grid, viewer, batch, "
+                    "calibration); "
                     "default: all")  # fmt: skip
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))
     from batch import bench_batch
+    from calibration import bench_calibration
     from viewer import bench_viewer
 
     print(
@@ -484,6 +486,7 @@ def main() -> int:
         "grid": lambda: bench_grid(args.workers, args.grid_both),
         "viewer": lambda: bench_viewer(report, measure),
         "batch": lambda: bench_batch(report),
+        "calibration": lambda: bench_calibration(report, measure),
     }  # fmt: skip
     only = [b for b in args.only.split(",") if b] or list(benches)
     unknown = sorted(set(only) - set(benches))
