@@ -35,6 +35,9 @@ results: install
 	rm -rf twistcap-out/pose2sim  # from an empty folder: the segmentation is measured, not its cache
 	$(BIN)/twistcap track examples/pose2sim-demo/track.toml --out twistcap-out/pose2sim --quiet
 	$(BIN)/python tools/screenshot_report.py twistcap-out/pose2sim twistcap-out/pose2sim/report_frame50.png 50
+	$(BIN)/twistcap calibration intrinsics tests/data/pose2sim-calibration/intrinsics/int_cam01_img/*.jpg \
+		--board checkerboard:4x7:60mm --camera cam01 --out twistcap-out/calibration/cam01.toml \
+		--figures twistcap-out/calibration/figures
 	$(BIN)/twistcap experiment convergence --out twistcap-out/convergence
 	$(BIN)/twistcap experiment grid --out twistcap-out/grid
 	$(BIN)/python benchmarks/run.py

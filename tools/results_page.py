@@ -164,6 +164,7 @@ def glance(demo: dict | None, rec: dict | None, conv: dict | None) -> list[str]:
 FIGURES = {
     "pose2sim_frame50.jpg": OUT / "pose2sim" / "overlays" / "frame_00050.png",
     "report.jpg": OUT / "pose2sim" / "report_frame50.png",  # tools/screenshot_report.py
+    "board_detection.jpg": OUT / "calibration" / "figures" / "cam01_03_int_corners.jpg",
     "error_vs_iterations.png": OUT / "convergence" / "error_vs_iterations.png",
     "revolute_angles.png": OUT / "convergence" / "revolute_angles.png",
     "ball_scaled_axis.png": OUT / "convergence" / "ball_scaled_axis.png",
@@ -174,8 +175,8 @@ FIGURES = {
 
 
 def copy_figures() -> list[str]:
-    """The figures the docs show, from the measuring commands' files (the overlay as a JPEG
-    1200 px wide, to keep the repository small); the names of those missing."""
+    """The figures the docs show, from the measuring commands' files (JPEGs at most 1200 px
+    wide, to keep the repository small); the names of those missing."""
     import shutil
 
     import cv2
@@ -188,7 +189,8 @@ def copy_figures() -> list[str]:
         elif target.suffix == ".jpg":
             img = cv2.imread(str(source))
             h, w = img.shape[:2]
-            small = cv2.resize(img, (1200, round(h * 1200 / w)), interpolation=cv2.INTER_AREA)
+            width = min(w, 1200)  # made smaller, never larger
+            small = cv2.resize(img, (width, round(h * width / w)), interpolation=cv2.INTER_AREA)
             cv2.imwrite(str(target), small, [cv2.IMWRITE_JPEG_QUALITY, 85])
         else:
             shutil.copyfile(source, target)

@@ -131,6 +131,24 @@ def cmd_calibration_intrinsics(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibration_extrinsics(args: argparse.Namespace) -> int:
+    from twistcap.calibration import detect_format, load_calibration, save_calibration
+    from twistcap.calibration.extrinsics import load_scene_points, scene_point_extrinsics
+
+    rig = load_calibration(args.intrinsics)
+    posed, rms = scene_point_extrinsics(rig, load_scene_points(args.scene_points))
+    for cam in posed:
+        c = cam.centre_world
+        print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection RMS "
+              f"{rms[cam.name]:.2f} px")  # fmt: skip
+    out = Path(args.out)
+    fmt = args.to or (detect_format(out) if out.exists() else
+                      "opencv-json" if out.suffix.lower() == ".json" else "toml")  # fmt: skip
+    save_calibration(out, posed, fmt)
+    print(f"wrote {out} ({fmt}, {len(posed)} cameras)")
+    return 0
+
+
 def add_calibration_commands(sub: Any) -> None:
     cal = sub.add_parser(
         "calibration",
@@ -193,3 +211,19 @@ def add_calibration_commands(sub: Any) -> None:
     intr.add_argument("--figures", default=None, metavar="DIR",
                       help="write each used view with its corners and their reprojections")  # fmt: skip
     intr.set_defaults(func=cmd_calibration_intrinsics)
+    extr = csub.add_parser(
+        "extrinsics",
+        help="the cameras' poses from scene points of known world coordinates",
+        description="Pose every camera of --intrinsics (their intrinsics kept) from scene points "
+        "of known world coordinates marked in its image (a TOML file: [points] name = [x, y, z] "
+        "in metres, [cameras.<name>] point = [u, v] in pixels; at least 6 per camera): a first "
+        "pose per camera by PnP, then one bundle adjustment with a robust loss. The points fix "
+        "the world frame.",
+    )
+    extr.add_argument("--scene-points", required=True, metavar="FILE", help="the points file")
+    extr.add_argument("--intrinsics", required=True, metavar="CALIBRATION",
+                      help="a calibration holding every camera's intrinsics")  # fmt: skip
+    extr.add_argument("--out", required=True, help="the calibration file to write")
+    extr.add_argument("--to", default=None, choices=["easymocap", "opencv-json", "toml"],
+                      help="the format to write (default: the file's, or from its name)")  # fmt: skip
+    extr.set_defaults(func=cmd_calibration_extrinsics)
