@@ -21,3 +21,25 @@ def with_(cfg, **sections):
     from dataclasses import replace
 
     return replace(cfg, **{s: replace(getattr(cfg, s), **v) for s, v in sections.items()})
+
+
+def unposed(rig):
+    """``rig``'s intrinsics, every camera at the origin: what an intrinsic calibration gives."""
+    import numpy as np
+
+    from twistcap.camera import Camera, CameraRig
+
+    return CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
+                           for c in rig))  # fmt: skip
+
+
+def pose_errors(got, truth) -> tuple[float, float]:
+    """The mean over cameras of the rotation error (degrees) and centre error (mm) of the rig
+    ``got`` against ``truth``."""
+    import numpy as np
+
+    pairs = list(zip(got, truth, strict=True))
+    rot = [np.degrees(np.arccos(np.clip((np.trace(g.R_cam_world @ t.R_cam_world.T) - 1) / 2,
+                                        -1, 1))) for g, t in pairs]  # fmt: skip
+    centre = [1000 * np.linalg.norm(g.centre_world - t.centre_world) for g, t in pairs]
+    return float(np.mean(rot)), float(np.mean(centre))

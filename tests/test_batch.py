@@ -141,38 +141,51 @@ def test_a_session_on_a_local_cluster_gives_what_track_gives(recording_session, 
 # --- a real scheduler and its workers ----------------------------------------------------------
 
 
+def start_scheduler(tmp_path: Path) -> tuple[subprocess.Popen, str]:
+    """``dask scheduler`` on localhost, once it has written its address; the process and the
+    address."""
+    file = tmp_path / "scheduler.json"
+    proc = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
+                             "0", "--scheduler-file", str(file), "--no-dashboard"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    t_end = time.monotonic() + 60
+    while not file.exists():
+        if time.monotonic() > t_end:
+            proc.kill()
+            raise AssertionError("the scheduler did not start")
+        time.sleep(0.1)
+    return proc, json.loads(file.read_text())["address"]
+
+
+def stop(procs: list[subprocess.Popen]) -> None:
+    for p in reversed(procs):
+        p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
 @pytest.fixture
 def dask_cluster(tmp_path):
     """``dask scheduler`` and two ``dask worker`` processes on localhost; the address."""
-    file = tmp_path / "scheduler.json"
-    common = ["--no-dashboard"]
     config = tmp_path / "dask-config"  # the workers' configuration docs/sessions.md gives
     config.mkdir()
     (config / "twistcap.yaml").write_text("distributed:\n  nanny:\n    pre-spawn-environ:\n"
                                           "      MALLOC_TRIM_THRESHOLD_: null\n")  # fmt: skip
     env = {**os.environ, "DASK_CONFIG": str(config)}
-    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
-                               "0", "--scheduler-file", str(file), *common],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
+    scheduler, address = start_scheduler(tmp_path)
+    procs = [scheduler]
     try:
-        t_end = time.monotonic() + 60
-        while not file.exists():
-            assert time.monotonic() < t_end, "the scheduler did not start"
-            time.sleep(0.1)
         for _ in range(2):
             procs.append(subprocess.Popen(
-                [str(BIN / "dask"), "worker", "--scheduler-file", str(file), "--nthreads", "1",
-                 "--nworkers", "1", *common], stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL, env=env))  # fmt: skip
-        yield json.loads(file.read_text())["address"]
+                [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--nworkers", "1",
+                 "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                env=env))  # fmt: skip
+        yield address
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop(procs)
 
 
 def _kill_a_worker_mid_trial(address: str, results: Path) -> str:
@@ -313,24 +326,14 @@ def test_a_peer_that_takes_the_connection_and_says_nothing(tmp_path):
 def test_a_scheduler_without_workers(tmp_path, monkeypatch):
     import twistcap.app.batch as batch
 
-    file = tmp_path / "scheduler.json"
-    scheduler = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
-                                  "--port", "0", "--scheduler-file", str(file),
-                                  "--no-dashboard"], stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL)  # fmt: skip
+    scheduler, address = start_scheduler(tmp_path)
     try:
-        t_end = time.monotonic() + 60
-        while not file.exists():
-            assert time.monotonic() < t_end, "the scheduler did not start"
-            time.sleep(0.1)
         monkeypatch.setattr(batch, "WORKERS_TIMEOUT_S", 2)
         session = studio_session(tmp_path, {"t": ""})
         with pytest.raises(BatchError, match="no worker joined within 2 s"):
-            run_batch(session, scheduler=json.loads(file.read_text())["address"],
-                      progress=False)  # fmt: skip
+            run_batch(session, scheduler=address, progress=False)
     finally:
-        scheduler.terminate()
-        scheduler.wait(timeout=20)
+        stop([scheduler])
 
 
 def test_a_bad_trial_fails_and_the_others_run(tmp_path):
@@ -359,17 +362,10 @@ def test_a_worker_that_cannot_see_the_session_folder(tmp_path):
         pytest.skip("needs root and unshare (util-linux) for a mount namespace")
     hidden = tmp_path / "shared"
     session = studio_session(hidden, {"t": ""})
-    file = tmp_path / "scheduler.json"
     dask = str(BIN / "dask")
-    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
-                               "--scheduler-file", str(file), "--no-dashboard"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
+    scheduler, address = start_scheduler(tmp_path)
+    procs = [scheduler]
     try:
-        t_end = time.monotonic() + 60
-        while not file.exists():
-            assert time.monotonic() < t_end, "the scheduler did not start"
-            time.sleep(0.1)
-        address = json.loads(file.read_text())["address"]
         worker = [dask, "worker", address, "--nthreads", "1", "--no-dashboard", "--name"]
         procs.append(subprocess.Popen([*worker, "sees"], stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL))  # fmt: skip
@@ -383,13 +379,7 @@ def test_a_worker_that_cannot_see_the_session_folder(tmp_path):
             run_batch(session, scheduler=address, progress=False)
         assert names["blind"] in str(e.value) and names["sees"] not in str(e.value)
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop(procs)
 
 
 def test_a_session_folder_a_worker_cannot_see_is_refused(tmp_path):

@@ -8,17 +8,13 @@ import cv2
 import numpy as np
 import pytest
 
+from tests.helpers import pose_errors, unposed
 from twistcap.calibration.board import parse_board
 from twistcap.calibration.board_poses import board_extrinsics
-from twistcap.camera import Camera, CameraRig, studio_ring
+from twistcap.camera import studio_ring
 
 RIG = studio_ring(8)
 BOARD = parse_board("checkerboard:6x8:100mm")
-
-
-def _unposed(rig: CameraRig) -> CameraRig:
-    return CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
-                           for c in rig))  # fmt: skip
 
 
 def _positions(n: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -53,16 +49,8 @@ def _observations(noise_px: float, seed: int) -> dict:
     return obs
 
 
-def _errors(got: CameraRig) -> tuple[float, float]:
-    rot = [np.degrees(np.arccos(np.clip((np.trace(g.R_cam_world @ t.R_cam_world.T) - 1) / 2,
-                                        -1, 1))) for g, t in zip(got, RIG, strict=True)]  # fmt: skip
-    centre = [1000 * np.linalg.norm(g.centre_world - t.centre_world)
-              for g, t in zip(got, RIG, strict=True)]  # fmt: skip
-    return float(np.mean(rot)), float(np.mean(centre))
-
-
 def test_exact_corners_give_the_true_poses_in_the_board_s_world():
-    got, rms = board_extrinsics(_unposed(RIG), BOARD, _observations(0.0, seed=0))
+    got, rms = board_extrinsics(unposed(RIG), BOARD, _observations(0.0, seed=0))
     for g, t in zip(got, RIG, strict=True):
         np.testing.assert_allclose(g.R_cam_world, t.R_cam_world, atol=1e-6)
         np.testing.assert_allclose(g.t_cam_world, t.t_cam_world, atol=1e-5)
@@ -74,9 +62,9 @@ def test_the_error_grows_with_the_corner_noise():
     at 0.5, 1 and 2 px of corner noise: in proportion."""
     table = {}
     for noise in (0.5, 1.0, 2.0):
-        table[noise] = np.mean([_errors(board_extrinsics(_unposed(RIG), BOARD,
-                                                         _observations(noise, s))[0])
-                                for s in range(3)], axis=0)  # fmt: skip
+        posed = [board_extrinsics(unposed(RIG), BOARD, _observations(noise, s))[0]
+                 for s in range(3)]  # fmt: skip
+        table[noise] = np.mean([pose_errors(got, RIG) for got in posed], axis=0)
     assert table[0.5][0] < table[1.0][0] < table[2.0][0]
     assert table[0.5][1] < table[1.0][1] < table[2.0][1]
     assert table[1.0][0] < 0.5 and table[1.0][1] < 30.0
@@ -87,4 +75,4 @@ def test_cameras_that_share_no_board_position_are_named():
     first = next(k for c, k in obs if c == "cam04")
     obs[("cam05", 99)] = obs[("cam04", first)]  # a position no other camera saw
     with pytest.raises(ValueError, match=r"cameras \['cam05'\] share no board position"):
-        board_extrinsics(_unposed(RIG), BOARD, obs)
+        board_extrinsics(unposed(RIG), BOARD, obs)

@@ -7,23 +7,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.helpers import pose_errors, unposed
 from twistcap.calibration import load_calibration, save_calibration
 from twistcap.calibration.extrinsics import (
     ScenePoints,
     load_scene_points,
     scene_point_extrinsics,
 )
-from twistcap.camera import Camera, CameraRig, studio_ring
+from twistcap.camera import studio_ring
 from twistcap.cli import main
 
 RIG = studio_ring(8)
 N_POINTS = 16
-
-
-def _unposed(rig: CameraRig) -> CameraRig:
-    """The rig's intrinsics, every camera at the origin: what an intrinsic calibration gives."""
-    return CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
-                           for c in rig))  # fmt: skip
 
 
 def _points(noise_px: float, seed: int) -> ScenePoints:
@@ -39,17 +34,8 @@ def _points(noise_px: float, seed: int) -> ScenePoints:
     return ScenePoints(tuple(f"p{i}" for i in range(N_POINTS)), world, pixels)
 
 
-def _errors(got: CameraRig) -> tuple[float, float]:
-    """The mean over cameras of the rotation error (degrees) and centre error (mm)."""
-    rot = [np.degrees(np.arccos(np.clip((np.trace(g.R_cam_world @ t.R_cam_world.T) - 1) / 2,
-                                        -1, 1))) for g, t in zip(got, RIG, strict=True)]  # fmt: skip
-    centre = [1000 * np.linalg.norm(g.centre_world - t.centre_world)
-              for g, t in zip(got, RIG, strict=True)]  # fmt: skip
-    return float(np.mean(rot)), float(np.mean(centre))
-
-
 def test_exact_points_give_the_true_poses():
-    got, rms = scene_point_extrinsics(_unposed(RIG), _points(0.0, seed=1))
+    got, rms = scene_point_extrinsics(unposed(RIG), _points(0.0, seed=1))
     for g, t in zip(got, RIG, strict=True):
         np.testing.assert_allclose(g.R_cam_world, t.R_cam_world, atol=1e-7)
         np.testing.assert_allclose(g.t_cam_world, t.t_cam_world, atol=1e-6)
@@ -61,7 +47,7 @@ def test_the_error_grows_with_the_marking_noise():
     at 0.5, 1 and 2 px (cameras 4.5 m from the points, f = 1400 px): in proportion."""
     table = {}
     for noise in (0.5, 1.0, 2.0):
-        errs = [_errors(scene_point_extrinsics(_unposed(RIG), _points(noise, s))[0])
+        errs = [pose_errors(scene_point_extrinsics(unposed(RIG), _points(noise, s))[0], RIG)
                 for s in range(4)]  # fmt: skip
         table[noise] = np.mean(errs, axis=0)
     assert table[0.5][0] < table[1.0][0] < table[2.0][0]
@@ -78,12 +64,12 @@ def test_the_command_with_a_points_file(tmp_path, capsys):
         lines += [f"{n} = [{u:.3f}, {v:.3f}]"
                   for n, (u, v) in zip(points.names, uv, strict=True) if np.isfinite(u)]  # fmt: skip
     (tmp_path / "points.toml").write_text("\n".join(lines) + "\n")
-    save_calibration(tmp_path / "intrinsics.json", _unposed(RIG), "opencv-json")
+    save_calibration(tmp_path / "intrinsics.json", unposed(RIG), "opencv-json")
     assert main(["calibration", "extrinsics", "--scene-points", str(tmp_path / "points.toml"),
                  "--intrinsics", str(tmp_path / "intrinsics.json"), "--out",
                  str(tmp_path / "posed.toml")]) == 0  # fmt: skip
     assert "cam07: centre" in capsys.readouterr().out
-    rot, centre = _errors(load_calibration(tmp_path / "posed.toml"))
+    rot, centre = pose_errors(load_calibration(tmp_path / "posed.toml"), RIG)
     assert rot < 0.3 and centre < 20.0
 
 
@@ -101,7 +87,7 @@ def test_bad_points(tmp_path):
     few = _points(0.0, seed=3)
     few.pixels["cam03"][:11] = np.nan  # 16 - 11 = 5 left, at most
     with pytest.raises(ValueError, match=r"camera 'cam03': [0-5] marked points, at least 6"):
-        scene_point_extrinsics(_unposed(RIG), few)
+        scene_point_extrinsics(unposed(RIG), few)
     del few.pixels["cam05"]
     with pytest.raises(ValueError, match=r"cameras \['cam05'\] have no marked points"):
-        scene_point_extrinsics(_unposed(RIG), few)
+        scene_point_extrinsics(unposed(RIG), few)

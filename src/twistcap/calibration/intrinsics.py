@@ -59,6 +59,7 @@ class Intrinsics:
     rejected: dict[str, str] = field(default_factory=dict)
     k3_fixed: bool = True
     reprojected: dict[str, Array] = field(default_factory=dict)  # view -> (n, 2) pixels
+    detected: dict[str, Array] = field(default_factory=dict)  # view -> (n, 2) corners found
 
 
 def frames(inputs: Sequence[str | Path], every_s: float) -> Iterator[tuple[str, Image]]:
@@ -172,7 +173,8 @@ def calibrate_intrinsics(board: Board, inputs: Sequence[str | Path],
     return Intrinsics(K, np.asarray(dist, dtype=np.float64).ravel()[:5], size,
                       float(np.sqrt(squares.mean())),
                       {v.name: e for v, e in zip(views, errors, strict=True)}, rejected,
-                      len(views) < K3_MIN_VIEWS, reprojected)  # fmt: skip
+                      len(views) < K3_MIN_VIEWS, reprojected,
+                      {v.name: v.pixels for v in views})  # fmt: skip
 
 
 def corner_figure(gray: Image, detected: Array, reprojected: Array, label: str) -> Image:

@@ -87,10 +87,21 @@ def cmd_calibration_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def _out_format(out: Path, to: str | None) -> str:
+    """The format to write ``out`` in: ``to``, else the existing file's, else from its name."""
+    from twistcap.calibration import detect_format
+
+    if to:
+        return to
+    if out.exists():
+        return detect_format(out)
+    return "opencv-json" if out.suffix.lower() == ".json" else "toml"
+
+
 def cmd_calibration_intrinsics(args: argparse.Namespace) -> int:
     import cv2
 
-    from twistcap.calibration import detect_format, load_calibration, save_calibration
+    from twistcap.calibration import load_calibration, save_calibration
     from twistcap.calibration.board import parse_board
     from twistcap.calibration.intrinsics import (
         calibrate_intrinsics,
@@ -100,8 +111,7 @@ def cmd_calibration_intrinsics(args: argparse.Namespace) -> int:
     )
 
     out = Path(args.out)
-    fmt = args.to or (detect_format(out) if out.exists() else
-                      "opencv-json" if out.suffix.lower() == ".json" else "toml")  # fmt: skip
+    fmt = _out_format(out, args.to)
     rig = load_calibration(out) if out.exists() else None
     result = calibrate_intrinsics(parse_board(args.board), args.inputs, args.every)
     for name, why in result.rejected.items():
@@ -117,11 +127,8 @@ def cmd_calibration_intrinsics(args: argparse.Namespace) -> int:
         folder = Path(args.figures)
         folder.mkdir(parents=True, exist_ok=True)
         for name, gray in frames(args.inputs, args.every):
-            if name in result.reprojected:
-                from twistcap.calibration.board import detect
-
-                found = detect(parse_board(args.board), gray)
-                img = corner_figure(gray, found[0], result.reprojected[name],
+            if name in result.reprojected:  # the corners as the calibration found them
+                img = corner_figure(gray, result.detected[name], result.reprojected[name],
                                     f"{name}: {result.view_rms_px[name]:.2f} px")  # fmt: skip
                 cv2.imwrite(str(folder / f"{Path(name).stem}_corners.jpg"), img)
     save_calibration(out, with_intrinsics(rig, args.camera, result), fmt)
@@ -132,7 +139,7 @@ def cmd_calibration_intrinsics(args: argparse.Namespace) -> int:
 
 
 def cmd_calibration_extrinsics(args: argparse.Namespace) -> int:
-    from twistcap.calibration import detect_format, load_calibration, save_calibration
+    from twistcap.calibration import load_calibration, save_calibration
     from twistcap.calibration.extrinsics import load_scene_points, scene_point_extrinsics
 
     rig = load_calibration(args.intrinsics)
@@ -142,8 +149,7 @@ def cmd_calibration_extrinsics(args: argparse.Namespace) -> int:
         print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection RMS "
               f"{rms[cam.name]:.2f} px")  # fmt: skip
     out = Path(args.out)
-    fmt = args.to or (detect_format(out) if out.exists() else
-                      "opencv-json" if out.suffix.lower() == ".json" else "toml")  # fmt: skip
+    fmt = _out_format(out, args.to)
     save_calibration(out, posed, fmt)
     print(f"wrote {out} ({fmt}, {len(posed)} cameras)")
     return 0

@@ -40,11 +40,12 @@ from twistcap.body.kinematics import local_rotations
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import Camera
+from twistcap.export.bvh import BVH_FROM_OURS
 
 Array = NDArray[np.float64]
 
-# Ours (z-up, facing -y) to glTF (y-up, facing +z): (x, y, z) -> (x, z, -y).
-GLTF_FROM_OURS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+# Ours (z-up, facing -y) to glTF (y-up, facing +z): (x, y, z) -> (x, z, -y), the BVH's map.
+GLTF_FROM_OURS = BVH_FROM_OURS
 # OpenCV camera axes (x right, y down, z forward) to glTF's (x right, y up, looking along -z)
 _GLTF_CAMERA_FROM_OPENCV = np.diag([1.0, -1.0, -1.0])
 INFLUENCES = 4  # skin weights per vertex in the file
