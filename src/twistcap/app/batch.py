@@ -38,9 +38,9 @@ CONNECT_TIMEOUT_S = 5  # a scheduler that does not answer within this is an erro
 WORKERS_TIMEOUT_S = 30  # a scheduler without workers for this long is an error
 PROGRESS_EVERY_S = 5.0
 # Dask's nanny sets this in its workers by default; any value also fixes glibc's mmap threshold,
-# so that every image-sized array is mapped and unmapped again: a trial of the example recording
-# took 26 s instead of 15 s in a process with it set (13 s of system time). Local clusters start
-# without it; a running cluster's workers are checked and warned about.
+# so that every image-sized array is mapped and unmapped again (trials then spend much of their
+# time in the system). Local clusters start without it; a running cluster's workers are checked
+# and warned about.
 TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
 TRIM_KEY = f"distributed.nanny.pre-spawn-environ.{TRIM_VARIABLE}"
 
@@ -145,7 +145,7 @@ def _check_reach(client: Any, session: Path, results: Path) -> None:
     trimmed = sorted(w for w, (_, _, t) in seen.items() if t is not None)
     if trimmed:
         print(f"warning: the worker(s) {trimmed} run with {TRIM_VARIABLE} set (Dask's default), "
-              "which slows twistcap's trials by about 70 %; unset it in the workers' Dask "
+              "which slows twistcap's trials markedly; unset it in the workers' Dask "
               f"configuration ({TRIM_KEY}: null; see docs/sessions.md)", file=sys.stderr)  # fmt: skip
 
 

@@ -9,7 +9,7 @@ first calibration and then calibrated without, the board nearly parallel to the 
 (tilted less than :data:`MIN_TILT_DEG`, which leaves the focal length undetermined) or a view
 whose error is an outlier (:data:`OUTLIER_FACTOR` times the median view's and over
 :data:`OUTLIER_MIN_PX`). k3 is fixed at 0 below :data:`K3_MIN_VIEWS` views: with few views it
-fits noise (a camera of the Pose2Sim demo gives k3 = 3.6 from 6 views).
+fits noise.
 """
 
 from __future__ import annotations
