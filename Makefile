@@ -11,7 +11,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml tools/js/package-lock.json
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,video,batch]'
+	$(BIN)/pip install --quiet -e '.[dev,video,batch,opensim]'
 	@# the Khronos glTF validator for the tests (npm registry); without npm those tests skip
 	if command -v npm >/dev/null; then cd tools/js && npm ci --no-audit --no-fund --silent; \
 	else echo "npm not found: the glTF validator tests will be skipped"; fi

@@ -161,3 +161,12 @@ def open_report(driver, path: Path, timeout_s: float = 30.0) -> None:
         if time.monotonic() > t_end:
             raise AssertionError(f"{path}: the viewer was not ready within {timeout_s} s")
         time.sleep(0.05)
+
+
+def need_opensim():
+    """OpenSim's Python package (the extra ``twistcap[opensim]``; skips without it)."""
+    try:
+        import opensim
+    except ImportError:
+        _missing("OpenSim's Python package is not installed: pip install -e '.[opensim]'")
+    return opensim

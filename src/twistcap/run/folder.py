@@ -13,8 +13,9 @@ Layout (``DIR/``):
   ``export_joint_names``), ``frame`` ``(N,)`` (the input's frame numbers), ``index`` ``(N,)``
   (positions in the run's input), ``notes``, ``camera_names``, ``fps``; and the diagnostics as
   arrays (the columns of ``diagnostics.csv``; ``joint_error_mm`` and ``rotation_error_deg``
-  ``(N, J)`` with ground truth; ``keypoint_px`` ``(N, C)`` and ``keypoint_swapped`` with keypoints). Rewritten
-  atomically after every frame: it is the record a resumed run continues from.
+  ``(N, J)`` with ground truth; ``keypoint_px`` ``(N, C)`` and ``keypoint_swapped`` with
+  keypoints), ``angle_sigma`` ``(N, A)`` (1-sigma of each anatomical angle, named in ``angle_names``).
+  Rewritten atomically after every frame: it is the record a resumed run continues from.
 * ``diagnostics.csv``: per frame: ICP rounds, solver iterations, mean match distance (px),
   condition number of A, seconds, correspondences and silhouette IoU per camera, and the errors
   against ground truth when there is one; with keypoints, the mean distance per camera between
@@ -28,6 +29,8 @@ Layout (``DIR/``):
   (OpenSim's y-up axes; see :mod:`twistcap.export.trc`).
 * ``joints.c3d``: the same points as C3D, the labs' binary format (our z-up axes, millimetres;
   see :mod:`twistcap.export.c3d`).
+* ``angles.csv`` and ``angles.mot``: the anatomical angles with their 1-sigma, for spreadsheets
+  and OpenSim (see :mod:`twistcap.export.angles` and :mod:`twistcap.body.anatomy`).
 * ``motion.glb``: the skinned body, its skeleton and the cameras, animated, as glTF 2.0 (see
   :mod:`twistcap.export.gltf`).
 * ``plots/`` and ``overlays/``: written at the end (see :mod:`twistcap.export.figures`).
@@ -44,6 +47,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from twistcap.body.anatomy import anatomy_of
+from twistcap.body.angle_sigma import SIGMA_CAP_DEG, SIGMA_CAP_M
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
@@ -59,9 +64,12 @@ MOTION = "motion.bvh"
 MARKERS = "joints.trc"
 MARKERS_C3D = "joints.c3d"
 MOTION_GLB = "motion.glb"
+ANGLES = "angles.csv"
+ANGLES_MOT = "angles.mot"
 REPORT = "report.html"
-RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB, REPORT)
-RUN_FORMAT = 2  # summary.json's run_format: the layout of a run folder that --resume continues
+RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB,
+             ANGLES, ANGLES_MOT, REPORT)  # fmt: skip
+RUN_FORMAT = 3  # summary.json's run_format: the layout of a run folder that --resume continues
 
 
 @dataclass(frozen=True)
@@ -92,6 +100,8 @@ class FrameRecord:
     triangulation_px: Array | None = None
     index: int = -1  # position in the run's input (``frame`` is the input's own frame number)
     notes: str = ""  # JSON: camera -> why it sat the frame out ("fit": why the fit failed)
+    angle_sigma: Array | None = None  # (A,) 1-sigma of the anatomical angles (degrees, metres)
+    angle_error: Array | None = None  # (A,) estimated minus true angles, with ground truth
 
     def __post_init__(self) -> None:
         if self.index < 0:
@@ -161,6 +171,7 @@ class RunFolder:
         self.fps = float(fps)
         self.ground_truth = ground_truth
         self.records: list[FrameRecord] = []
+        self.anatomy = anatomy_of(self.export_model)
         self.path.mkdir(parents=True, exist_ok=True)
         (self.path / "plots").mkdir(exist_ok=True)
         (self.path / "overlays").mkdir(exist_ok=True)
@@ -168,8 +179,7 @@ class RunFolder:
         if resume and (self.path / POSES).exists():
             self._reopen()
         else:
-            for name in (JOINTS, DIAGNOSTICS, POSES, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB,
-                         REPORT):  # fmt: skip
+            for name in RUN_FILES[1:]:
                 (self.path / name).unlink(missing_ok=True)
             # a new run over an old folder: the old run's figures go too (not a resumed run's,
             # whose figures are rewritten at the end anyway)
@@ -223,7 +233,7 @@ class RunFolder:
             raise ValueError(f"{where}: cannot resume from it ({type(e).__name__}: {e})") from None
         needed = {"frame", "root", "rotations", "angles", "joints_world", "rounds", "iterations",
                   "residual_px", "condition", "seconds", "correspondences", "iou",
-                  "camera_names", "fps", "index", "notes"}  # fmt: skip
+                  "camera_names", "fps", "index", "notes", "angle_sigma"}  # fmt: skip
         missing = sorted(needed - set(cols))
         if missing:
             raise ValueError(f"{where}: cannot resume from it (missing arrays {missing})")
@@ -265,6 +275,8 @@ class RunFolder:
                     cols["triangulation_px"][k] if kp else None,
                     int(cols["index"][k]),
                     str(cols["notes"][k]),
+                    cols["angle_sigma"][k],
+                    cols["angle_error"][k] if "angle_error" in cols else None,
                 )
             )
             self._params.append(pose.to_vector(sk))
@@ -369,12 +381,17 @@ class RunFolder:
             "joint_names": np.array(sk.names),
             "dof_labels": np.array(sk.dof_labels()),
             "camera_names": np.array(self.cameras),
+            "angle_names": np.array(self.anatomy.names),
+            "angle_sigma": self.angle_sigma(),
             **camera_arrays(self.rig),
             "fps": np.float64(self.fps),
         }
         if self.ground_truth:
             arrays["joint_error_mm"] = stack(lambda r: r.joint_error_mm, (Je,))
             arrays["rotation_error_deg"] = stack(lambda r: r.rotation_error_deg, (Je,))
+            if recs and recs[0].angle_error is not None:
+                A = len(self.anatomy.names)
+                arrays["angle_error"] = stack(lambda r: r.angle_error, (A,))
         if self.keypoints:
             arrays["keypoint_px"] = stack(
                 lambda r: np.full(C, np.nan) if r.keypoint_px is None else r.keypoint_px, (C,)
@@ -394,12 +411,21 @@ class RunFolder:
 
         atomic_write(self.path / POSES, write)
 
+    def angle_sigma(self) -> Array:
+        """``(N, A)`` the records' angle sigmas (the cap, undetermined, where a frame has none)."""
+        A = len(self.anatomy.names)
+        cap = np.where(np.array(self.anatomy.units) == "deg", SIGMA_CAP_DEG, SIGMA_CAP_M)
+        rows = [cap if r.angle_sigma is None else r.angle_sigma for r in self.records]
+        return np.array(rows, dtype=np.float64).reshape(len(rows), A)
+
     def write_motion(self) -> dict[str, str]:
-        """``motion.bvh``, ``joints.trc``, ``joints.c3d`` and ``motion.glb`` from every frame
-        done. An export that cannot hold the run (e.g. C3D's 65535 frames) or cannot be written is
-        left out, not raised: the run's other files and its summary are still written.
+        """``motion.bvh``, ``joints.trc``, ``joints.c3d``, ``motion.glb``, ``angles.csv`` and
+        ``angles.mot`` from every frame done. An export that cannot hold the run (e.g. C3D's 65535
+        frames) or cannot be written is left out, not raised: the run's other files and its
+        summary are still written.
         Returns the file names left out, each with why. With a stride (every n-th input
         frame), the TRC's times and the C3D's frame numbers stay on the input's clock."""
+        from twistcap.export.angles import write_angles_csv, write_mot
         from twistcap.export.bvh import write_bvh
         from twistcap.export.c3d import write_c3d
         from twistcap.export.gltf import write_glb
@@ -415,6 +441,7 @@ class RunFolder:
         index = np.array([r.index for r in self.records], dtype=np.int64)
         step = _input_step(frames, index)
         times_s = run_times_s(index, self.fps)
+        values, flags = self.anatomy.angles(poses)  # decomposed here, for the files only
         exports = (
             (MOTION, lambda p: write_bvh(p, self.export_model, poses, self.fps)),
             # rows at the run's rate, times on the input's clock
@@ -422,6 +449,13 @@ class RunFolder:
             # C3D's frames are consecutive samples at its rate: the run's, numbered as the input's
             (MARKERS_C3D, lambda p: write_c3d(p, names, joints, self.fps, frames // step)),
             (MOTION_GLB, lambda p: write_glb(p, self.export_model, poses, times_s, self.rig)),
+            (
+                ANGLES,
+                lambda p: write_angles_csv(
+                    p, self.anatomy, frames, times_s, values, self.angle_sigma(), flags
+                ),
+            ),
+            (ANGLES_MOT, lambda p: write_mot(p, self.anatomy, times_s, values)),
         )
         for name, write in exports:
             try:

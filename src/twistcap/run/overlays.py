@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.camera import CameraRig
-from twistcap.run.folder import FrameRecord, RunFolder
+from twistcap.run.folder import FrameRecord, RunFolder, run_times_s
 from twistcap.sources.base import FrameSource
 
 if TYPE_CHECKING:
@@ -44,11 +44,21 @@ def write_figures(
         np.array([r.residual_px for r in recs]), np.array([r.iou for r in recs]), rig.names,
         None if E is None else E.mean(axis=1), None if E is None else E.max(axis=1), label,
     )  # fmt: skip
+    _plot_angles(folder, label)
     if overlays:
         worst = int(np.argmax(E.max(axis=1))) if E is not None else int(np.nanargmax(
             [r.residual_px if np.isfinite(r.residual_px) else -1 for r in recs]
         ))  # fmt: skip
         _write_overlays(folder, model, rig, source, run, label, whole_frames, worst)
+
+
+def _plot_angles(folder: RunFolder, label: str) -> None:
+    from twistcap.export.angle_plots import plot_angles
+
+    recs = folder.records
+    values, _ = folder.anatomy.angles([folder.to_export(r.pose) for r in recs])
+    times_s = run_times_s(np.array([r.index for r in recs], dtype=np.int64), folder.fps)
+    plot_angles(folder.path / "plots", folder.anatomy, times_s, values, folder.angle_sigma(), label)
 
 
 def _write_overlays(

@@ -49,6 +49,7 @@ def summarise(
     camera_names: Sequence[str],
     lost_px: float,
     reference: int | None,
+    angle_names: Sequence[str] = (),
 ) -> dict[str, Any]:
     """The run's figures from its frame records (see ``summary.json`` in docs/run-folder.md)."""
     if not records:
@@ -72,6 +73,8 @@ def summarise(
         out.update(_keypoint_figures(records, camera_names))
     if records[0].joint_error_mm is not None:
         out.update(_truth_figures(records, joint_names))
+    if records[0].angle_error is not None:
+        out.update(_angle_figures(records, angle_names))
     return out
 
 
@@ -129,4 +132,17 @@ def _truth_figures(records: Sequence[FrameRecord], joint_names: Sequence[str]) -
         "per_joint_rotation_error_deg": {
             n: float(R[:, i].mean()) for i, n in enumerate(joint_names)
         },
+    }
+
+
+def _angle_figures(records: Sequence[FrameRecord], angle_names: Sequence[str]) -> dict:
+    """Per anatomical angle: the RMSE against the truth (degrees; metres for translations) and
+    the fraction of frames whose error is within two of its sigmas."""
+    E = np.array([r.angle_error for r in records])  # (N, A)
+    S = np.array([r.angle_sigma for r in records])
+    within = np.abs(E) <= 2 * S
+    return {
+        "angle_rmse": {n: float(np.sqrt(np.mean(E[:, i] ** 2))) for i, n in enumerate(angle_names)},
+        "angle_within_2sigma": float(within[:, 3:].mean()),
+        "angle_median_sigma": {n: float(np.median(S[:, i])) for i, n in enumerate(angle_names)},
     }

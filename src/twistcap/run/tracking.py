@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from twistcap.body.angle_sigma import AngleSigma
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.body.skinning import skin_vertices
@@ -52,7 +53,12 @@ from twistcap.run.summary import (
 )
 from twistcap.silhouette.views import CameraView, CroppedMask, iou
 from twistcap.sources.base import FrameSource, source_keypoints
-from twistcap.sources.truth import GroundTruth, joint_errors_mm, rotation_errors_deg
+from twistcap.sources.truth import (
+    GroundTruth,
+    angle_errors,
+    joint_errors_mm,
+    rotation_errors_deg,
+)
 from twistcap.track.icp import (
     KEYPOINT_MIN_CONFIDENCE,
     KEYPOINT_SWAP_CAP_PX,
@@ -261,6 +267,7 @@ class _Session:
         self.model, self.rig, self.source, self.fitter = model, rig, source, fitter
         self.folder, self.icp, self.run, self.exported = folder, icp, run, exported
         self.truth, self.display = truth, display
+        self.sigma = AngleSigma(folder.anatomy, model.skeleton, exported.from_tracked)
         diagonal = max(float(np.hypot(c.width, c.height)) for c in rig)
         self.lost_px = LOST_PX_PER_DIAGONAL * diagonal
         self.reference = reference_count(folder.records)
@@ -338,7 +345,8 @@ class _Session:
                 int(self.numbers[k]), fit.pose, m["joints"], fit.rounds, fit.iterations,
                 fit.residual_px, fit.condition, seconds, fit.correspondences, m["iou"],
                 m["error"], m["rotation"], m["keypoint_px"], m["swapped"], m["triangulation"],
-                index=k, notes=json.dumps(notes) if notes else "",
+                index=k, notes=json.dumps(notes) if notes else "", angle_sigma=m["sigma"],
+                angle_error=m["angle_error"],
             )
         )  # fmt: skip
         self.t_other += time.perf_counter() - t1
@@ -373,7 +381,8 @@ class _Session:
         out: dict[str, Any] = dict.fromkeys(
             ("keypoint_px", "swapped", "triangulation", "error", "rotation")
         )
-        out.update(joints=kin.centres_world, iou=np.array(ious))
+        out.update(joints=kin.centres_world, iou=np.array(ious), angle_error=None,
+                   sigma=self.sigma.sigmas(fit.pose, fit.covariance))  # fmt: skip
         if detections is not None:
             e = triangulate(rig, detections).reprojection_px  # (C, K), dropped views too
             out["triangulation"] = _row_stat(e, np.nanmedian)
@@ -391,6 +400,10 @@ class _Session:
                 np.full(kin.centres_world.shape[0], np.nan) if R is None
                 else rotation_errors_deg(kin.G_world_segment[:, :3, :3], R[k])
             )  # fmt: skip
+            if self.truth.angles is not None:
+                anatomy = self.folder.anatomy
+                values = anatomy.angles([exported.from_tracked(fit.pose)])[0][0]
+                out["angle_error"] = angle_errors(values, self.truth.angles[k], anatomy.units)
         return out
 
     def summary(self, status: str, failure: BaseException | None, source_free: bool) -> dict:
@@ -408,6 +421,7 @@ class _Session:
                 self.rig.names,
                 self.lost_px,
                 self.reference,
+                folder.anatomy.names,
             ),
             "fps": len(recs) / fit_s if fit_s > 0 else None,
             "cameras_sat_out": {str(r.frame): json.loads(r.notes) for r in recs if r.notes},

@@ -8,6 +8,7 @@ from twistcap.solve.constraints import (
     lines_through_points,
     pixel_rays,
 )
+from twistcap.solve.covariance import pose_covariance
 from twistcap.solve.solver import SolveResult, SolverOptions, solve_pose
 from twistcap.solve.system import dense_system, normal_equations, segment_forms
 
@@ -22,6 +23,7 @@ __all__ = [
     "lines_through_points",
     "normal_equations",
     "pixel_rays",
+    "pose_covariance",
     "segment_forms",
     "solve_pose",
 ]

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from twistcap.body.anatomy import anatomy_of
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
@@ -92,11 +93,13 @@ class StudioSource:
         return None
 
     def truth(self) -> GroundTruth:
-        """Joint centres and segment rotations of every frame (the rendered model's)."""
+        """Joint centres, segment rotations and anatomical angles of every frame (the rendered
+        model's)."""
         kins = [self.model.kinematics(p) for p in self.poses]
         return GroundTruth(
             np.array([k.centres_world for k in kins]),
             np.array([k.G_world_segment[:, :3, :3] for k in kins]),
+            anatomy_of(self.model).angles(list(self.poses))[0],
         )
 
 

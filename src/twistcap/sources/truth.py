@@ -19,10 +19,12 @@ Array = NDArray[np.float64]
 @dataclass(frozen=True)
 class GroundTruth:
     """Per-frame truth: ``joints_world`` ``(N, J, 3)`` metres and ``rotations_world``
-    ``(N, J, 3, 3)`` segment rotations from the rest pose, in a model's joint order."""
+    ``(N, J, 3, 3)`` segment rotations from the rest pose, in a model's joint order; ``angles``
+    ``(N, A)`` the true pose's anatomical angles (:mod:`twistcap.body.anatomy`) when known."""
 
     joints_world: Array
     rotations_world: Array | None  # None: positions only
+    angles: Array | None = None
 
 
 def joint_errors_mm(estimated: ArrayLike, truth: ArrayLike) -> Array:
@@ -42,6 +44,15 @@ def rotation_errors_deg(estimated: ArrayLike, truth: ArrayLike) -> Array:
     Re = np.asarray(estimated, dtype=np.float64)
     Rt = np.asarray(truth, dtype=np.float64)
     return np.degrees(np.linalg.norm(lie.so3_log(np.swapaxes(Re, -1, -2) @ Rt), axis=-1))
+
+
+def angle_errors(estimated: Array, truth: Array, units: Sequence[str]) -> Array:
+    """``(..., A)`` estimated minus true angles, degrees wrapped to (-180, 180] (metres as
+    they are for the translations)."""
+    d = np.asarray(estimated, dtype=np.float64) - np.asarray(truth, dtype=np.float64)
+    deg = np.array([u == "deg" for u in units])
+    d[..., deg] = 180.0 - np.mod(180.0 - d[..., deg], 360.0)
+    return d
 
 
 def read_joints_csv(path: str | Path, names: Sequence[str], frames: Sequence[int]) -> GroundTruth:

@@ -42,6 +42,7 @@ from twistcap.solve import (
     SolverOptions,
     lines_from_pixels,
     pixel_rays,
+    pose_covariance,
     solve_pose,
 )
 
@@ -157,8 +158,9 @@ class IcpOptions(Checked):
 class FrameFit:
     """The outcome of one frame: the pose, the number of matching rounds and solver iterations,
     the mean match distance in pixels and the correspondences per camera as matched at the start
-    of the last round (i.e. at the pose before the last solve), and the last condition number of
-    A."""
+    of the last round (i.e. at the pose before the last solve), the last condition number of
+    A, and the pose's covariance ``(P, P)`` in the solver's update parameters from the last
+    round's constraints at the final pose (``None`` without a fit)."""
 
     pose: Pose
     rounds: int
@@ -166,6 +168,7 @@ class FrameFit:
     residual_px: float
     correspondences: NDArray[np.int64]
     condition: float
+    covariance: Array | None = None
 
 
 class SilhouetteFitter:
@@ -465,4 +468,7 @@ class SilhouetteFitter:
             if rounds >= MIN_ROUNDS and stalled:
                 break
             previous_residual = residual
-        return FrameFit(pose, rounds, total, residual, counts, cond)
+        t1 = time.perf_counter()
+        cov = pose_covariance(self.model.skeleton, pose, lines)
+        self.timings["solve"] += time.perf_counter() - t1
+        return FrameFit(pose, rounds, total, residual, counts, cond, cov)
