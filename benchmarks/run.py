@@ -391,10 +391,14 @@ def bench_recording(frames: int = 30) -> None:
     for cues in ("both", "silhouettes", "keypoints"):
         fitter = SilhouetteFitter(model, rig, IcpOptions(cues=cues), src.keypoint_set)
         p = pose
+        fits = []
         t0 = time.perf_counter()
         for v, kp in zip(views, kps, strict=True):
-            p = fitter.fit([x.contour for x in v], p, kp).pose
+            fits.append(fitter.fit([x.contour for x in v], p, kp))
+            p = fits[-1].pose
         wall = time.perf_counter() - t0
+        if cues == "both":
+            _bench_angles(model, fits, wall / frames, fitter.timings["covariance"] / frames)
         work = sum(fitter.timings.values())  # summed over the threads
         parts = ", ".join(f"{k} {t / work * 100:.0f}%" for k, t in fitter.timings.items())
         fitter.close()
@@ -403,6 +407,55 @@ def bench_recording(frames: int = 30) -> None:
             wall / frames, wall / frames,
             note=f"{frames / wall:.2f} frames/s; share of the work: {parts}",
         )  # fmt: skip
+
+
+def _bench_angles(model, fits, tracking_s: float, covariance_s: float) -> None:
+    """What the joint angles add to a frame of the recording: the pose's covariance (inside the
+    fit), the angles' sigmas, and the angles decomposed and written (angles.csv, angles.mot)."""
+    import tempfile
+
+    from twistcap.body.anatomy import anatomy_of
+    from twistcap.body.angle_sigma import AngleSigma
+    from twistcap.export.angles import write_angles_csv, write_mot
+
+    anatomy = anatomy_of(model)
+    t0 = time.perf_counter()
+    sigma_of = AngleSigma(anatomy, model.skeleton)
+    setup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sigma = np.array([sigma_of.sigmas(f.pose, f.covariance) for f in fits])
+    sigmas_s = (time.perf_counter() - t0) / len(fits)
+    t0 = time.perf_counter()
+    values, flags = anatomy.angles([f.pose for f in fits])
+    n = len(fits)
+    with tempfile.TemporaryDirectory() as tmp:
+        frames, times = np.arange(n), np.arange(n) / 60.0
+        write_angles_csv(Path(tmp) / "a.csv", anatomy, frames, times, values, sigma, flags)
+        write_mot(Path(tmp) / "a.mot", anatomy, times, values)
+    files_s = (time.perf_counter() - t0) / n
+    added = covariance_s + sigmas_s + files_s
+    report("joint angles and their sigmas on the recording, per frame", added, added,
+           baseline=tracking_s,
+           note=f"covariance {covariance_s * 1e3:.2f} ms (inside the fit), sigmas "
+           f"{sigmas_s * 1e3:.2f} ms, angles and files {files_s * 1e3:.2f} ms; once per run "
+           f"{setup * 1e3:.0f} ms; baseline: the tracking per frame, cues both")  # fmt: skip
+    import importlib.util
+
+    if importlib.util.find_spec("opensim") is None:
+        print("OpenSim benchmark skipped: the opensim extra is not installed")
+        return
+    from twistcap.export.opensim_ik import run_opensim
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        err = run_opensim(Path(tmp), model, [f.pose for f in fits], np.arange(n), 60.0,
+                          mass_kg=70.0)  # fmt: skip
+        wall = time.perf_counter() - t0
+    report(f"OpenSim scaling and inverse kinematics on the recording, {n} frames, per frame",
+           wall / n, wall / n, baseline=tracking_s,
+           note=f"whole step {wall:.2f} s; marker RMS median "
+           f"{1000 * np.median(err['rms_m']):.1f} mm, max {1000 * err['rms_m'].max():.1f} mm; "
+           "baseline: the tracking per frame, cues both")  # fmt: skip
 
 
 def load_default_human_cached():

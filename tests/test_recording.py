@@ -320,3 +320,22 @@ def test_the_recording_s_glb_and_report(detections, tmp_path):
         assert [e for e in driver.get_log("browser") if e["level"] == "SEVERE"] == []
     finally:
         driver.quit()
+
+
+def test_the_recording_goes_through_opensim(detections, tmp_path):
+    """The example recording end to end with the OpenSim step: scaled, solved, loadable."""
+    from tests.viewers import need_opensim
+
+    opensim = need_opensim()
+    _, cache, _, _ = detections
+    out = tmp_path / "run"
+    s = track(example_config(cache, run={"opensim": True, "report": False}), out)
+    assert "opensim_skipped" not in s, s.get("opensim_skipped")
+    rms = s["opensim"]["marker_rms_mm"]
+    assert 0 < rms["median"] <= rms["max"] < 100.0
+    ik = opensim.Storage(str(out / "opensim" / "ik.mot"))
+    assert ik.getSize() == FRAMES
+    markers = opensim.TimeSeriesTableVec3(str(out / "opensim" / "markers.trc"))
+    assert markers.getNumRows() == FRAMES and markers.getNumColumns() == 25
+    angles = opensim.Storage(str(out / "angles.mot"))
+    assert angles.getSize() == FRAMES

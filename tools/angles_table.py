@@ -24,12 +24,54 @@ CAMERAS = (8, 4, 2)
 KEY_ANGLES = ("hip_flexion_l", "knee_flexion_l", "shoulder_flexion_l", "elbow_flexion_l")
 
 
+# OpenSim's coordinate -> twistcap's angle, for the comparison
+OPENSIM_PAIRS = (("hip_flexion", "hip_flexion"), ("hip_adduction", "hip_adduction"),
+                 ("hip_rotation", "hip_rotation"), ("knee_angle", "knee_flexion"),
+                 ("elbow_flex", "elbow_flexion"))  # fmt: skip
+
+
 def _config(frames: int, noise: str, cameras: int, models: tuple[str, ...]) -> DemoConfig:
     from dataclasses import replace
 
     d = DemoConfig()
     studio = replace(d.studio, frames=frames, noise=noise, cameras=cameras, models=models)
-    return replace(d, studio=studio, run=replace(d.run, overlay_video=False, report=False))
+    run = replace(d.run, overlay_video=False, report=False, opensim=not noise and cameras == 8)
+    return replace(d, studio=studio, run=run)
+
+
+def _opensim_rows(out: Path) -> list[str]:
+    """Marker errors of OpenSim's IK and its coordinates against twistcap's angles, per model,
+    pooled over the motions: RMSE, mean difference (OpenSim minus twistcap) and its SD."""
+    import csv
+    import json
+
+    from twistcap.export.opensim_ik import read_sto
+
+    rows = ["| model | marker RMS median mm | marker RMS max mm | "
+            + " | ".join(f"{a} RMSE / mean / SD deg" for a, _ in OPENSIM_PAIRS) + " |",
+            "|---|---:|---:|" + "---|" * len(OPENSIM_PAIRS)]  # fmt: skip
+    for model in ("ball", "revolute3"):
+        diffs: dict[str, list[float]] = {a: [] for a, _ in OPENSIM_PAIRS}
+        rms = []
+        for folder in sorted((out / model).iterdir()):
+            summary = json.loads((folder / "summary.json").read_text())
+            labels, ik = read_sto(folder / "opensim" / "ik.mot")
+            with open(folder / "angles.csv", newline="") as f:
+                ours = list(csv.DictReader(f))
+            rms += list(read_sto(folder / "opensim" / "ik_marker_errors.sto")[1][:, 2])
+            for a, b in OPENSIM_PAIRS:
+                for side in ("l", "r"):
+                    d = ik[:, labels.index(f"{a}_{side}")] - np.array(
+                        [float(r[f"{b}_{side}"]) for r in ours])  # fmt: skip
+                    diffs[a] += list(d)
+            assert "opensim_skipped" not in summary, summary["opensim_skipped"]
+        cells = []
+        for a, _ in OPENSIM_PAIRS:
+            d = np.array(diffs[a])
+            cells.append(f"{np.sqrt(np.mean(d**2)):.2f} / {d.mean():+.2f} / {d.std():.2f}")
+        r = 1000 * np.array(rms)
+        rows.append(f"| {model} | {np.median(r):.1f} | {r.max():.1f} | " + " | ".join(cells) + " |")
+    return rows
 
 
 def _pooled(out: Path, model: str) -> tuple[list[str], np.ndarray, np.ndarray]:
@@ -118,6 +160,11 @@ def main(argv: list[str] | None = None) -> int:
         "## Share of (frame, angle) whose error is within 2 sigma", "", *_within_table(cases), "",
         "## Sigma and error with fewer cameras (clean, ball joints)", "",
         *_camera_table(by_cameras), "",
+        "## OpenSim's inverse kinematics on the virtual markers (clean, eight cameras)", "",
+        "Marker errors as OpenSim reports them (`ik_marker_errors.sto`); its coordinates against "
+        "twistcap's angles, both sides pooled: the mean is the difference of the two models' "
+        "zero (their segment frames differ), the SD what remains.", "",
+        *_opensim_rows(args.out / "clean"), "",
     ]  # fmt: skip
     text = "\n".join(lines)
     PAGE.write_text(text)

@@ -13,6 +13,7 @@ from typing import Any
 from twistcap.config import RESOLVED, ConfigError, differences, to_dict, to_toml
 from twistcap.prepare import Prepared
 from twistcap.run.folder import POSES, RUN_FILES, RUN_FORMAT
+from twistcap.run.opensim_step import check_opensim_files
 from twistcap.run.tracking import Display, Exported, RunOptions, run_tracking
 from twistcap.sources.base import FrameSource
 from twistcap.sources.truth import GroundTruth
@@ -41,6 +42,8 @@ def begin(out: Path, config: Any, resume: bool, runs: list[Path]) -> bool:
     that nothing of it can be resumed under the new configuration."""
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: a file is there; the run folder must be a folder")
+    if config.run.opensim:  # a model or marker set OpenSim cannot use, before any work
+        check_opensim_files(config.run)
     resolved = out / RESOLVED
     if resume and resolved.exists():
         _check_same(resolved, config)

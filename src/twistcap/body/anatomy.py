@@ -252,7 +252,7 @@ def anatomy_of(model: BodyModel) -> Anatomy:
     """The anatomical angles of ``model`` (a ball-joint model: the three-revolute form is
     decomposed through its ball-joint pose)."""
     sk = model.skeleton
-    if np.any(sk.kinds == JointKind.REVOLUTE) and any("." in n for n in sk.names):
+    if any(n.endswith((".r1", ".r2", ".r3")) for n in sk.names):  # three_revolute_variant's
         raise ValueError(f"model {model.name!r}: angles are defined on its ball-joint form")
     frames = _segment_frames(sk)
     names = ["pelvis_tx", "pelvis_ty", "pelvis_tz"]

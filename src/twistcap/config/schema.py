@@ -11,7 +11,7 @@ from typing import Literal
 from twistcap.keypoints.mediapipe_pose import MODEL_COMPLEXITIES
 from twistcap.options import Checked, OptionError, option
 from twistcap.prepare.options import PrepareOptions
-from twistcap.run.tracking import RunOptions
+from twistcap.run.options import RunOptions
 from twistcap.track.icp import IcpOptions
 
 NEEDS_KEYPOINTS = (

@@ -13,7 +13,7 @@ from twistcap.run.folder import FrameRecord, RunFolder, run_times_s
 from twistcap.sources.base import FrameSource
 
 if TYPE_CHECKING:
-    from twistcap.run.tracking import RunOptions
+    from twistcap.run.options import RunOptions
 
 OVERLAY_CAMERAS = 4  # the first this many cameras appear in the overlays
 

@@ -38,14 +38,14 @@ from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
 from twistcap.keypoints.sets import KeypointSet, resolve_sides
 from twistcap.keypoints.triangulate import triangulate
-from twistcap.options import Checked, OptionError, option
 from twistcap.provenance import versions
 from twistcap.render.raster import rasterize
 from twistcap.run.ahead import FramesAhead, Loaded
 from twistcap.run.folder import RUN_FORMAT, FrameRecord, RunFolder
+from twistcap.run.opensim_step import check_opensim, write_opensim
+from twistcap.run.options import RunOptions
 from twistcap.run.overlays import write_figures
 from twistcap.run.summary import (
-    LOST_FRACTION,
     LOST_PX_PER_DIAGONAL,
     is_lost,
     reference_count,
@@ -77,45 +77,6 @@ Image = NDArray[np.uint8]
 # Read frame k + 1 (views and keypoints) in a background thread while frame k is tracked (see
 # FramesAhead); the result is the same either way.
 READ_AHEAD = True
-
-
-@dataclass(frozen=True)
-class RunOptions(Checked):
-    """What a run writes besides the tracking, and how it runs (the ``[run]`` section of a
-    configuration)."""
-
-    overlay_video: bool = option(
-        True,
-        doc="write overlays/overlay.mp4 (and, for videos, one MP4 per camera) of every frame; "
-        "PNG overlays are written either way",
-        why="the MP4s take most of the time after tracking and the disk space",
-        resume_may_change=True,
-    )
-    overlay_every: int = option(
-        25,
-        doc="a PNG overlay every this many frames (and of the worst frame)",
-        why="how many stills you want to look through",
-        resume_may_change=True,
-    )
-    report: bool = option(
-        True,
-        doc="write report.html (the motion in 3-D, the overlays, the per-frame plots and the "
-        "summary, one file for a browser); twistcap report RUN_DIR writes it later",
-        why="batch runs on a cluster where nobody opens a browser",
-        resume_may_change=True,
-    )
-    stop_when_lost: bool = option(
-        False,
-        doc="stop the run at the first frame that loses the person (mean match distance above "
-        f"{100 * LOST_PX_PER_DIAGONAL:g} % of the image diagonal, or under "
-        f"{LOST_FRACTION:g} of the first frame's matches)",
-        why="batch runs where a lost track should fail fast rather than drift on",
-    )
-
-    def __post_init__(self) -> None:
-        if self.overlay_every < 1:
-            raise OptionError("overlay_every", f"must be at least 1, got {self.overlay_every}")
-        super().__post_init__()
 
 
 def _model_mask(rig: CameraRig, c: int, vertices: Array, faces: NDArray[np.int64]) -> CroppedMask:
@@ -181,6 +142,8 @@ def run_tracking(
             f"{folder.path}: the run has {folder.frames_done} frames but the input only "
             f"{n_frames}; resume needs the same input"
         )
+    if run.opensim:  # a model or marker set OpenSim cannot use is said before any tracking
+        check_opensim(exported.model, run)
     session = _Session(model, rig, source, fitter, folder, icp, run, exported, truth, display)
     base = {
         "run_format": RUN_FORMAT,
@@ -204,6 +167,8 @@ def run_tracking(
             )
             folder.write_summary(summary)
             raise
+    if run.opensim and folder.records and status != "failed":
+        write_opensim(folder, run, summary)
     if run.report and folder.records:
         _write_report(folder, summary)
     summary["outputs_written"] = True  # last: every file of the run is there

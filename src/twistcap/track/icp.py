@@ -213,7 +213,8 @@ class SilhouetteFitter:
             tuple[tuple[int, ...], list[ContourIndex | None], list[ContourIndex | None]] | None
         ) = None
         # seconds spent per stage over the fitter's lifetime (for benchmarks and diagnostics)
-        self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0}
+        self.timings = {"render": 0.0, "outline_and_match": 0.0, "lines": 0.0, "solve": 0.0,
+                        "covariance": 0.0}  # fmt: skip
 
     def _keypoint_matches(
         self, kin: Kinematics, detections: NDArray[np.float64]
@@ -470,5 +471,5 @@ class SilhouetteFitter:
             previous_residual = residual
         t1 = time.perf_counter()
         cov = pose_covariance(self.model.skeleton, pose, lines)
-        self.timings["solve"] += time.perf_counter() - t1
+        self.timings["covariance"] += time.perf_counter() - t1
         return FrameFit(pose, rounds, total, residual, counts, cond, cov)
