@@ -322,13 +322,15 @@ def test_the_recording_s_glb_and_report(detections, tmp_path):
         driver.quit()
 
 
-def test_the_recording_goes_through_opensim(detections, tmp_path):
-    """The example recording end to end with the OpenSim step: scaled, solved, loadable."""
+def test_the_recording_goes_through_opensim(detections, tmp_path, monkeypatch):
+    """The example recording end to end with the OpenSim step: scaled, solved, loadable; the
+    run folder given relative to the working folder, as on a command line."""
     from tests.viewers import need_opensim
 
     opensim = need_opensim()
     _, cache, _, _ = detections
-    out = tmp_path / "run"
+    monkeypatch.chdir(tmp_path)
+    out = Path("run")
     s = track(example_config(cache, run={"opensim": True, "report": False}), out)
     assert "opensim_skipped" not in s, s.get("opensim_skipped")
     rms = s["opensim"]["marker_rms_mm"]

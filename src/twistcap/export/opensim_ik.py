@@ -185,6 +185,7 @@ def run_opensim(out: Path, model: BodyModel, poses: list[Pose], frames: NDArray[
     osim = _opensim()
     load_model(osim, model_file)  # a model OpenSim cannot read is named before any work
     markers = virtual_markers(model, marker_names(marker_set))
+    out = out.resolve()  # OpenSim's tools change into their setup's folder while they run
     out.mkdir(parents=True, exist_ok=True)
     positions = markers.positions(model, poses)
     write_trc(out / "markers.trc", list(markers.names), positions, fps, frames)
