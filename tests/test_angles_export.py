@@ -128,10 +128,11 @@ def _poses(folder, body, model):
     return poses
 
 
+@pytest.mark.parametrize("motion", [MOTION, "fast_arm_rotations"])
 @pytest.mark.parametrize("model", ["ball", "revolute3"])
-def test_opensim_scales_and_solves_with_small_marker_errors(demo, model):
+def test_opensim_scales_and_solves_with_small_marker_errors(demo, model, motion):
     opensim = need_opensim()
-    folder = demo / model / MOTION
+    folder = demo / model / motion
     summary = json.loads((folder / "summary.json").read_text())
     assert "opensim_skipped" not in summary
     osdir = folder / "opensim"
@@ -143,10 +144,14 @@ def test_opensim_scales_and_solves_with_small_marker_errors(demo, model):
                     for k in range(errors.getSize())])  # fmt: skip
     assert rms.size == 6
     assert summary["opensim"]["marker_rms_mm"]["median"] == pytest.approx(1000 * np.median(rms))
-    assert np.median(rms) < 0.010, rms  # the issue's goal: median under 10 mm
-    # the scaled model loads, has the subject's mass and every marker
+    # placed markers: Pose2Sim's own marker positions leave about 50 mm, a placement in a wrong
+    # pose 30-70 mm (tools/angles_table.py measures the issue's goal over longer runs)
+    assert np.all(rms < 0.025), rms
+    # the joint-centre markers, posed by OpenSim itself from ik.mot, are where ours are
     scaled = opensim.Model(str(osdir / "model_scaled.osim"))
-    scaled.initSystem()
+    errors = _marker_errors_mm(opensim, scaled, osdir)
+    joints = [n for n in errors if n[1:] in ("Hip", "Knee", "Ankle", "Shoulder", "Elbow", "Wrist")]
+    assert np.mean([errors[n] for n in joints]) < 5.0, errors
     assert scaled.getTotalMass(scaled.initSystem()) == pytest.approx(70.0, rel=1e-6)
     assert scaled.getMarkerSet().getSize() == len(marker_names(MARKER_SET))
     # the IK motion: OpenSim's coordinates for every frame
@@ -155,6 +160,32 @@ def test_opensim_scales_and_solves_with_small_marker_errors(demo, model):
     names = [ik.getColumnLabels().get(i) for i in range(ik.getColumnLabels().getSize())]
     assert {"knee_angle_r", "hip_flexion_l", "elbow_flex_r"} <= set(names)
     assert (osdir / "ik_coordinates.png").stat().st_size > 0
+
+
+def _marker_errors_mm(opensim, model, osdir) -> dict[str, float]:
+    """Per marker, the mean distance over the frames between the model's marker posed by
+    ik.mot (OpenSim's own kinematics) and markers.trc's."""
+    from twistcap.export.opensim_ik import read_sto
+
+    state = model.initSystem()
+    labels, values = read_sto(osdir / "ik.mot")
+    trc = opensim.TimeSeriesTableVec3(str(osdir / "markers.trc"))
+    names = list(trc.getColumnLabels())
+    coordinates = model.getCoordinateSet()
+    out = np.zeros(len(names))
+    for f in range(values.shape[0]):
+        for i, name in enumerate(labels[1:]):
+            c = coordinates.get(name)
+            rotational = c.getMotionType() == opensim.Coordinate.Rotational
+            c.setValue(state, np.radians(values[f, i + 1]) if rotational else values[f, i + 1],
+                       False)  # fmt: skip
+        model.assemble(state)
+        model.realizePosition(state)
+        row = trc.getRowAtIndex(f)
+        for j, name in enumerate(names):
+            p = model.getMarkerSet().get(name).getLocationInGround(state)
+            out[j] += 1000 * np.linalg.norm([p.get(a) - row[j][a] for a in range(3)])
+    return dict(zip(names, out / values.shape[0], strict=True))
 
 
 def test_the_markers_file_holds_the_tracked_bodys_points(demo):

@@ -7,10 +7,14 @@ MediaPipe's BlazePose keypoints. The steps, all OpenSim's own tools:
 
 1. ``markers.trc``: the virtual markers (:mod:`twistcap.export.virtual_markers`), OpenSim's axes.
 2. Scaling (``ScaleTool``): segment scale factors from the distances between marker pairs over
-   the whole run (Pose2Sim's measurement set), then the markers placed on the scaled model at the
-   run's stillest frame (``MarkerPlacer``, every marker free to move): the model's markers
-   then sit where the tracked body's points are, rather than where Pose2Sim's keypoints would.
-3. Inverse kinematics (``InverseKinematicsTool``, Pose2Sim's marker weights) over the run.
+   the whole run (Pose2Sim's measurement set).
+3. A first inverse kinematics (``InverseKinematicsTool``, Pose2Sim's marker weights) with the
+   model's own markers, its first frame started from twistcap's angles.
+4. The markers placed (``MarkerPlacer``, every marker free to move) at the frame that first pass
+   fits best, the model held in the pose it found there: the model's markers then sit where the
+   tracked body's points are, rather than where Pose2Sim's keypoints would.
+5. The inverse kinematics again with the placed markers, from the first pass's first frame:
+   the result.
 
 Files, in ``opensim/``: ``markers.trc``, ``markerset.xml`` (the marker set as used),
 ``model_scaled.osim``, ``ik.mot`` (OpenSim's coordinates, degrees), ``ik_marker_errors.sto``
@@ -33,9 +37,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from twistcap.body.anatomy import anatomy_of
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
-from twistcap.export.trc import write_trc
+from twistcap.export.trc import OPENSIM_FROM_OURS, write_trc
 from twistcap.export.virtual_markers import check_names, virtual_markers
 
 Array = NDArray[np.float64]
@@ -46,6 +51,18 @@ MARKER_SET = DATA / "Markers_BlazePose.xml"
 SCALING_SETUP = DATA / "Scaling_Setup_Pose2Sim_Blazepose.xml"
 IK_SETUP = DATA / "IK_Setup_Pose2Sim_Blazepose.xml"
 PLOTTED = ("hip_flexion", "knee_angle", "ankle_angle", "arm_flex", "elbow_flex")
+# OpenSim's coordinate <- twistcap's angle where their meanings agree (their zeros differ by a
+# few degrees): where OpenSim's first IK frame starts, which from the model's default pose can
+# stop in another minimum (a flexed elbow solved as a straight one, turned at its limits)
+_SIDED_GUESS = (("hip_flexion", "hip_flexion"), ("hip_adduction", "hip_adduction"),
+                ("hip_rotation", "hip_rotation"), ("knee_angle", "knee_flexion"),
+                ("ankle_angle", "ankle_dorsiflexion"), ("arm_flex", "shoulder_flexion"),
+                ("arm_add", "shoulder_adduction"), ("arm_rot", "shoulder_rotation"),
+                ("elbow_flex", "elbow_flexion"))  # fmt: skip
+FIRST_GUESS = {
+    **{n: n for n in ("pelvis_tilt", "pelvis_list", "pelvis_rotation")},
+    **{f"{o}_{s}": f"{t}_{s}" for o, t in _SIDED_GUESS for s in ("l", "r")},
+}  # fmt: skip
 
 
 class OpenSimError(RuntimeError):
@@ -98,14 +115,6 @@ def _quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
-def _stillest(positions: Array) -> int:
-    """The frame where the markers move least (central differences; 0 for one frame)."""
-    if positions.shape[0] < 3:
-        return 0
-    speed = np.linalg.norm(positions[2:] - positions[:-2], axis=2).sum(axis=1)
-    return int(np.argmin(speed)) + 1
-
-
 def _range(osim: Any, t0: float, t1: float) -> Any:
     arr = osim.ArrayDouble()
     arr.append(t0)
@@ -113,16 +122,35 @@ def _range(osim: Any, t0: float, t1: float) -> Any:
     return arr
 
 
-def _setup(out: Path, setup: Path) -> str:
-    """A copy of ``setup`` in ``out``: OpenSim's tools take every path in a setup as relative to
-    the setup file's folder, so the files it names are given by their names in ``out``."""
-    shutil.copy(setup, out / setup.name)
+def _setup(out: Path, setup: Path, text: str | None = None) -> str:
+    """A copy of ``setup`` (or ``text`` in its place) in ``out``: OpenSim's tools take every path
+    in a setup as relative to the setup file's folder, so the files it names are given by their
+    names in ``out``."""
+    (out / setup.name).write_text(setup.read_text() if text is None else text)
     return str(out / setup.name)
 
 
-def _scale(osim: Any, out: Path, model_file: Path, times: Array, still: int,
-           mass_kg: float) -> None:  # fmt: skip
-    tool = osim.ScaleTool(_setup(out, SCALING_SETUP))
+def _held_to_file(setup: str, coordinates: tuple[str, ...]) -> str:
+    """The scaling setup with its marker placer's tasks replaced: every coordinate held to the
+    placer's coordinate file (Pose2Sim's placer, off there, has a few coordinate tasks only)."""
+    tasks = "".join(f'<IKCoordinateTask name="{n}"><apply>true</apply><weight>1</weight>'
+                    "<value_type>from_file</value_type></IKCoordinateTask>"
+                    for n in coordinates)  # fmt: skip
+    head, rest = setup.split("<MarkerPlacer>", 1)
+    rest = re.sub(r"<IKTaskSet>.*?</IKTaskSet>",
+                  f"<IKTaskSet><objects>{tasks}</objects><groups /></IKTaskSet>", rest,
+                  count=1, flags=re.S)  # fmt: skip
+    return f"{head}<MarkerPlacer>{rest}"
+
+
+def _scale(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: float,
+           place_at: tuple[float, float] | None = None, pose_file: str = "",
+           coordinates: tuple[str, ...] = ()) -> None:  # fmt: skip
+    """OpenSim's ScaleTool into ``model_scaled.osim``: the segments scaled by marker-pair
+    distances over ``times``; with ``place_at`` (a time range), every marker moved to its
+    experimental position there, the model posed as ``pose_file`` has its ``coordinates``."""
+    text = SCALING_SETUP.read_text()
+    tool = osim.ScaleTool(_setup(out, SCALING_SETUP, _held_to_file(text, coordinates)))
     tool.setSubjectMass(mass_kg)
     maker = tool.getGenericModelMaker()
     maker.setModelFileName(str(model_file.resolve()))
@@ -133,30 +161,54 @@ def _scale(osim: Any, out: Path, model_file: Path, times: Array, still: int,
     scaler.setOutputModelFileName("model_scaled.osim")
     scaler.setOutputScaleFileName("")
     placer = tool.getMarkerPlacer()
-    placer.setApply(True)
+    placer.setApply(place_at is not None)
     placer.setMarkerFileName("markers.trc")
-    # two frames around the stillest (OpenSim averages over a range; one instant is refused)
-    k = min(still, times.size - 2)
-    placer.setTimeRange(_range(osim, float(times[k]), float(times[k + 1])))
+    if place_at is not None:
+        placer.setTimeRange(_range(osim, *place_at))
+        # the static pose is the file's (every coordinate held to it); the markers are then
+        # moved to the experimental ones: placed for a pose OpenSim found, not one it guesses
+        placer.setCoordinateFileName(pose_file)
     placer.setOutputModelFileName("model_scaled.osim")
     placer.setOutputMotionFileName("")
     placer.setOutputMarkerFileName("")
-    if not tool.run():
+    tool.run()  # its result says nothing when the placer is off: the file is what counts
+    if not (out / "model_scaled.osim").exists():
         raise OpenSimError(f"OpenSim's scaling failed on {out / 'markers.trc'}")
 
 
-def _inverse_kinematics(osim: Any, out: Path, times: Array) -> None:
+def _starting_model(osim: Any, out: Path, pose: dict[str, float]) -> Path:
+    """A copy of the scaled model whose default pose is ``pose`` (OpenSim's coordinates in
+    degrees and metres, as its motion files have them): where its IK starts the first frame."""
+    model = osim.Model(str(out / "model_scaled.osim"))
+    coordinates = model.getCoordinateSet()
+    for name, value in pose.items():
+        if coordinates.contains(name):
+            c = coordinates.get(name)
+            rotational = c.getMotionType() == osim.Coordinate.Rotational
+            v = float(np.radians(value) if rotational else value)
+            c.setDefaultValue(float(np.clip(v, c.getRangeMin(), c.getRangeMax())))
+    path = out / "model_ik_start.osim"
+    model.printToXML(str(path))
+    return path
+
+
+def _inverse_kinematics(osim: Any, out: Path, times: Array, name: str,
+                        start: dict[str, float] | None = None) -> Path:  # fmt: skip
+    """OpenSim's IK of ``markers.trc`` on the scaled model into ``<name>.mot`` (from the
+    model's default pose, or from ``start``)."""
     tool = osim.InverseKinematicsTool(_setup(out, IK_SETUP))
-    tool.set_model_file(str(out / "model_scaled.osim"))  # this one is taken as it is
-    tool.setName("ik")
+    model = _starting_model(osim, out, start) if start else out / "model_scaled.osim"
+    tool.set_model_file(str(model))  # this one is taken as it is
+    tool.setName(name)
     tool.setMarkerDataFileName("markers.trc")
     tool.setStartTime(float(times[0]))
     tool.setEndTime(float(times[-1]))
     tool.setResultsDir(".")
-    tool.setOutputMotionFileName("ik.mot")
+    tool.setOutputMotionFileName(f"{name}.mot")
     tool.set_report_errors(True)
     if not tool.run():
         raise OpenSimError(f"OpenSim's inverse kinematics failed on {out / 'markers.trc'}")
+    return out / f"{name}.mot"
 
 
 def read_sto(path: Path) -> tuple[list[str], Array]:
@@ -179,7 +231,7 @@ def check_files(model_file: Path = MODEL, marker_set: Path = MARKER_SET) -> None
 def run_opensim(out: Path, model: BodyModel, poses: list[Pose], frames: NDArray[np.int64],
                 fps: float, *, mass_kg: float, model_file: Path = MODEL,
                 marker_set: Path = MARKER_SET) -> dict[str, Any]:  # fmt: skip
-    """The three steps into ``out`` (created) for ``model`` at ``poses`` (the input's
+    """The steps into ``out`` (created) for ``model`` at ``poses`` (the input's
     ``frames``, ``fps`` frames a second); returns the marker errors per frame (metres),
     ``{"rms_m": (N,), "max_m": (N,)}``."""
     osim = _opensim()
@@ -194,15 +246,38 @@ def run_opensim(out: Path, model: BodyModel, poses: list[Pose], frames: NDArray[
     (out / "markerset.xml").write_text(text)
     times = read_trc_times(out / "markers.trc")
     with _quiet_stdout():  # the scale tool prints the model's inventory
-        _scale(osim, out, model_file, times, _stillest(positions), mass_kg)
-        _inverse_kinematics(osim, out, times)
+        # a first pass with the model's own markers finds OpenSim's pose at every frame; the
+        # markers are then placed in that pose at the frame it fits best, and the second pass
+        # is the result
+        _scale(osim, out, model_file, times, mass_kg)
+        first = _inverse_kinematics(osim, out, times, "ik_first", _first_guess(model, poses[0]))
+        err_labels, err = read_sto(out / "ik_first_ik_marker_errors.sto")
+        k = min(int(np.argmin(err[:, err_labels.index("marker_error_RMS")])), times.size - 2)
+        labels, rows = read_sto(first)
+        _scale(osim, out, model_file, times, mass_kg, (float(times[k]), float(times[k + 1])),
+               first.name, tuple(labels[1:]))  # fmt: skip
+        start = dict(zip(labels[1:], rows[0, 1:], strict=True))
+        _inverse_kinematics(osim, out, times, "ik", start)
     shutil.move(out / "ik_ik_marker_errors.sto", out / "ik_marker_errors.sto")
-    for setup in (SCALING_SETUP, IK_SETUP):
-        (out / setup.name).unlink()
+    for name in (SCALING_SETUP.name, IK_SETUP.name, "model_ik_start.osim", "ik_first.mot",
+                 "ik_first_ik_marker_errors.sto"):  # fmt: skip
+        (out / name).unlink(missing_ok=True)
     labels, errors = read_sto(out / "ik_marker_errors.sto")
     plot_coordinates(out / "ik.mot", out / "ik_coordinates.png")
     return {"rms_m": errors[:, labels.index("marker_error_RMS")],
             "max_m": errors[:, labels.index("marker_error_max")]}  # fmt: skip
+
+
+def _first_guess(model: BodyModel, pose: Pose) -> dict[str, float]:
+    """OpenSim's coordinates of :data:`FIRST_GUESS` (degrees) from twistcap's angles at
+    ``pose``, and the pelvis where the tracked one is (OpenSim's axes, metres)."""
+    anatomy = anatomy_of(model)
+    values = anatomy.angles([pose])[0][0]
+    guess = {o: float(values[anatomy.column[t]]) for o, t in FIRST_GUESS.items()
+             if t in anatomy.column}  # fmt: skip
+    guess.update(zip(("pelvis_tx", "pelvis_ty", "pelvis_tz"),
+                     (float(v) for v in OPENSIM_FROM_OURS @ values[:3]), strict=True))  # fmt: skip
+    return guess
 
 
 def plot_coordinates(mot: Path, png: Path) -> None:

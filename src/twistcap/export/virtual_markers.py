@@ -1,8 +1,9 @@
 """Virtual markers on the tracked body: joint centres and skin points, named as the markers of
 an OpenSim marker set, for OpenSim's scaling and inverse kinematics.
 
-Every marker is a point of the body model that moves with it (a joint centre rigidly with its
-segment, a vertex skinned as the mesh), so its trajectory is exact for the tracked motion. The
+Every marker is a point of the body model that moves rigidly with one segment (a joint centre,
+or a skin vertex's rest position on the segment that carries it most), so its trajectory is
+exact for the tracked motion and rigid on its segment, as a marker on a bone model is. The
 default names are those of Pose2Sim's BlazePose marker set (``data/opensim/``); a marker set
 that names a marker not defined here is refused, with the list.
 """
@@ -119,18 +120,14 @@ def virtual_markers(model: BodyModel, names: list[str]) -> VirtualMarkers:
     missing = [n for n, d in defs.items() if d is None]
     if missing:
         raise MarkerError(f"the body has no markers {missing}; it has {known_markers()}")
-    mesh = ModelPoints.from_mesh(model.mesh)
-    width = mesh.segments.shape[1]
-    rest, segs, wts = [], [], []
+    rest, segs = [], []
     for n in names:
         kind, i = defs[n]  # type: ignore[misc]
         if kind == "joint":
             rest.append(model.skeleton.centres_rest[i])
-            segs.append(np.eye(1, width, 0, dtype=np.int64)[0] * i)
-            wts.append(np.eye(1, width, 0)[0])
+            segs.append(i)
         else:
-            rest.append(mesh.points_rest[i])
-            segs.append(mesh.segments[i])
-            wts.append(mesh.weights[i])
-    return VirtualMarkers(tuple(names), ModelPoints(np.array(rest), np.array(segs),
-                                                    np.array(wts)))  # fmt: skip
+            rest.append(model.mesh.vertices_rest[i])
+            segs.append(int(np.argmax(model.mesh.weights[i])))
+    points = ModelPoints(np.array(rest), np.array(segs)[:, None], np.ones((len(names), 1)))
+    return VirtualMarkers(tuple(names), points)
