@@ -385,6 +385,7 @@ def bench_recording(frames: int = 30) -> None:
         )  # fmt: skip
         kps = [src.keypoints(k) for k in range(frames)]
         src.close()
+    _bench_person_calibration(rig, np.stack(kps), src.keypoint_set.names)
     P = np.stack([triangulate(rig, kp).points for kp in kps])
     model = fit_subject(load_default_human_cached(), src.keypoint_set, P).model
     pose = initial_pose(model, src.keypoint_set, P[0])
@@ -407,6 +408,19 @@ def bench_recording(frames: int = 30) -> None:
             wall / frames, wall / frames,
             note=f"{frames / wall:.2f} frames/s; share of the work: {parts}",
         )  # fmt: skip
+
+
+def _bench_person_calibration(rig, kps, names) -> None:
+    """The cameras posed from the recording's person (its detected keypoints; the detection is
+    the segmentation benchmark's)."""
+    from twistcap.calibration.person import person_extrinsics
+    from twistcap.camera import Camera, CameraRig
+
+    bare = CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
+                           for c in rig))  # fmt: skip
+    best, med = measure(lambda: person_extrinsics(bare, kps, names, 1.64), repeat=3)
+    report(f"camera poses from the person, recording, {kps.shape[0]} frames x 4 cameras", best,
+           med, note="keypoints detected beforehand")  # fmt: skip
 
 
 def _bench_angles(model, fits, tracking_s: float, covariance_s: float) -> None:

@@ -341,3 +341,25 @@ def test_the_recording_goes_through_opensim(detections, tmp_path, monkeypatch):
     assert markers.getNumRows() == FRAMES and markers.getNumColumns() == 25
     angles = opensim.Storage(str(out / "angles.mot"))
     assert angles.getSize() == FRAMES
+
+
+def test_the_recordings_cameras_from_its_person(tmp_path, capsys):
+    """`twistcap calibration extrinsics --person` on the example's first 30 frames, from the
+    Qualisys file's intrinsics only: the poses against the file's after the similarity the gauge
+    leaves free, and the person's keypoints triangulate at least as well as with the file's."""
+    from tests.test_person_calibration import _similarity
+    from twistcap.cli import main
+
+    out = tmp_path / "person.toml"
+    assert main(["calibration", "extrinsics", "--person", str(EXAMPLE / "track.toml"),
+                 "--height", "1.64", "--frames", "30", "--out", str(out)]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    recovered = load_calibration(out)
+    qualisys = fit_to_video_sizes(load_calibration(EXAMPLE / "Calib.qca.txt"), SIZES)
+    _, rot, centre, _ = _similarity(recovered, qualisys)
+    assert rot.max() < 5.0 and centre.max() < 250.0, (rot, centre)
+    import re
+
+    ours, theirs = map(float, re.search(r"reprojection: ([\d.]+) px with these cameras, "
+                                        r"([\d.]+) px", printed).groups())  # fmt: skip
+    assert ours <= theirs, printed

@@ -35,11 +35,19 @@ RANSAC_PX = 4.0
 HUBER_PX = 3.0
 BA_ITERATIONS = 50
 BA_RTOL = 1e-8  # the bundle stops when a step lowers its cost by less than this share
-FLOOR_SPREAD = 0.15  # the lowest foot points must spread this share of the body's length
+# the feet's contacts define the floor when they spread over this share of the body's length in
+# two directions, and this many times more than across the plane
+FLOOR_SPREAD = 0.05
+FLOOR_FLATNESS = 3.0
 NOSE_TO_STATURE = 0.906  # the default human's nose height over its stature, standing
-SOLE_KEYPOINTS = ("left_heel", "right_heel", "left_foot_index", "right_foot_index")
-FOOT_KEYPOINTS = (*SOLE_KEYPOINTS, "left_ankle", "right_ankle")
-HEAD_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear")
+# MediaPipe Pose's names and OpenPose BODY_25's
+SOLE_KEYPOINTS = ("left_heel", "right_heel", "left_foot_index", "right_foot_index",
+                  "LHeel", "RHeel", "LBigToe", "RBigToe", "LSmallToe", "RSmallToe")  # fmt: skip
+FOOT_KEYPOINTS = (*SOLE_KEYPOINTS, "left_ankle", "right_ankle", "LAnkle", "RAnkle")
+HEAD_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "Nose", "LEye",
+                  "REye", "LEar", "REar")  # fmt: skip
+NOSE = ("nose", "Nose")
+MIN_POINTS = 100  # scene points the bundle needs: a person who moves through the volume
 
 
 class PersonCalibrationError(ValueError):
@@ -279,41 +287,56 @@ def _adjust(cams: list[Camera], px: Array, poses: dict, X: Array, fixed: int) ->
     return poses, out
 
 
+def _floor(X: Array, frame: Array, sole: Array, up: Array, body: float) -> tuple[Array, Array]:
+    """The floor's unit normal and its contact points: per frame the lowest sole point (the
+    foot on the ground), a plane fitted to them (least squares, the normal re-estimated three
+    times); the body's mean axis ``up`` where the contacts do not spread over the floor in two
+    directions (a subject who stays on one spot)."""
+    normal = up
+    contacts = X[sole][:0]
+    for _ in range(3):
+        h = X @ normal
+        lows = []
+        for f in np.unique(frame[sole]):
+            idx = np.flatnonzero(sole & (frame == f))
+            lows.append(idx[np.argmin(h[idx])])
+        contacts = X[np.array(lows)]
+        if contacts.shape[0] < 10:
+            return up, contacts
+        lam, V = np.linalg.eigh(np.cov((contacts - contacts.mean(axis=0)).T))
+        thin, wide = np.sqrt(np.maximum(lam[:2], 0.0))
+        if wide < FLOOR_SPREAD * body or wide < FLOOR_FLATNESS * thin:
+            return up, contacts
+        normal = V[:, 0] if V[:, 0] @ up > 0 else -V[:, 0]
+    return normal, contacts
+
+
 def _world(cams: list[Camera], poses: dict, X: Array, names: tuple[str, ...], height_m: float,
            first: int) -> tuple[Array, Array, float]:  # fmt: skip
     """The similarity to the world: rotation ``M`` (rows x, y, z), origin ``o`` and scale ``s``
     with ``X_world = s M (X - o)`` (see the module docstring)."""
     K = len(names)
-    kp = np.arange(X.shape[0]) % K
+    kp, frame = np.arange(X.shape[0]) % K, np.arange(X.shape[0]) // K
     ok = np.all(np.isfinite(X), axis=1)
 
-    def points(which: tuple[str, ...]) -> Array:
-        idx = [names.index(n) for n in which if n in names]
-        return X[ok & np.isin(kp, idx)]
+    def mask(which: tuple[str, ...]) -> Array:
+        return ok & np.isin(kp, [names.index(n) for n in which if n in names])
 
-    feet, head = points(FOOT_KEYPOINTS), points(HEAD_KEYPOINTS)
-    soles = points(SOLE_KEYPOINTS)  # the floor: heels and toes, ankles where they are missing
-    soles = soles if soles.shape[0] >= 10 else feet
-    nose = points(("nose",))
-    if feet.shape[0] < 10 or head.shape[0] < 10 or nose.shape[0] < 10:
+    feet, head, nose = mask(FOOT_KEYPOINTS), mask(HEAD_KEYPOINTS), mask(NOSE)
+    sole = mask(SOLE_KEYPOINTS)  # the floor: heels and toes, ankles where they are missing
+    sole = sole if sole.sum() >= 10 else feet
+    if feet.sum() < 10 or head.sum() < 10 or nose.sum() < 10:
         raise PersonCalibrationError(
             "the floor and the scale need the person's feet (ankles, heels or toes) and nose "
-            f"in many frames; found {feet.shape[0]} foot and {nose.shape[0]} nose points"
+            f"in many frames; found {feet.sum()} foot and {nose.sum()} nose points"
         )
-    up = head.mean(axis=0) - feet.mean(axis=0)
+    up = X[head].mean(axis=0) - X[feet].mean(axis=0)
     body = float(np.linalg.norm(up))  # about the subject's height, in the bundle's units
-    up /= body
-    low = soles[soles @ up <= np.percentile(soles @ up, 20)]
-    lam, V = np.linalg.eigh(np.cov((low - low.mean(axis=0)).T))
-    # a plane through the lowest foot points where they spread over the floor in two
-    # directions; the body's mean axis where they do not (a subject who stays on one spot)
-    spread = np.sqrt(max(lam[1], 0.0))
-    normal = V[:, 0] if spread > FLOOR_SPREAD * body else up
-    normal = normal if normal @ up > 0 else -normal
-    h_floor = float(np.mean(low @ normal))
-    o = soles.mean(axis=0)
+    normal, contacts = _floor(X, frame, sole, up / body, body)
+    h_floor = float(np.median(contacts @ normal))
+    o = contacts.mean(axis=0)
     o = o - (o @ normal - h_floor) * normal
-    s = NOSE_TO_STATURE * height_m / float(np.percentile(nose @ normal - h_floor, 90))
+    s = NOSE_TO_STATURE * height_m / float(np.percentile(X[nose] @ normal - h_floor, 90))
     R0, t0 = poses[first]
     centre = -R0.T @ t0
     y = (centre - o) - ((centre - o) @ normal) * normal
@@ -339,6 +362,13 @@ def person_extrinsics(rig: CameraRig, keypoints: Array, names: tuple[str, ...],
     px = _observations(kp)
     xn = np.stack([_normalised(cam, px[c]) for c, cam in enumerate(cams)])
     poses, X, order = _incremental(cams, px, xn)
+    n_points = int(np.all(np.isfinite(X), axis=1).sum())
+    if n_points < MIN_POINTS:
+        raise PersonCalibrationError(
+            f"the keypoints of {kp.shape[0]} frames give {n_points} scene points in front of "
+            f"the cameras, fewer than {MIN_POINTS}: record the person walking through the "
+            "volume, over more frames"
+        )
     poses, X = _adjust(cams, px, poses, X, order[0])
     M, o, s = _world(cams, poses, X, names, height_m, order[0])
     posed, reproj, counts = [], {}, {}

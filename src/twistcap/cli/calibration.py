@@ -138,16 +138,40 @@ def cmd_calibration_intrinsics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _posed_by_person(args: argparse.Namespace) -> Any:
+    from twistcap.app.calibrate import person_calibration
+
+    if args.height is None:
+        raise SystemExit("--person needs --height: the subject's height in metres (the scale)")
+    result, check = person_calibration(Path(args.person), args.height, args.frames)
+    for cam in result.rig:
+        c = cam.centre_world
+        print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection median "
+              f"{result.reprojection_px[cam.name]:.2f} px over "
+              f"{result.observations[cam.name]} keypoints")  # fmt: skip
+    print(f"triangulation check, median reprojection: {check['recovered']:.2f} px with these "
+          f"cameras, {check['file']:.2f} px with the configuration's calibration")  # fmt: skip
+    return result.rig
+
+
 def cmd_calibration_extrinsics(args: argparse.Namespace) -> int:
     from twistcap.calibration import load_calibration, save_calibration
     from twistcap.calibration.extrinsics import load_scene_points, scene_point_extrinsics
 
-    rig = load_calibration(args.intrinsics)
-    posed, rms = scene_point_extrinsics(rig, load_scene_points(args.scene_points))
-    for cam in posed:
-        c = cam.centre_world
-        print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection RMS "
-              f"{rms[cam.name]:.2f} px")  # fmt: skip
+    if (args.scene_points is None) == (args.person is None):
+        raise SystemExit("give one method: --scene-points FILE --intrinsics CALIBRATION, or "
+                         "--person CONFIG.toml --height METRES")  # fmt: skip
+    if args.person is not None:
+        posed = _posed_by_person(args)
+    else:
+        if args.intrinsics is None:
+            raise SystemExit("--scene-points needs --intrinsics CALIBRATION")
+        rig = load_calibration(args.intrinsics)
+        posed, rms = scene_point_extrinsics(rig, load_scene_points(args.scene_points))
+        for cam in posed:
+            c = cam.centre_world
+            print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection RMS "
+                  f"{rms[cam.name]:.2f} px")  # fmt: skip
     out = Path(args.out)
     fmt = _out_format(out, args.to)
     save_calibration(out, posed, fmt)
@@ -219,16 +243,26 @@ def add_calibration_commands(sub: Any) -> None:
     intr.set_defaults(func=cmd_calibration_intrinsics)
     extr = csub.add_parser(
         "extrinsics",
-        help="the cameras' poses from scene points of known world coordinates",
-        description="Pose every camera of --intrinsics (their intrinsics kept) from scene points "
-        "of known world coordinates marked in its image (a TOML file: [points] name = [x, y, z] "
-        "in metres, [cameras.<name>] point = [u, v] in pixels; at least 6 per camera): a first "
-        "pose per camera by PnP, then one bundle adjustment with a robust loss. The points fix "
-        "the world frame.",
+        help="the cameras' poses from scene points of known world coordinates, or from the person",
+        description="Pose the cameras, their intrinsics kept. --scene-points: from scene points "
+        "of known world coordinates marked in each camera's image (a TOML file: [points] name = "
+        "[x, y, z] in metres, [cameras.<name>] point = [u, v] in pixels; at least 6 per camera) "
+        "and the intrinsics of --intrinsics; the points fix the world frame. --person: from the "
+        "2D keypoints of the person in a recording (a track configuration: its videos, its "
+        "calibration's intrinsics, not its poses), moving through the volume; the floor from "
+        "the feet, the scale from --height. Both end in one bundle adjustment with a robust "
+        "loss.",
     )
-    extr.add_argument("--scene-points", required=True, metavar="FILE", help="the points file")
-    extr.add_argument("--intrinsics", required=True, metavar="CALIBRATION",
-                      help="a calibration holding every camera's intrinsics")  # fmt: skip
+    extr.add_argument("--scene-points", default=None, metavar="FILE", help="the points file")
+    extr.add_argument("--intrinsics", default=None, metavar="CALIBRATION",
+                      help="with --scene-points: a calibration holding every camera's "
+                      "intrinsics")  # fmt: skip
+    extr.add_argument("--person", default=None, metavar="CONFIG",
+                      help="a track configuration whose recording shows one person")  # fmt: skip
+    extr.add_argument("--height", type=float, default=None, metavar="METRES",
+                      help="with --person: the subject's height, which sets the scale")  # fmt: skip
+    extr.add_argument("--frames", type=int, default=None, metavar="N",
+                      help="with --person: use the first N frames (default: all)")  # fmt: skip
     extr.add_argument("--out", required=True, help="the calibration file to write")
     extr.add_argument("--to", default=None, choices=["easymocap", "opencv-json", "toml"],
                       help="the format to write (default: the file's, or from its name)")  # fmt: skip

@@ -1,0 +1,106 @@
+"""Camera poses from the person alone: the synthetic studio (poses against the true rig after the
+similarity the gauge leaves free, the floor and the scale), and what it refuses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.helpers import unposed
+from twistcap import lie
+from twistcap.body.pose import Pose
+from twistcap.body.skeleton import JointKind
+from twistcap.calibration.person import (
+    NOSE_TO_STATURE,
+    PersonCalibrationError,
+    person_extrinsics,
+)
+from twistcap.camera import Camera, CameraRig, look_at, studio_ring
+from twistcap.keypoints.sets import MEDIAPIPE_POSE, keypoint_points
+from twistcap.sources.studio import SimulatedDetector
+
+
+def _walk(model, rng, n):
+    """``n`` upright poses spread over the floor (feet on it), each limb turned a little."""
+    sk = model.skeleton
+    out = []
+    for _ in range(n):
+        rest = Pose.identity(sk)
+        rot = rest.rotations.copy()
+        for j in sk.joints_of_kind(JointKind.BALL):
+            a = rng.normal(size=3)
+            rot[j] = lie.so3_exp(a / np.linalg.norm(a) * rng.uniform(0, 0.3))
+        heading = lie.so3_exp(np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)]))
+        root = lie.se3_from_rt(heading, np.array([*rng.uniform(-1.0, 1.0, 2), 0.0]))
+        out.append(Pose(root, rot, rest.angles))
+    return out
+
+
+def _similarity(got: CameraRig, truth: CameraRig):
+    """Umeyama's similarity from the recovered camera centres to the true ones: scale, and per
+    camera the rotation error (degrees) and centre error (mm) after it."""
+    A = np.array([c.centre_world for c in got])
+    B = np.array([c.centre_world for c in truth])
+    ma, mb = A.mean(axis=0), B.mean(axis=0)
+    U, S, Vt = np.linalg.svd((B - mb).T @ (A - ma))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    R = U @ D @ Vt
+    s = float(np.trace(np.diag(S) @ D) / np.sum((A - ma) ** 2))
+    centre = 1000 * np.linalg.norm(s * (A - ma) @ R.T + mb - B, axis=1)
+    rot = [np.degrees(np.linalg.norm(lie.so3_log(g.R_cam_world @ R.T @ t.R_cam_world.T)))
+           for g, t in zip(got, truth, strict=True)]  # fmt: skip
+    return s, np.array(rot), centre, R
+
+
+@pytest.fixture(scope="module")
+def studio(human):
+    rng = np.random.default_rng(7)
+    rig = studio_ring(8)
+    poses = _walk(human, rng, 60)
+    det = SimulatedDetector(human, rig, poses, sigma_px=1.0, dropout=0.05)
+    return rig, poses, np.stack([det.keypoints(k) for k in range(len(poses))])
+
+
+def test_the_studio_rig_from_its_person(human, studio):
+    rig, _, kps = studio
+    result = person_extrinsics(unposed(rig), kps, MEDIAPIPE_POSE.names, human.height)
+    s, rot, centre, R = _similarity(result.rig, rig)
+    # one-pixel noise: the poses up to a similarity, as far as the noise lets them
+    assert rot.max() < 0.1 and centre.max() < 10.0, (rot, centre)
+    # the bundle's residuals are the detector's noise (a 2-D Gaussian's median radius: 1.18 sigma)
+    assert all(0.9 < r < 1.5 for r in result.reprojection_px.values()), result.reprojection_px
+    # the gauge: the floor within a degree of the true one, the scale from the height within 2 %
+    assert np.degrees(np.arccos((R @ [0.0, 0.0, 1.0])[2])) < 1.0
+    assert s == pytest.approx(1.0, abs=0.02)
+    assert set(result.order) == set(rig.names)
+
+
+def test_the_nose_ratio_is_the_default_humans(human_full):
+    kp = keypoint_points(human_full, MEDIAPIPE_POSE)
+    names = [MEDIAPIPE_POSE.names[i] for i in kp.keypoint]
+    nose_z = kp.points.points_rest[names.index("nose"), 2]
+    floor = human_full.mesh.vertices_rest[:, 2].min()
+    assert NOSE_TO_STATURE == pytest.approx((nose_z - floor) / human_full.height, abs=0.002)
+
+
+def test_a_camera_that_never_sees_the_person_is_named(human, studio):
+    rig, poses, _ = studio
+    R, t = look_at(np.array([0.0, 8.0, 1.5]), np.array([0.0, 20.0, 1.5]))  # facing away
+    away = Camera("away", rig[0].K, rig[0].dist, R, t, rig[0].width, rig[0].height)
+    wide = CameraRig((*rig, away))
+    det = SimulatedDetector(human, wide, poses, sigma_px=1.0, dropout=0.05)
+    kps9 = np.stack([det.keypoints(k) for k in range(len(poses))])
+    with pytest.raises(PersonCalibrationError, match=r"\['away'\] share no view"):
+        person_extrinsics(unposed(wide), kps9, MEDIAPIPE_POSE.names, human.height)
+
+
+def test_too_little_of_the_person_is_refused(human, studio):
+    rig, _, kps = studio
+    with pytest.raises(PersonCalibrationError, match="no two cameras share"):
+        person_extrinsics(unposed(rig), kps[:1], MEDIAPIPE_POSE.names, human.height)
+    with pytest.raises(PersonCalibrationError, match=r"4 frames give .* fewer than 100"):
+        person_extrinsics(unposed(rig), kps[:4], MEDIAPIPE_POSE.names, human.height)
+    with pytest.raises(PersonCalibrationError, match=r"keypoints must be \(frames, 8 cameras"):
+        person_extrinsics(unposed(rig), kps[:, :4], MEDIAPIPE_POSE.names, human.height)
+    with pytest.raises(PersonCalibrationError, match="height must be positive"):
+        person_extrinsics(unposed(rig), kps, MEDIAPIPE_POSE.names, 0.0)
