@@ -241,6 +241,10 @@ def add_calibration_commands(sub: Any) -> None:
     intr.add_argument("--figures", default=None, metavar="DIR",
                       help="write each used view with its corners and their reprojections")  # fmt: skip
     intr.set_defaults(func=cmd_calibration_intrinsics)
+    _add_extrinsics(csub)
+
+
+def _add_extrinsics(csub: Any) -> None:
     extr = csub.add_parser(
         "extrinsics",
         help="the cameras' poses from scene points of known world coordinates, or from the person",
