@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from twistcap.app.demo import run_demo
+from twistcap.body.angle_sigma import SIGMA_CAP_DEG
 from twistcap.config import DemoConfig
 from twistcap.provenance import versions
 
@@ -93,7 +94,8 @@ def _case(out: Path, frames: int, noise: str, cameras: int, models: tuple[str, .
         result[model] = {
             "names": names,
             "rmse": np.sqrt(np.mean(E**2, axis=0)),
-            "within": float(np.mean(np.abs(E[:, 3:]) <= 2 * S[:, 3:])),
+            # over the (frame, angle) a frame determined: a sigma at the cap says it did not
+            "within": float(np.mean((np.abs(E[:, 3:]) <= 2 * S[:, 3:])[S[:, 3:] < SIGMA_CAP_DEG])),
             "sigma_median": np.median(S, axis=0),
         }
     return result
@@ -157,7 +159,9 @@ def main(argv: list[str] | None = None) -> int:
         "rotations), pooled; the truth's angles by the same decomposition of the rendered poses. "
         "Conventions: [angles.md](angles.md).", "",
         "## RMSE per angle, eight cameras", "", *_rmse_table(cases), "",
-        "## Share of (frame, angle) whose error is within 2 sigma", "", *_within_table(cases), "",
+        "## Share of (frame, angle) whose error is within 2 sigma", "",
+        "Over the angles a frame determined (a sigma at its 180-degree cap says it did not).", "",
+        *_within_table(cases), "",
         "## Sigma and error with fewer cameras (clean, ball joints)", "",
         *_camera_table(by_cameras), "",
         "## OpenSim's inverse kinematics on the virtual markers (clean, eight cameras)", "",

@@ -21,6 +21,8 @@ def person_calibration(config: Path, height_m: float,
     frames (all by default; the configuration's detections cache is used when it has one), with
     the calibration's intrinsics and not its poses; and the triangulation check's median
     reprojection (px) with the recovered rig and, for comparison, with the file's."""
+    if frames is not None and frames < 1:
+        raise ConfigError(f"--frames must be at least 1, got {frames}")
     cfg = load_config(config)
     where = str(config)
     rig, _ = open_calibration(cfg, where)

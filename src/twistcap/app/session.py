@@ -12,7 +12,7 @@ from typing import Any
 
 from twistcap.config import RESOLVED, ConfigError, differences, to_dict, to_toml
 from twistcap.prepare import Prepared
-from twistcap.run.folder import POSES, RUN_FILES, RUN_FORMAT
+from twistcap.run.folder import OPENSIM_DIR, POSES, RUN_FILES, RUN_FORMAT
 from twistcap.run.opensim_step import check_opensim_files
 from twistcap.run.tracking import Display, Exported, RunOptions, run_tracking
 from twistcap.sources.base import FrameSource
@@ -59,6 +59,7 @@ def begin(out: Path, config: Any, resume: bool, runs: list[Path]) -> bool:
     for folder in runs:
         for name in (*RUN_FILES, RESOLVED):
             (folder / name).unlink(missing_ok=True)
+        shutil.rmtree(folder / OPENSIM_DIR, ignore_errors=True)
     if any((out / PREPARED).rglob("prepared.json")):  # only a preparation of twistcap's
         shutil.rmtree(out / PREPARED)
     out.mkdir(parents=True, exist_ok=True)

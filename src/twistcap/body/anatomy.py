@@ -25,8 +25,8 @@ X = -y, Y = z, Z = -x for the pelvis and the trunk.
 
 Joints are recognised by the default human's (CMU) names; other ball, saddle and revolute joints
 get generic columns (``<joint>_z``, ``_x``, ``_y`` for a Z-X-Y decomposition of their rotation
-between world-aligned frames; ``<joint>_1``, ``_2``; ``<joint>_angle``). ``docs/angles.md`` has
-the table of every angle.
+between frames with the lab's ISB axes, not mirrored; ``<joint>_1``, ``_2``; ``<joint>_angle``).
+``docs/angles.md`` has the table of every angle.
 """
 
 from __future__ import annotations
@@ -261,6 +261,7 @@ def anatomy_of(model: BodyModel) -> Anatomy:
         base, side = _side(name)
         kind = JointKind(sk.kinds[j])
         prefix, _, labels = _KNOWN.get(base, (name, "", ()))
+        side = side if base in _KNOWN else ""  # a joint of another model: named as it is
         column = len(names)
         if kind in (JointKind.ROOT, JointKind.BALL):
             labels = labels if len(labels) == 3 else ("z", "x", "y")

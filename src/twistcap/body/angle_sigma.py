@@ -35,10 +35,13 @@ STEP = 1e-6  # the central differences' step (radians, metres)
 
 
 def parameter_covariance(AtA: Array, weighted_sse: float, n_residuals: int) -> Array:
-    """``(P, P)`` ``s^2 (A^T A)^-1`` with ``s^2 = weighted_sse / (n_residuals - P)`` (at least
-    one degree of freedom); undetermined directions get ``1 / (EIGEN_FLOOR * max eigenvalue)``."""
+    """``(P, P)`` ``s^2 (A^T A)^-1`` with ``s^2 = weighted_sse / (n_residuals - P)``;
+    undetermined directions get ``1 / (EIGEN_FLOOR * max eigenvalue)``, and with no more
+    residuals than parameters (no estimate of ``s^2``) every direction is undetermined."""
     P = AtA.shape[0]
-    s2 = weighted_sse / max(n_residuals - P, 1)
+    if n_residuals <= P:
+        return np.eye(P) / EIGEN_FLOOR
+    s2 = weighted_sse / (n_residuals - P)
     lam, V = np.linalg.eigh(0.5 * (AtA + AtA.T))
     top = max(float(lam.max()), 1e-300)
     inv = 1.0 / np.maximum(lam, EIGEN_FLOOR * top)

@@ -6,14 +6,15 @@ are built incrementally, as structure from motion does: the camera pair with the
 essential-matrix inliers first (OpenCV's ``findEssentialMat`` and ``recoverPose`` on normalised
 coordinates), its points triangulated; then, one at a time, the camera that sees most of the
 points so far, posed by PnP with RANSAC, and the new points triangulated. One bundle adjustment
-(scipy's ``least_squares``, sparse Jacobian, Huber loss) then refines every pose (the first
-camera held) and every point on the reprojection errors in pixels.
+then refines every pose (the first posed camera held) and every point on the reprojection errors
+in pixels: Levenberg-Marquardt with Huber weights, the points eliminated in each step by a Schur
+complement (written here: scipy's generic ``least_squares`` converged slowly on it).
 
 The result is known up to a similarity: the scale comes from the subject's height (the nose's
 height when standing, the 90th percentile over the frames, against the default human's ratio of
 nose height to stature), the floor from the feet (a plane through the lowest ankle, heel and
 toe points, z up from it towards the head), the origin under the subject's mean position and +y
-horizontal towards the first camera.
+horizontal towards the first camera posed (the first of :attr:`PersonCalibration.order`).
 """
 
 from __future__ import annotations
@@ -293,7 +294,6 @@ def _floor(X: Array, frame: Array, sole: Array, up: Array, body: float) -> tuple
     times); the body's mean axis ``up`` where the contacts do not spread over the floor in two
     directions (a subject who stays on one spot)."""
     normal = up
-    contacts = X[sole][:0]
     for _ in range(3):
         h = X @ normal
         lows = []
@@ -311,7 +311,7 @@ def _floor(X: Array, frame: Array, sole: Array, up: Array, body: float) -> tuple
     return normal, contacts
 
 
-def _world(cams: list[Camera], poses: dict, X: Array, names: tuple[str, ...], height_m: float,
+def _world(poses: dict, X: Array, names: tuple[str, ...], height_m: float,
            first: int) -> tuple[Array, Array, float]:  # fmt: skip
     """The similarity to the world: rotation ``M`` (rows x, y, z), origin ``o`` and scale ``s``
     with ``X_world = s M (X - o)`` (see the module docstring)."""
@@ -359,6 +359,9 @@ def person_extrinsics(rig: CameraRig, keypoints: Array, names: tuple[str, ...],
         )
     if not height_m > 0:
         raise PersonCalibrationError(f"the subject's height must be positive, got {height_m}")
+    if len(cams) < 2:
+        raise PersonCalibrationError(f"{len(cams)} camera: posing from the person needs two or "
+                                     "more that see it at once")  # fmt: skip
     px = _observations(kp)
     xn = np.stack([_normalised(cam, px[c]) for c, cam in enumerate(cams)])
     poses, X, order = _incremental(cams, px, xn)
@@ -370,7 +373,7 @@ def person_extrinsics(rig: CameraRig, keypoints: Array, names: tuple[str, ...],
             "volume, over more frames"
         )
     poses, X = _adjust(cams, px, poses, X, order[0])
-    M, o, s = _world(cams, poses, X, names, height_m, order[0])
+    M, o, s = _world(poses, X, names, height_m, order[0])
     posed, reproj, counts = [], {}, {}
     X_world = s * (X - o) @ M.T
     for c, cam in enumerate(cams):

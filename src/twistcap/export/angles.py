@@ -1,6 +1,7 @@
 """The anatomical angles of a run as ``angles.csv`` and an OpenSim motion file ``angles.mot``.
 
-``angles.csv``: ``frame, time_s``, then per angle its value and ``<name>_sigma`` (1-sigma, same
+``angles.csv``: ``frame, time_s`` (the input's clock: frame over the input's rate, as
+``joints.trc``), then per angle its value and ``<name>_sigma`` (1-sigma, same
 unit), then ``near_singularity`` (the Cardan joints whose middle angle is near +-90 degrees in
 that frame, space-separated). Angles in degrees; the pelvis translations in metres in
 twistcap's world (z up), as ``joints.csv``.

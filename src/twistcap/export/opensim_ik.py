@@ -77,6 +77,7 @@ def _opensim() -> Any:
             "the OpenSim step needs OpenSim's Python package: pip install 'twistcap[opensim]'"
         ) from None
     opensim.Logger.setLevelString("off")
+    opensim.Logger.removeFileSink()  # else it writes opensim.log into the working folder
     return opensim
 
 
@@ -111,8 +112,18 @@ def _quiet_stdout() -> Iterator[None]:
             os.dup2(null.fileno(), 1)
         yield
     finally:
+        _flush_c_stdout()  # what OpenSim buffered goes to /dev/null, not to the restored fd
         os.dup2(saved, 1)
         os.close(saved)
+
+
+def _flush_c_stdout() -> None:
+    import ctypes
+
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # no C library to ask: nothing buffered to lose
+        pass
 
 
 def _range(osim: Any, t0: float, t1: float) -> Any:
@@ -171,8 +182,9 @@ def _scale(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: float,
     placer.setOutputModelFileName("model_scaled.osim")
     placer.setOutputMotionFileName("")
     placer.setOutputMarkerFileName("")
-    tool.run()  # its result says nothing when the placer is off: the file is what counts
-    if not (out / "model_scaled.osim").exists():
+    (out / "model_scaled.osim").unlink(missing_ok=True)  # not an earlier pass's
+    ok = tool.run()  # false whenever the placer is off: then the file is what counts
+    if not (out / "model_scaled.osim").exists() or (place_at is not None and not ok):
         raise OpenSimError(f"OpenSim's scaling failed on {out / 'markers.trc'}")
 
 
@@ -230,9 +242,10 @@ def check_files(model_file: Path = MODEL, marker_set: Path = MARKER_SET) -> None
 
 def run_opensim(out: Path, model: BodyModel, poses: list[Pose], frames: NDArray[np.int64],
                 fps: float, *, mass_kg: float, model_file: Path = MODEL,
-                marker_set: Path = MARKER_SET) -> dict[str, Any]:  # fmt: skip
+                marker_set: Path = MARKER_SET, input_fps: float | None = None) -> dict[str, Any]:  # fmt: skip
     """The steps into ``out`` (created) for ``model`` at ``poses`` (the input's
-    ``frames``, ``fps`` frames a second); returns the marker errors per frame (metres),
+    ``frames``, ``fps`` frames a second, times on the input's clock at ``input_fps``, by default
+    ``fps``, as ``joints.trc``'s); returns the marker errors per frame (metres),
     ``{"rms_m": (N,), "max_m": (N,)}``."""
     osim = _opensim()
     load_model(osim, model_file)  # a model OpenSim cannot read is named before any work
@@ -240,32 +253,45 @@ def run_opensim(out: Path, model: BodyModel, poses: list[Pose], frames: NDArray[
     out = out.resolve()  # OpenSim's tools change into their setup's folder while they run
     out.mkdir(parents=True, exist_ok=True)
     positions = markers.positions(model, poses)
-    write_trc(out / "markers.trc", list(markers.names), positions, fps, frames)
+    write_trc(out / "markers.trc", list(markers.names), positions, fps, frames, input_fps)
     # every marker free to move when it is placed on the scaled model
     text = marker_set.read_text().replace("<fixed>true</fixed>", "<fixed>false</fixed>")
     (out / "markerset.xml").write_text(text)
     times = read_trc_times(out / "markers.trc")
-    with _quiet_stdout():  # the scale tool prints the model's inventory
-        # a first pass with the model's own markers finds OpenSim's pose at every frame; the
-        # markers are then placed in that pose at the frame it fits best, and the second pass
-        # is the result
-        _scale(osim, out, model_file, times, mass_kg)
-        first = _inverse_kinematics(osim, out, times, "ik_first", _first_guess(model, poses[0]))
-        err_labels, err = read_sto(out / "ik_first_ik_marker_errors.sto")
-        k = min(int(np.argmin(err[:, err_labels.index("marker_error_RMS")])), times.size - 2)
-        labels, rows = read_sto(first)
-        _scale(osim, out, model_file, times, mass_kg, (float(times[k]), float(times[k + 1])),
-               first.name, tuple(labels[1:]))  # fmt: skip
-        start = dict(zip(labels[1:], rows[0, 1:], strict=True))
-        _inverse_kinematics(osim, out, times, "ik", start)
+    try:
+        with _quiet_stdout():  # the scale tool prints the model's inventory
+            _passes(osim, out, model, poses, times, model_file, mass_kg)
+    finally:
+        for name in (SCALING_SETUP.name, IK_SETUP.name, "model_ik_start.osim", "ik_first.mot",
+                     "ik_first_ik_marker_errors.sto"):  # fmt: skip
+            (out / name).unlink(missing_ok=True)
     shutil.move(out / "ik_ik_marker_errors.sto", out / "ik_marker_errors.sto")
-    for name in (SCALING_SETUP.name, IK_SETUP.name, "model_ik_start.osim", "ik_first.mot",
-                 "ik_first_ik_marker_errors.sto"):  # fmt: skip
-        (out / name).unlink(missing_ok=True)
     labels, errors = read_sto(out / "ik_marker_errors.sto")
     plot_coordinates(out / "ik.mot", out / "ik_coordinates.png")
     return {"rms_m": errors[:, labels.index("marker_error_RMS")],
             "max_m": errors[:, labels.index("marker_error_max")]}  # fmt: skip
+
+
+def _passes(
+    osim: Any,
+    out: Path,
+    model: BodyModel,
+    poses: list[Pose],
+    times: Array,
+    model_file: Path,
+    mass_kg: float,
+) -> None:
+    """Scaling and the two IK passes: a first with the model's own markers finds OpenSim's pose
+    at every frame; the markers are then placed in that pose at the frame it fits best, and the
+    second pass, from the first's first frame, is the result (``ik.mot``)."""
+    _scale(osim, out, model_file, times, mass_kg)
+    first = _inverse_kinematics(osim, out, times, "ik_first", _first_guess(model, poses[0]))
+    err_labels, err = read_sto(out / "ik_first_ik_marker_errors.sto")
+    k = min(int(np.argmin(err[:, err_labels.index("marker_error_RMS")])), times.size - 2)
+    labels, rows = read_sto(first)
+    _scale(osim, out, model_file, times, mass_kg, (float(times[k]), float(times[k + 1])),
+           first.name, tuple(labels[1:]))  # fmt: skip
+    _inverse_kinematics(osim, out, times, "ik", dict(zip(labels[1:], rows[0, 1:], strict=True)))
 
 
 def _first_guess(model: BodyModel, pose: Pose) -> dict[str, float]:

@@ -23,7 +23,7 @@ Array = NDArray[np.float64]
 
 _BACK, _FRONT, _DOWN = np.array([0.0, 1.0, 0.0]), np.array([0.0, -1.0, 0.0]), np.array([0, 0, -1.0])
 
-# marker -> ("joint", joint) or ("vertex", segment, direction, lateral band (x range) or None)
+# marker (without its side) -> ("joint", joint) or ("vertex", segment, direction)
 _SIDED = {
     "Shoulder": ("joint", "Arm"),
     "Elbow": ("joint", "ForeArm"),
@@ -56,16 +56,11 @@ class VirtualMarkers:
         return np.array([self.points.positions(model.kinematics(p)) for p in poses])
 
 
-def _extreme_vertex(model: BodyModel, segment: str, direction: Array,
-                    band: tuple[float, float] | None = None) -> int:  # fmt: skip
-    """The rest vertex carried mostly by ``segment`` that lies furthest along ``direction``
-    (within the lateral ``band`` of |x|, on the segment's side, when given)."""
+def _extreme_vertex(model: BodyModel, segment: str, direction: Array) -> int:
+    """The rest vertex carried mostly by ``segment`` that lies furthest along ``direction``."""
     j = model.skeleton.index(segment)
     V = model.mesh.vertices_rest
-    keep = model.mesh.weights[:, j] > 0.5
-    if band is not None:
-        keep &= (np.abs(V[:, 0]) >= band[0]) & (np.abs(V[:, 0]) <= band[1])
-    idx = np.flatnonzero(keep)
+    idx = np.flatnonzero(model.mesh.weights[:, j] > 0.5)
     if idx.size == 0:
         raise MarkerError(f"segment {segment!r} carries no skin to put a marker on")
     return int(idx[np.argmax(V[idx] @ direction)])

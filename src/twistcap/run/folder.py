@@ -14,7 +14,8 @@ Layout (``DIR/``):
   (positions in the run's input), ``notes``, ``camera_names``, ``fps``; and the diagnostics as
   arrays (the columns of ``diagnostics.csv``; ``joint_error_mm`` and ``rotation_error_deg``
   ``(N, J)`` with ground truth; ``keypoint_px`` ``(N, C)`` and ``keypoint_swapped`` with
-  keypoints), ``angle_sigma`` ``(N, A)`` (1-sigma of each anatomical angle, named in ``angle_names``).
+  keypoints), ``angle_sigma`` ``(N, A)`` (1-sigma of each anatomical angle, named in
+  ``angle_names``) and, with the studio's truth, ``angle_error`` ``(N, A)``.
   Rewritten atomically after every frame: it is the record a resumed run continues from.
 * ``diagnostics.csv``: per frame: ICP rounds, solver iterations, mean match distance (px),
   condition number of A, seconds, correspondences and silhouette IoU per camera, and the errors
@@ -39,6 +40,7 @@ Layout (``DIR/``):
 from __future__ import annotations
 
 import csv
+import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,6 +69,7 @@ MOTION_GLB = "motion.glb"
 ANGLES = "angles.csv"
 ANGLES_MOT = "angles.mot"
 REPORT = "report.html"
+OPENSIM_DIR = "opensim"
 RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB,
              ANGLES, ANGLES_MOT, REPORT)  # fmt: skip
 RUN_FORMAT = 3  # summary.json's run_format: the layout of a run folder that --resume continues
@@ -108,7 +111,7 @@ class FrameRecord:
             object.__setattr__(self, "index", self.frame)
 
 
-def _input_step(frames: NDArray[np.int64], index: NDArray[np.int64]) -> int:
+def input_step(frames: NDArray[np.int64], index: NDArray[np.int64]) -> int:
     """How many input frames one step of the run spans (its stride): ``n`` when the input's
     frame numbers are ``frames[0] + n * (index - index[0])`` for the positions ``index`` in the
     run, else 1 (the exports then take the frame numbers as they are)."""
@@ -181,6 +184,7 @@ class RunFolder:
         else:
             for name in RUN_FILES[1:]:
                 (self.path / name).unlink(missing_ok=True)
+            shutil.rmtree(self.path / OPENSIM_DIR, ignore_errors=True)
             # a new run over an old folder: the old run's figures go too (not a resumed run's,
             # whose figures are rewritten at the end anyway)
             for pattern in ("overlays/*.png", "overlays/*.mp4", "plots/*.png"):
@@ -439,9 +443,10 @@ class RunFolder:
         joints = np.array([r.joints_world for r in self.records])
         frames = np.array([r.frame for r in self.records], dtype=np.int64)
         index = np.array([r.index for r in self.records], dtype=np.int64)
-        step = _input_step(frames, index)
+        step = input_step(frames, index)
         times_s = run_times_s(index, self.fps)
         values, flags = self.anatomy.angles(poses)  # decomposed here, for the files only
+        clock_s = frames / (self.fps * step)  # the input's clock, as joints.trc's and OpenSim's
         exports = (
             (MOTION, lambda p: write_bvh(p, self.export_model, poses, self.fps)),
             # rows at the run's rate, times on the input's clock
@@ -452,10 +457,10 @@ class RunFolder:
             (
                 ANGLES,
                 lambda p: write_angles_csv(
-                    p, self.anatomy, frames, times_s, values, self.angle_sigma(), flags
+                    p, self.anatomy, frames, clock_s, values, self.angle_sigma(), flags
                 ),
             ),
-            (ANGLES_MOT, lambda p: write_mot(p, self.anatomy, times_s, values)),
+            (ANGLES_MOT, lambda p: write_mot(p, self.anatomy, clock_s, values)),
         )
         for name, write in exports:
             try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -9,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from twistcap.body.model import BodyModel
-from twistcap.run.folder import RunFolder
+from twistcap.run.folder import OPENSIM_DIR, RunFolder, input_step
 from twistcap.run.options import RunOptions
 
 
@@ -40,22 +41,27 @@ def _opensim_files(run: RunOptions) -> tuple[Path, Path]:
 def write_opensim(folder: RunFolder, run: RunOptions, summary: dict[str, Any]) -> None:
     """``opensim/`` and its marker errors in the summary; a failure of OpenSim's tools is said
     in the summary, not raised (the tracking is done and kept)."""
-    from twistcap.export.opensim_ik import run_opensim
+    from twistcap.export.opensim_ik import OpenSimError, run_opensim
 
     t0 = time.perf_counter()
     recs = folder.records
+    frames = np.array([r.frame for r in recs], dtype=np.int64)
+    index = np.array([r.index for r in recs], dtype=np.int64)
     try:
         err = run_opensim(
-            folder.path / "opensim", folder.export_model, [folder.to_export(r.pose) for r in recs],
-            np.array([r.frame for r in recs], dtype=np.int64), folder.fps,
+            folder.path / OPENSIM_DIR, folder.export_model,
+            [folder.to_export(r.pose) for r in recs], frames, folder.fps,
             mass_kg=run.subject_mass_kg, model_file=_opensim_files(run)[0],
             marker_set=_opensim_files(run)[1],
+            input_fps=folder.fps * input_step(frames, index),
         )  # fmt: skip
         summary["opensim"] = {
             "marker_rms_mm": {"median": 1000 * float(np.median(err["rms_m"])),
                               "max": 1000 * float(np.max(err["rms_m"]))},
             "marker_max_mm": 1000 * float(np.max(err["max_m"])),
         }  # fmt: skip
-    except Exception as e:  # OpenSim's tools raise RuntimeError with their own messages
+    except (OpenSimError, RuntimeError, OSError) as e:  # OpenSim's tools: RuntimeError
         summary["opensim_skipped"] = f"{type(e).__name__}: {e}"
+        print(f"warning: the OpenSim step did not finish ({summary['opensim_skipped']}); the "
+              "tracking is kept", file=sys.stderr)  # fmt: skip
     summary.setdefault("timings", {})["opensim_s_this_session"] = time.perf_counter() - t0

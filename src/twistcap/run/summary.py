@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from twistcap.body.angle_sigma import SIGMA_CAP_DEG
 from twistcap.run.folder import FrameRecord
 from twistcap.track.icp import FrameFit
 
@@ -137,12 +138,14 @@ def _truth_figures(records: Sequence[FrameRecord], joint_names: Sequence[str]) -
 
 def _angle_figures(records: Sequence[FrameRecord], angle_names: Sequence[str]) -> dict:
     """Per anatomical angle: the RMSE against the truth (degrees; metres for translations) and
-    the fraction of frames whose error is within two of its sigmas."""
+    the fraction of (frame, angle) whose error is within two of its sigmas, over the angles a
+    frame determined (a sigma at the cap says it did not)."""
     E = np.array([r.angle_error for r in records])  # (N, A)
     S = np.array([r.angle_sigma for r in records])
-    within = np.abs(E) <= 2 * S
+    determined = S[:, 3:] < SIGMA_CAP_DEG
+    within = (np.abs(E[:, 3:]) <= 2 * S[:, 3:])[determined]
     return {
         "angle_rmse": {n: float(np.sqrt(np.mean(E[:, i] ** 2))) for i, n in enumerate(angle_names)},
-        "angle_within_2sigma": float(within[:, 3:].mean()),
+        "angle_within_2sigma": float(within.mean()) if within.size else None,
         "angle_median_sigma": {n: float(np.median(S[:, i])) for i, n in enumerate(angle_names)},
     }

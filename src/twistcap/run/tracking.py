@@ -131,6 +131,8 @@ def run_tracking(
     _check_inputs(model, source, truth, fps, icp)
     exported = exported or Exported(model, lambda p: p)
     kset = getattr(source, "keypoint_set", None)
+    if run.opensim:  # a body without the marker set's markers is said before anything is written
+        check_opensim(exported.model, run)
     fitter, kset = _fitter(model, rig, icp, kset)
     folder = RunFolder(
         out, model, rig, fps, ground_truth=truth is not None, resume=resume,
@@ -142,8 +144,6 @@ def run_tracking(
             f"{folder.path}: the run has {folder.frames_done} frames but the input only "
             f"{n_frames}; resume needs the same input"
         )
-    if run.opensim:  # a model or marker set OpenSim cannot use is said before any tracking
-        check_opensim(exported.model, run)
     session = _Session(model, rig, source, fitter, folder, icp, run, exported, truth, display)
     base = {
         "run_format": RUN_FORMAT,
