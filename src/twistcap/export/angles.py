@@ -8,9 +8,9 @@ twistcap's world (z up), as ``joints.csv``.
 
 ``angles.mot``: OpenSim's Storage text format (``inDegrees=yes``), one column per angle, named
 as in the CSV; the pelvis translations in OpenSim's ground axes (y up, facing +x), as
-``joints.trc``. The pelvis angles (Z-X-Y against the lab) are OpenSim's ``pelvis_tilt``,
-``pelvis_list`` and ``pelvis_rotation``; the other columns are twistcap's own joint
-coordinates (``docs/angles.md``), not those of an OpenSim model.
+``joints.trc``. The pelvis angles (Z-X-Y against the lab) follow OpenSim's ``pelvis_tilt``,
+``pelvis_list`` and ``pelvis_rotation`` in sequence and sign; every column is twistcap's own
+joint coordinate (``docs/angles.md``), with its zeros, not an OpenSim model's.
 """
 
 from __future__ import annotations
