@@ -414,11 +414,9 @@ def _bench_person_calibration(rig, kps, names) -> None:
     """The cameras posed from the recording's person (its detected keypoints; the detection is
     the segmentation benchmark's)."""
     from twistcap.calibration.person import person_extrinsics
-    from twistcap.camera import Camera, CameraRig
 
-    bare = CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
-                           for c in rig))  # fmt: skip
-    best, med = measure(lambda: person_extrinsics(bare, kps, names, 1.64), repeat=3)
+    # the rig's poses are not read: its intrinsics only
+    best, med = measure(lambda: person_extrinsics(rig, kps, names, 1.64), repeat=3)
     report(f"camera poses from the person, recording, {kps.shape[0]} frames x 4 cameras", best,
            med, note="keypoints detected beforehand")  # fmt: skip
 

@@ -9,7 +9,6 @@ import numpy as np
 
 from twistcap.app.inputs import close_source, open_calibration, open_source
 from twistcap.calibration.person import PersonCalibration, person_extrinsics
-from twistcap.camera import Camera, CameraRig
 from twistcap.config import ConfigError, load_config
 from twistcap.keypoints.triangulate import triangulate
 from twistcap.sources.base import source_keypoints
@@ -37,9 +36,7 @@ def person_calibration(config: Path, height_m: float,
             names = source.keypoint_set.names  # type: ignore[attr-defined]
         finally:
             close_source(source)
-    bare = CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
-                           for c in rig))  # fmt: skip
-    result = person_extrinsics(bare, kps, names, height_m)
+    result = person_extrinsics(rig, kps, names, height_m)  # its poses are not read
     check = {label: float(np.nanmedian(np.concatenate(
         [triangulate(r, kp).reprojection_px.ravel() for kp in kps])))
         for label, r in (("recovered", result.rig), ("file", rig))}  # fmt: skip

@@ -349,7 +349,8 @@ def person_extrinsics(rig: CameraRig, keypoints: Array, names: tuple[str, ...],
                       height_m: float) -> PersonCalibration:  # fmt: skip
     """``rig``'s cameras posed from ``keypoints`` ``(F, C, K, 3)`` (pixels and confidence of the
     keypoints ``names``, e.g. MediaPipe Pose's, of one person; the intrinsics are ``rig``'s and
-    kept), the world fixed by the floor under the person and the scale by ``height_m``."""
+    kept, its poses are not read), the world fixed by the floor under the person and the scale
+    by ``height_m``."""
     kp = np.asarray(keypoints, dtype=np.float64)
     cams = list(rig)
     if kp.ndim != 4 or kp.shape[1] != len(cams) or kp.shape[2] != len(names) or kp.shape[3] != 3:

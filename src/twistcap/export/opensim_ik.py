@@ -24,12 +24,8 @@ Files, in ``opensim/``: ``markers.trc``, ``markerset.xml`` (the marker set as us
 
 from __future__ import annotations
 
-import contextlib
-import os
 import re
 import shutil
-import sys
-from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -42,6 +38,7 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.export.trc import OPENSIM_FROM_OURS, write_trc
 from twistcap.export.virtual_markers import check_names, virtual_markers
+from twistcap.native import native_output_silenced
 
 Array = NDArray[np.float64]
 
@@ -100,30 +97,6 @@ def load_model(osim: Any, path: Path) -> Any:
     except Exception as e:  # OpenSim raises RuntimeError with its own message
         raise OpenSimError(f"{path}: OpenSim cannot load this model ({e})") from None
     return model
-
-
-@contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """The process's standard output (OpenSim's C++ writes to it) sent to /dev/null."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-        yield
-    finally:
-        _flush_c_stdout()  # what OpenSim buffered goes to /dev/null, not to the restored fd
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
-def _flush_c_stdout() -> None:
-    import ctypes
-
-    try:
-        ctypes.CDLL(None).fflush(None)
-    except (OSError, AttributeError):  # no C library to ask: nothing buffered to lose
-        pass
 
 
 def _range(osim: Any, t0: float, t1: float) -> Any:
@@ -259,7 +232,7 @@ def run_opensim(out: Path, model: BodyModel, poses: list[Pose], frames: NDArray[
     (out / "markerset.xml").write_text(text)
     times = read_trc_times(out / "markers.trc")
     try:
-        with _quiet_stdout():  # the scale tool prints the model's inventory
+        with native_output_silenced(1):  # the scale tool prints the model's inventory
             _passes(osim, out, model, poses, times, model_file, mass_kg)
     finally:
         for name in (SCALING_SETUP.name, IK_SETUP.name, "model_ik_start.osim", "ik_first.mot",

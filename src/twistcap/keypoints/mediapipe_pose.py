@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import sys
 import warnings
-from collections.abc import Iterator
 from typing import Any
 
 import cv2
@@ -26,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twistcap.keypoints.sets import MEDIAPIPE_POSE, no_detection
+from twistcap.native import native_output_silenced
 from twistcap.silhouette.masks import clean_mask
 
 Image = NDArray[np.uint8]
@@ -33,22 +32,6 @@ Mask = NDArray[np.bool_]
 Array = NDArray[np.float64]
 
 INSTALL_HINT = "person segmentation needs the video extra: pip install 'twistcap[video]'"
-
-
-@contextlib.contextmanager
-def _native_stderr_silenced() -> Iterator[None]:
-    """Silence what MediaPipe's C++ side prints on file descriptor 2 while it builds and first
-    runs its graph (TensorFlow Lite and absl notices that precede absl's own log set-up and
-    mean nothing to a user). Python exceptions pass through unchanged."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
 
 
 def mediapipe_available() -> bool:
@@ -63,7 +46,8 @@ def _import_pose_solution() -> Any:
     os.environ.setdefault("GLOG_minloglevel", "2")  # MediaPipe's C++ logging: errors only
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     try:
-        with _native_stderr_silenced(), warnings.catch_warnings():
+        # TensorFlow Lite's and absl's notices precede absl's own log set-up: silenced
+        with native_output_silenced(2), warnings.catch_warnings():
             warnings.simplefilter("ignore")
             from mediapipe.python.solutions import pose
     except ImportError as e:
@@ -106,7 +90,7 @@ class MediaPipePose:
         # start-up notices in between
         self._quiet.close()
         self._quiet = contextlib.ExitStack()
-        self._quiet.enter_context(_native_stderr_silenced())
+        self._quiet.enter_context(native_output_silenced(2))
         try:
             self._pose = self._pose_module.Pose(
                 static_image_mode=not SMOOTH,

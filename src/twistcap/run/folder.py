@@ -415,6 +415,13 @@ class RunFolder:
 
         atomic_write(self.path / POSES, write)
 
+    def input_clock(self) -> tuple[NDArray[np.int64], int]:
+        """The records' input frame numbers and the stride between them (:func:`input_step`):
+        a frame's time on the input's clock is ``frame / (fps * stride)``, as in joints.trc."""
+        frames = np.array([r.frame for r in self.records], dtype=np.int64)
+        index = np.array([r.index for r in self.records], dtype=np.int64)
+        return frames, input_step(frames, index)
+
     def angle_sigma(self) -> Array:
         """``(N, A)`` the records' angle sigmas (the cap, undetermined, where a frame has none)."""
         A = len(self.anatomy.names)
@@ -441,9 +448,8 @@ class RunFolder:
         poses = [self.to_export(r.pose) for r in self.records]
         names = self.export_model.skeleton.names
         joints = np.array([r.joints_world for r in self.records])
-        frames = np.array([r.frame for r in self.records], dtype=np.int64)
+        frames, step = self.input_clock()
         index = np.array([r.index for r in self.records], dtype=np.int64)
-        step = input_step(frames, index)
         times_s = run_times_s(index, self.fps)
         values, flags = self.anatomy.angles(poses)  # decomposed here, for the files only
         clock_s = frames / (self.fps * step)  # the input's clock, as joints.trc's and OpenSim's

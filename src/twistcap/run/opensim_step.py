@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from twistcap.body.model import BodyModel
-from twistcap.run.folder import OPENSIM_DIR, RunFolder, input_step
+from twistcap.run.folder import OPENSIM_DIR, RunFolder
 from twistcap.run.options import RunOptions
 
 
@@ -45,15 +45,14 @@ def write_opensim(folder: RunFolder, run: RunOptions, summary: dict[str, Any]) -
 
     t0 = time.perf_counter()
     recs = folder.records
-    frames = np.array([r.frame for r in recs], dtype=np.int64)
-    index = np.array([r.index for r in recs], dtype=np.int64)
+    frames, step = folder.input_clock()
+    model_file, marker_set = _opensim_files(run)
     try:
         err = run_opensim(
             folder.path / OPENSIM_DIR, folder.export_model,
             [folder.to_export(r.pose) for r in recs], frames, folder.fps,
-            mass_kg=run.subject_mass_kg, model_file=_opensim_files(run)[0],
-            marker_set=_opensim_files(run)[1],
-            input_fps=folder.fps * input_step(frames, index),
+            mass_kg=run.subject_mass_kg, model_file=model_file, marker_set=marker_set,
+            input_fps=folder.fps * step,
         )  # fmt: skip
         summary["opensim"] = {
             "marker_rms_mm": {"median": 1000 * float(np.median(err["rms_m"])),

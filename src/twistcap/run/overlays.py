@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.camera import CameraRig
-from twistcap.run.folder import FrameRecord, RunFolder, input_step
+from twistcap.run.folder import FrameRecord, RunFolder
 from twistcap.sources.base import FrameSource
 
 if TYPE_CHECKING:
@@ -57,9 +57,8 @@ def _plot_angles(folder: RunFolder, label: str) -> None:
 
     recs = folder.records
     values, _ = folder.anatomy.angles([folder.to_export(r.pose) for r in recs])
-    frames = np.array([r.frame for r in recs], dtype=np.int64)
-    index = np.array([r.index for r in recs], dtype=np.int64)
-    times_s = frames / (folder.fps * input_step(frames, index))  # as angles.csv's
+    frames, step = folder.input_clock()
+    times_s = frames / (folder.fps * step)  # as angles.csv's
     plot_angles(folder.path / "plots", folder.anatomy, times_s, values, folder.angle_sigma(), label)
 
 
