@@ -1,4 +1,5 @@
-"""``twistcap calibration extrinsics --person``: a recording's cameras posed from its person."""
+"""``twistcap calibration extrinsics``: cameras posed from a board seen by several of them at
+once, or from a recording's person."""
 
 from __future__ import annotations
 
@@ -8,7 +9,11 @@ from pathlib import Path
 import numpy as np
 
 from twistcap.app.inputs import close_source, open_calibration, open_source
+from twistcap.calibration.board import parse_board
+from twistcap.calibration.board_poses import board_extrinsics
+from twistcap.calibration.board_views import BoardViews, read_board_views
 from twistcap.calibration.person import PersonCalibration, person_extrinsics
+from twistcap.camera import CameraRig
 from twistcap.config import ConfigError, load_config
 from twistcap.keypoints.triangulate import triangulate
 from twistcap.sources.base import source_keypoints
@@ -41,3 +46,18 @@ def person_calibration(config: Path, height_m: float,
         [triangulate(r, kp).reprojection_px.ravel() for kp in kps])))
         for label, r in (("recovered", result.rig), ("file", rig))}  # fmt: skip
     return result, check
+
+
+def board_calibration(rig: CameraRig, board_spec: str, views: Path, every_s: float = 1.0
+                      ) -> tuple[CameraRig, dict[str, float], BoardViews]:  # fmt: skip
+    """``rig``'s cameras posed from the board views in ``views`` (intrinsics kept, the world on
+    the board of the first position); each camera's reprojection RMS (px) and the views read."""
+    board = parse_board(board_spec)
+    found = read_board_views(views, rig.names, board, every_s)
+    for cam in rig:
+        if found.sizes[cam.name] != (cam.width, cam.height):
+            w, h = found.sizes[cam.name]
+            raise ValueError(f"camera {cam.name!r}: its board views are {w}x{h}, its intrinsics "
+                             f"are for {cam.width}x{cam.height}")  # fmt: skip
+    posed, rms = board_extrinsics(rig, board, found.observations)
+    return posed, rms, found

@@ -38,6 +38,20 @@ class Board:
     dictionary: str = "DICT_4X4_50"
 
     @property
+    def spec(self) -> str:
+        """The spec this board is parsed from (lengths in mm)."""
+        size = f"{self.columns}x{self.rows}:{self.square_m * 1e3:g}mm"
+        if self.kind == "checkerboard":
+            return f"checkerboard:{size}"
+        return f"charuco:{size}:{self.marker_m * 1e3:g}mm:{self.dictionary}"
+
+    @property
+    def symmetric(self) -> bool:
+        """A checkerboard with an even number of inner corners in all looks the same turned
+        half a turn: its corners cannot be numbered alike in two cameras."""
+        return self.kind == "checkerboard" and (self.columns + self.rows) % 2 == 0
+
+    @property
     def n_corners(self) -> int:
         if self.kind == "checkerboard":
             return self.columns * self.rows
@@ -86,6 +100,38 @@ def parse_board(spec: str) -> Board:
     return board
 
 
+def _subpix_window(board: Board, pixels: Array) -> int:
+    """Half the side of the corner refinement's window: at most 11 px, and a third of the
+    nearest two corners' distance, so that a board seen at a slant keeps one corner per window."""
+    grid = pixels.reshape(board.rows, board.columns, 2)
+    steps = np.r_[np.linalg.norm(np.diff(grid, axis=0), axis=-1).ravel(),
+                  np.linalg.norm(np.diff(grid, axis=1), axis=-1).ravel()]  # fmt: skip
+    return int(np.clip(steps.min() / 3, 2, 11))
+
+
+def _square_grey(board: Board, gray: Image, pixels: Array, i: int, j: int) -> float:
+    """The mean grey near the centre of the square between inner corners (i, j) and
+    (i + 1, j + 1)."""
+    grid = pixels.reshape(board.rows, board.columns, 2)
+    centre = grid[j : j + 2, i : i + 2].reshape(-1, 2).mean(axis=0)
+    r = max(1, int(0.15 * np.linalg.norm(grid[j, i] - grid[j + 1, i + 1])))
+    x, y = round(centre[0]), round(centre[1])
+    patch = gray[max(0, y - r) : y + r + 1, max(0, x - r) : x + r + 1]
+    return float(patch.mean()) if patch.size else float("nan")
+
+
+def _dark_square_first(board: Board, gray: Image, pixels: Array) -> Array:
+    """OpenCV numbers a checkerboard's corners from either end; this numbers them from the end
+    whose first square (between the first two rows and columns of inner corners) is dark, so
+    that every camera numbers them alike. A symmetric board is left as found."""
+    if board.symmetric:
+        return pixels
+    i, j = (1, 0) if board.columns >= 3 else (0, 1)  # a neighbouring square, of the other colour
+    if _square_grey(board, gray, pixels, 0, 0) > _square_grey(board, gray, pixels, i, j):
+        return pixels[::-1].copy()
+    return pixels
+
+
 def detect(board: Board, gray: Image) -> tuple[Array, NDArray[np.int64]] | None:
     """The board's corners in ``gray``: pixels ``(n, 2)`` and their indices into
     :meth:`Board.corners_board`, or ``None`` when it is not found (or too little of it)."""
@@ -94,8 +140,10 @@ def detect(board: Board, gray: Image) -> tuple[Array, NDArray[np.int64]] | None:
         ok, corners = cv2.findChessboardCorners(gray, (board.columns, board.rows), flags=flags)
         if not ok:
             return None
-        corners = cv2.cornerSubPix(gray, corners, (11, 11), (-1, -1), _SUBPIX)
-        return corners.reshape(-1, 2).astype(np.float64), np.arange(board.n_corners)
+        win = _subpix_window(board, corners.reshape(-1, 2))
+        corners = cv2.cornerSubPix(gray, corners, (win, win), (-1, -1), _SUBPIX)
+        pixels = corners.reshape(-1, 2).astype(np.float64)
+        return _dark_square_first(board, gray, pixels), np.arange(board.n_corners)
     corners, ids, _, _ = cv2.aruco.CharucoDetector(board.charuco()).detectBoard(gray)
     if ids is None or len(ids) < MIN_CHARUCO_CORNERS:
         return None

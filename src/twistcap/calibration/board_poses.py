@@ -4,8 +4,10 @@ cameras are chained through the board positions they share, starting from the fi
 then one bundle adjustment refines every camera pose and every board pose together (scipy's
 ``least_squares``, sparse Jacobian, Huber loss).
 
-The world frame: ``"board"`` puts it on the board at its first position (a board laid on the
-floor: z up out of the board), ``"camera"`` on the first camera (OpenCV axes).
+The world frame: ``"board"`` puts it on the board at its first position, a board laid on the
+floor printed side up: the origin at its first corner, x along its columns, z up out of the
+board (the board's own z points into it, as OpenCV's does); ``"camera"`` on the first camera
+(OpenCV axes).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ Observations = Mapping[tuple[str, int], tuple[Array, NDArray[np.int64]]]
 HUBER_PX = 2.0
 ROBUST_EVALUATIONS = 50  # of the robust refinement, after the least-squares solution
 MIN_CORNERS = 6  # a camera's view of the board with fewer corners is not used
+FLOOR_FROM_BOARD = np.diag([1.0, -1.0, -1.0, 1.0])  # a board on the floor, seen from above
 
 
 def _T(rvec: Array, tvec: Array) -> Array:
@@ -54,15 +57,18 @@ def _board_in_camera(rig: CameraRig, board: Board, obs: Observations) -> dict:
     return out
 
 
-def _chain(names: list[str], seen: dict) -> tuple[dict[str, Array], dict[int, Array]]:
+def _chain(names: list[str], seen: dict, n_corners: dict
+           ) -> tuple[dict[str, Array], dict[int, Array]]:  # fmt: skip
     """First poses: ``T_cam_world`` per camera and ``T_board_world`` per position, the first
-    camera at the world's origin, by a walk over the positions the cameras share."""
+    camera at the world's origin, by a walk over the positions the cameras share, through the
+    views with most corners first (a pose from a few noisy corners may be the mirrored one)."""
     cams = {names[0]: np.eye(4)}
     boards: dict[int, Array] = {}
+    order = sorted(seen.items(), key=lambda item: -n_corners[item[0]])
     grew = True
     while grew:
         grew = False
-        for (cam, k), T_cb in seen.items():
+        for (cam, k), T_cb in order:
             if cam in cams and k not in boards:
                 boards[k] = np.linalg.inv(cams[cam]) @ T_cb
                 grew = True
@@ -98,7 +104,7 @@ def board_extrinsics(rig: CameraRig, board: Board, obs: Observations,
     their ids), intrinsics kept; and each camera's reprojection RMS, pixels."""
     names = list(rig.names)
     seen = _board_in_camera(rig, board, obs)
-    cams, boards = _chain(names, seen)
+    cams, boards = _chain(names, seen, {key: len(obs[key][1]) for key in seen})
     positions = sorted(boards)
     keys = [key for key in seen if key[1] in boards]
     x0 = np.concatenate([*(_vec(cams[n]) for n in names), *(_vec(boards[k]) for k in positions)])
@@ -128,8 +134,8 @@ def board_extrinsics(rig: CameraRig, board: Board, obs: Observations,
     x = x0.copy()
     x[free] = fit.x
     T_cw = {n: _T(x[6 * c : 6 * c + 3], x[6 * c + 3 : 6 * c + 6]) for c, n in enumerate(names)}
-    if world == "board":  # the world on the first board position: T_cam_world' = T_cam_board0
-        b0 = _T(x[6 * C : 6 * C + 3], x[6 * C + 3 : 6 * C + 6])
+    if world == "board":  # the world on the first board position, z up out of the board
+        b0 = _T(x[6 * C : 6 * C + 3], x[6 * C + 3 : 6 * C + 6]) @ FLOOR_FROM_BOARD
         T_cw = {n: T @ b0 for n, T in T_cw.items()}
     elif world != "camera":
         raise ValueError(f"world must be 'board' or 'camera', got {world!r}")

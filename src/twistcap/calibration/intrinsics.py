@@ -35,7 +35,7 @@ BLUR_MAX_PX = 10.0  # a checkerboard whose edges are wider than this, on average
 PART_FRACTION = 0.5  # of a ChArUco board's corners
 OUTLIER_FACTOR = 3.0  # a view whose RMS error is this many times the median view's ...
 OUTLIER_MIN_PX = 1.0  # ... and above this is an outlier (a board that moved, a wrong corner)
-_VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 
 
 @dataclass
@@ -66,7 +66,7 @@ def frames(inputs: Sequence[str | Path], every_s: float) -> Iterator[tuple[str, 
     """Grey images from image files and videos (a frame every ``every_s`` seconds), named
     ``file`` or ``file@<seconds>s``."""
     for path in map(Path, inputs):
-        if path.suffix.lower() in _VIDEO_SUFFIXES:
+        if path.suffix.lower() in VIDEO_SUFFIXES:
             cap = cv2.VideoCapture(str(path))
             if not cap.isOpened():
                 raise ValueError(f"{path}: OpenCV cannot read this video")

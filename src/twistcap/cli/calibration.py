@@ -154,24 +154,43 @@ def _posed_by_person(args: argparse.Namespace) -> Any:
     return result.rig
 
 
-def cmd_calibration_extrinsics(args: argparse.Namespace) -> int:
-    from twistcap.calibration import load_calibration, save_calibration
+def _posed_by_points(args: argparse.Namespace, rig: Any) -> Any:
+    from twistcap.app.calibrate import board_calibration
     from twistcap.calibration.extrinsics import load_scene_points, scene_point_extrinsics
 
-    if (args.scene_points is None) == (args.person is None):
-        raise SystemExit("give one method: --scene-points FILE --intrinsics CALIBRATION, or "
-                         "--person CONFIG.toml --height METRES")  # fmt: skip
+    if args.board is not None:
+        posed, rms, views = board_calibration(rig, args.board, Path(args.views), args.every)
+        for name, why in views.rejected.items():
+            print(f"left out {name}: {why}", file=sys.stderr)
+        used = {c: sum(cam == c for cam, _ in views.observations) for c in rig.names}
+    else:
+        posed, rms = scene_point_extrinsics(rig, load_scene_points(args.scene_points))
+        used = {}
+    for cam in posed:
+        c = cam.centre_world
+        views = f" over {used[cam.name]} board views" if used else ""
+        print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection RMS "
+              f"{rms[cam.name]:.2f} px{views}")  # fmt: skip
+    return posed
+
+
+def cmd_calibration_extrinsics(args: argparse.Namespace) -> int:
+    from twistcap.calibration import load_calibration, save_calibration
+
+    methods = [args.scene_points, args.board, args.person]
+    if sum(m is not None for m in methods) != 1:
+        raise SystemExit("give one method: --board SPEC --views DIR --intrinsics CALIBRATION, "
+                         "--scene-points FILE --intrinsics CALIBRATION, or --person CONFIG.toml "
+                         "--height METRES")  # fmt: skip
+    if (args.board is None) != (args.views is None):
+        raise SystemExit("--board and --views go together: the board's spec and the folder of "
+                         "its views")  # fmt: skip
     if args.person is not None:
         posed = _posed_by_person(args)
     else:
         if args.intrinsics is None:
-            raise SystemExit("--scene-points needs --intrinsics CALIBRATION")
-        rig = load_calibration(args.intrinsics)
-        posed, rms = scene_point_extrinsics(rig, load_scene_points(args.scene_points))
-        for cam in posed:
-            c = cam.centre_world
-            print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection RMS "
-                  f"{rms[cam.name]:.2f} px")  # fmt: skip
+            raise SystemExit("--board and --scene-points need --intrinsics CALIBRATION")
+        posed = _posed_by_points(args, load_calibration(args.intrinsics))
     out = Path(args.out)
     fmt = _out_format(out, args.to)
     save_calibration(out, posed, fmt)
@@ -247,20 +266,32 @@ def add_calibration_commands(sub: Any) -> None:
 def _add_extrinsics(csub: Any) -> None:
     extr = csub.add_parser(
         "extrinsics",
-        help="the cameras' poses from scene points of known world coordinates, or from the person",
-        description="Pose the cameras, their intrinsics kept. --scene-points: from scene points "
+        help="the cameras' poses from a board, scene points of known world coordinates, or "
+        "the person",
+        description="Pose the cameras, their intrinsics kept. --board with --views: from a "
+        "board seen by several cameras at once (DIR/<camera>/ images, the same file name the "
+        "same instant, or one synchronised video DIR/<camera>.mp4 per camera); the first "
+        "position, in the names' order, shows the board lying on the floor and sets the world "
+        "frame. --scene-points: from scene points "
         "of known world coordinates marked in each camera's image (a TOML file: [points] name = "
         "[x, y, z] in metres, [cameras.<name>] point = [u, v] in pixels; at least 6 per camera) "
         "and the intrinsics of --intrinsics; the points fix the world frame. --person: from the "
         "2D keypoints of the person in a recording (a track configuration: its videos, its "
         "calibration's intrinsics, not its poses), moving through the volume; the floor from "
-        "the feet, the scale from --height. Both end in one bundle adjustment with a robust "
+        "the feet, the scale from --height. Each ends in one bundle adjustment with a robust "
         "loss.",
     )
+    extr.add_argument("--board", default=None, metavar="SPEC",
+                      help="checkerboard:COLSxROWS:SQUARE (inner corners; an odd number on one "
+                      "side) or charuco:COLSxROWS:SQUARE:MARKER[:DICT]")  # fmt: skip
+    extr.add_argument("--views", default=None, metavar="DIR", help="with --board: its views")
+    extr.add_argument("--every", type=float, default=1.0, metavar="SECONDS",
+                      help="with --views of videos: a frame every this many seconds "
+                      "(default: %(default)s)")  # fmt: skip
     extr.add_argument("--scene-points", default=None, metavar="FILE", help="the points file")
     extr.add_argument("--intrinsics", default=None, metavar="CALIBRATION",
-                      help="with --scene-points: a calibration holding every camera's "
-                      "intrinsics")  # fmt: skip
+                      help="with --board or --scene-points: a calibration holding every "
+                      "camera's intrinsics")  # fmt: skip
     extr.add_argument("--person", default=None, metavar="CONFIG",
                       help="a track configuration whose recording shows one person")  # fmt: skip
     extr.add_argument("--height", type=float, default=None, metavar="METRES",
