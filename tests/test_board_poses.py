@@ -17,7 +17,7 @@ from twistcap.calibration import load_calibration, save_calibration
 from twistcap.calibration.board import parse_board
 from twistcap.calibration.board_poses import board_extrinsics
 from twistcap.calibration.board_views import read_board_views
-from twistcap.camera import CameraRig, studio_ring
+from twistcap.camera import Camera, CameraRig, studio_ring
 from twistcap.cli import main
 from twistcap.synth.boards import board_positions, write_board_views
 
@@ -141,3 +141,27 @@ def test_bad_board_views_are_named(drawn, tmp_path):
     with pytest.raises(ValueError, match=r"camera 'cam00': its board views are 1000x1000, its "
                        r"intrinsics are for 500x500"):  # fmt: skip
         board_calibration(small, CHECKERBOARD, folder)
+
+
+def _turned(rig, name: str, degrees: float):
+    """``rig`` with camera ``name`` turned by ``degrees`` about its optical axis."""
+    R = cv2.Rodrigues(np.array([0.0, 0.0, np.radians(degrees)]))[0]
+    return CameraRig(tuple(c if c.name != name else
+                           Camera(c.name, c.K, c.dist, R @ c.R_cam_world, R @ c.t_cam_world,
+                                  c.width, c.height) for c in rig))  # fmt: skip
+
+
+def test_the_check_reprojects_the_board_corners(drawn, tmp_path, capsys):
+    """``calibration check --board --views``: the true rig reprojects the corners found within
+    the detection's error (measured 0.04-0.07 px); with one camera turned by half a degree about
+    its axis, that camera stands out (measured 1.27 px, the others 0.12-0.55 px)."""
+    per_camera = {}
+    for label, rig in (("true", RIG), ("turned", _turned(RIG, "cam03", 0.5))):
+        save_calibration(tmp_path / f"{label}.toml", rig, "toml")
+        assert main(["calibration", "check", str(tmp_path / f"{label}.toml"), "--board",
+                     CHECKERBOARD, "--views", str(drawn[CHECKERBOARD])]) == 0  # fmt: skip
+        line = re.search(r"reprojection of board corners .*", capsys.readouterr().out).group(0)
+        per_camera[label] = {c: float(v) for c, v in re.findall(r"(cam\d\d) ([\d.]+) px", line)}
+    assert max(per_camera["true"].values()) < 0.3, per_camera
+    turned = per_camera["turned"]
+    assert max(turned, key=turned.get) == "cam03" and turned["cam03"] > 1.0, turned

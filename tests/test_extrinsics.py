@@ -4,6 +4,8 @@ true poses; and bad points files."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from twistcap.calibration.extrinsics import (
     load_scene_points,
     scene_point_extrinsics,
 )
-from twistcap.camera import studio_ring
+from twistcap.camera import Camera, CameraRig, studio_ring
 from twistcap.cli import main
 
 RIG = studio_ring(8)
@@ -55,15 +57,20 @@ def test_the_error_grows_with_the_marking_noise():
     assert table[1.0][0] < 0.5 and table[1.0][1] < 30.0
 
 
-def test_the_command_with_a_points_file(tmp_path, capsys):
-    points = _points(0.3, seed=2)
-    lines = ["[points]"] + [f"{n} = [{x:.6f}, {y:.6f}, {z:.6f}]"
+def _points_toml(points: ScenePoints, digits: int) -> str:
+    """The points file of ``points``, numbers with ``digits`` decimals."""
+    lines = ["[points]"] + [f"{n} = [{x:.{digits}f}, {y:.{digits}f}, {z:.{digits}f}]"
                             for n, (x, y, z) in zip(points.names, points.world, strict=True)]  # fmt: skip
     for cam, uv in points.pixels.items():
         lines.append(f"[cameras.{cam}]")
-        lines += [f"{n} = [{u:.3f}, {v:.3f}]"
+        lines += [f"{n} = [{u:.{digits}f}, {v:.{digits}f}]"
                   for n, (u, v) in zip(points.names, uv, strict=True) if np.isfinite(u)]  # fmt: skip
-    (tmp_path / "points.toml").write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
+
+
+def test_the_command_with_a_points_file(tmp_path, capsys):
+    points = _points(0.3, seed=2)
+    (tmp_path / "points.toml").write_text(_points_toml(points, digits=4))
     save_calibration(tmp_path / "intrinsics.json", unposed(RIG), "opencv-json")
     assert main(["calibration", "extrinsics", "--scene-points", str(tmp_path / "points.toml"),
                  "--intrinsics", str(tmp_path / "intrinsics.json"), "--out",
@@ -91,3 +98,24 @@ def test_bad_points(tmp_path):
     del few.pixels["cam05"]
     with pytest.raises(ValueError, match=r"cameras \['cam05'\] have no marked points"):
         scene_point_extrinsics(unposed(RIG), few)
+
+
+def test_the_check_reprojects_the_scene_points(tmp_path, capsys):
+    """``calibration check --scene-points``: with the true rig each camera's RMS is the marking
+    noise's, 0.5 px per axis: sqrt(2) x 0.5 = 0.71 px expected, over 12 points; a camera moved
+    2 cm sideways is the one that stands out."""
+    points = _points(0.5, seed=3)
+    path = tmp_path / "points.toml"
+    path.write_text(_points_toml(points, digits=12))
+    moved = CameraRig(tuple(c if c.name != "cam05" else Camera(
+        c.name, c.K, c.dist, c.R_cam_world, c.t_cam_world + [0.02, 0, 0], c.width, c.height)
+        for c in RIG))  # fmt: skip
+    rms = {}
+    for label, rig in (("true", RIG), ("moved", moved)):
+        save_calibration(tmp_path / f"{label}.json", rig, "opencv-json")
+        assert main(["calibration", "check", str(tmp_path / f"{label}.json"), "--scene-points",
+                     str(path)]) == 0, capsys.readouterr().err  # fmt: skip
+        line = re.search(r"reprojection of scene points.*", capsys.readouterr().out).group(0)
+        rms[label] = {c: float(v) for c, v in re.findall(r"(cam\d\d) ([\d.]+) px", line)}
+    assert all(0.45 < v < 0.95 for v in rms["true"].values()), rms
+    assert max(rms["moved"], key=rms["moved"].get) == "cam05" and rms["moved"]["cam05"] > 4.0

@@ -563,3 +563,22 @@ def test_fit_lengths_finds_the_rendered_size(human):
     assert lf.scores[(lf.overall, lf.limbs)] > lf.scores[(1.0, 1.0)] + 0.01
     with pytest.raises(ValueError, match="positive factors"):
         fit_lengths_to_source(human, rig4, source, pose, IcpOptions(threads=1), 1, (0.0,))
+
+
+def test_openpose_folders_count_the_people_in_each_view(tmp_path):
+    """Two people listed in cam01's file, and a third entry with three confident keypoints (a
+    stray detection, not a person); cam00 has one person."""
+    from twistcap.camera import studio_ring
+
+    def person(n_confident: int) -> dict:
+        flat = np.zeros((len(OPENPOSE_BODY25), 3))
+        flat[:n_confident] = [100.0, 200.0, 0.9]
+        flat[:n_confident, 0] += np.arange(n_confident)
+        return {"pose_keypoints_2d": flat.ravel().tolist()}
+
+    rig = studio_ring(2)
+    for cam, people in (("cam00", [person(10)]), ("cam01", [person(10), person(6), person(3)])):
+        (tmp_path / cam).mkdir()
+        (tmp_path / cam / "f_0.json").write_text(json.dumps({"people": people}))
+    folders = OpenPoseFolders(rig, {c: str(tmp_path / c / "*.json") for c in rig.names}, [0])
+    np.testing.assert_array_equal(folders.people(0), [1, 2])

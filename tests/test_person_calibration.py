@@ -13,6 +13,7 @@ from twistcap.body.skeleton import JointKind
 from twistcap.calibration.person import (
     NOSE_TO_STATURE,
     PersonCalibrationError,
+    leave_out_crowded,
     person_extrinsics,
 )
 from twistcap.camera import Camera, CameraRig, look_at, studio_ring
@@ -104,3 +105,27 @@ def test_too_little_of_the_person_is_refused(human, studio):
         person_extrinsics(unposed(rig), kps[:, :4], MEDIAPIPE_POSE.names, human.height)
     with pytest.raises(PersonCalibrationError, match="height must be positive"):
         person_extrinsics(unposed(rig), kps, MEDIAPIPE_POSE.names, 0.0)
+
+
+def test_views_of_two_people_are_left_out(human, studio):
+    """cam03's detector takes another person in every other frame (the largest of two people):
+    with those views, cam03 is placed 32 mm off (the others 6-10 mm, measured); with them left
+    out, as the recording's people counts say, every camera within 3 mm, as without them."""
+    rig, poses, kps = studio
+    other = SimulatedDetector(human, rig, _walk(human, np.random.default_rng(8), len(poses)),
+                              sigma_px=1.0, dropout=0.05)  # fmt: skip
+    frames = np.arange(0, len(poses), 2)
+    mixed, people = kps.copy(), np.ones(kps.shape[:2], int)
+    mixed[frames, 3] = np.stack([other.keypoints(k) for k in frames])[:, 3]
+    people[frames, 3] = 2
+    centre = {}
+    cleaned, left_out = leave_out_crowded(mixed, people, rig.names)
+    assert left_out == {"cam03": frames.tolist()}
+    for label, k in (("mixed", mixed), ("left out", cleaned)):
+        result = person_extrinsics(unposed(rig), k, MEDIAPIPE_POSE.names, human.height)
+        centre[label] = _similarity(result.rig, rig)[2]
+    assert centre["mixed"][3] > 20.0 and centre["left out"].max() < 3.0, centre
+    people[:, 5] = 3
+    with pytest.raises(PersonCalibrationError, match=r"cameras \['cam05'\] see two or more people "
+                       "in every frame"):  # fmt: skip
+        leave_out_crowded(mixed, people, rig.names)

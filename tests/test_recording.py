@@ -363,3 +363,34 @@ def test_the_recordings_cameras_from_its_person(tmp_path, capsys):
     ours, theirs = map(float, re.search(r"reprojection: ([\d.]+) px with these cameras, "
                                         r"([\d.]+) px", printed).groups())  # fmt: skip
     assert ours <= theirs, printed
+
+
+def test_the_check_triangulates_the_recording(tmp_path, capsys):
+    """``calibration check --recording``: the Qualisys file on the example's first 5 frames,
+    and the same file with cam02 turned by 2 degrees about its axis: cam02's median grows most
+    (measured 7.7 to 13.4 px; the others take a little of its error through the triangulated
+    points, 0.4 to 2.3 px)."""
+    import re
+
+    import cv2
+
+    from twistcap.calibration import save_calibration
+    from twistcap.camera import Camera, CameraRig
+    from twistcap.cli import main
+
+    qualisys = load_calibration(EXAMPLE / "Calib.qca.txt")
+    R = cv2.Rodrigues(np.array([0.0, 0.0, np.radians(2.0)]))[0]
+    turned = CameraRig(tuple(c if c.name != "cam02" else Camera(
+        c.name, c.K, c.dist, R @ c.R_cam_world, R @ c.t_cam_world, c.width, c.height)
+        for c in qualisys))  # fmt: skip
+    medians = {}
+    for label, rig in (("file", qualisys), ("turned", turned)):
+        save_calibration(tmp_path / f"{label}.toml", rig, "toml")
+        assert main(["calibration", "check", str(tmp_path / f"{label}.toml"), "--recording",
+                     str(EXAMPLE / "track.toml"), "--frames", "5"]) == 0  # fmt: skip
+        line = re.search(r"reprojection of the recording's keypoints.*", capsys.readouterr().out)
+        medians[label] = {c: float(v) for c, v in re.findall(r"(cam\d\d|all) ([\d.]+) px",
+                                                             line.group(0))}  # fmt: skip
+    assert medians["file"]["all"] < 20.0, medians
+    growth = {c: medians["turned"][c] - medians["file"][c] for c in qualisys.names}
+    assert max(growth, key=growth.get) == "cam02" and growth["cam02"] > 3.0, medians

@@ -125,15 +125,24 @@ def scene_point_extrinsics(rig: CameraRig, points: ScenePoints) -> tuple[CameraR
                          for cam, uv in zip(cams, seen, strict=True)])  # fmt: skip
     fit = least_squares(_residuals, x0, jac_sparsity=_sparsity(seen), loss="huber",
                         f_scale=HUBER_PX, x_scale="jac", args=(cams, points.world, seen))  # fmt: skip
-    posed, rms = [], {}
+    posed = []
     for c, cam in enumerate(cams):
         R = cv2.Rodrigues(fit.x[6 * c : 6 * c + 3])[0]
         posed.append(Camera(cam.name, cam.K, cam.dist, R, fit.x[6 * c + 3 : 6 * c + 6],
                             cam.width, cam.height))  # fmt: skip
-    r = _residuals(fit.x, cams, points.world, seen).reshape(-1, 2)
-    start = 0
-    for cam, uv in zip(cams, seen, strict=True):
-        n = int(np.isfinite(uv[:, 0]).sum())
-        rms[cam.name] = float(np.sqrt(np.mean(np.sum(r[start : start + n] ** 2, axis=1))))
-        start += n
-    return CameraRig(tuple(posed)), rms
+    rig = CameraRig(tuple(posed))
+    return rig, scene_point_rms(rig, points)
+
+
+def scene_point_rms(rig: CameraRig, points: ScenePoints) -> dict[str, float]:
+    """Per camera, the RMS distance (px) between its marked points and their projections."""
+    out = {}
+    for cam in rig:
+        uv = points.pixels.get(cam.name)
+        seen = np.isfinite(uv[:, 0]) if uv is not None else np.zeros(0, bool)
+        if not seen.any():
+            out[cam.name] = float("nan")
+            continue
+        px, _ = cam.project(points.world[seen])
+        out[cam.name] = float(np.sqrt(np.mean(np.sum((px - uv[seen]) ** 2, axis=1))))
+    return out

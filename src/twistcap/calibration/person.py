@@ -345,6 +345,24 @@ def _world(poses: dict, X: Array, names: tuple[str, ...], height_m: float,
     return M, o, s
 
 
+def leave_out_crowded(keypoints: Array, people: NDArray[np.int64], cameras: tuple[str, ...]
+                      ) -> tuple[Array, dict[str, list[int]]]:  # fmt: skip
+    """``keypoints`` ``(F, C, K, 3)`` with every view whose detector listed two or more people
+    (``people`` ``(F, C)``) left out: its keypoints may be the other person's, which no robust
+    loss can tell from the subject's. The frames left out per camera; a camera that sees two
+    people in every frame is an error that names it."""
+    crowded = np.asarray(people) > 1
+    out = np.array(keypoints, dtype=np.float64)
+    out[crowded] = np.where(np.arange(3) == 2, 0.0, np.nan)
+    left_out = {cam: np.flatnonzero(crowded[:, c]).tolist() for c, cam in enumerate(cameras)
+                if crowded[:, c].any()}  # fmt: skip
+    full = [cam for cam, frames in left_out.items() if len(frames) == len(out)]
+    if full:
+        raise PersonCalibrationError(f"cameras {full} see two or more people in every frame: "
+                                     "calibrating from the person needs one person in view")  # fmt: skip
+    return out, left_out
+
+
 def person_extrinsics(rig: CameraRig, keypoints: Array, names: tuple[str, ...],
                       height_m: float) -> PersonCalibration:  # fmt: skip
     """``rig``'s cameras posed from ``keypoints`` ``(F, C, K, 3)`` (pixels and confidence of the

@@ -56,7 +56,31 @@ def cmd_calibration_check(args: argparse.Namespace) -> int:
         print(f)
     if not findings:
         print("no problems found")
+    _reprojection_checks(args, rig)
     return 1 if any(f.level == "error" for f in findings) else 0
+
+
+def _reprojection_checks(args: argparse.Namespace, rig: Any) -> None:
+    """Per camera, how well the calibration reprojects what it was made from, or a recording."""
+    from twistcap.app.calibrate import board_check, recording_check
+    from twistcap.calibration.extrinsics import load_scene_points, scene_point_rms
+
+    if (args.board is None) != (args.views is None):
+        raise SystemExit("--board and --views go together: the board's spec and the folder of "
+                         "its views")  # fmt: skip
+    checks = []
+    if args.scene_points:
+        checks.append(
+            ("scene points, RMS", scene_point_rms(rig, load_scene_points(args.scene_points)))
+        )
+    if args.board:
+        checks.append(("board corners triangulated from every camera, RMS",
+                       board_check(rig, args.board, Path(args.views), args.every)))  # fmt: skip
+    if args.recording:
+        checks.append(("the recording's keypoints triangulated, median",
+                       recording_check(rig, Path(args.recording), args.frames)))  # fmt: skip
+    for what, px in checks:
+        print(f"reprojection of {what}: " + ", ".join(f"{c} {v:.2f} px" for c, v in px.items()))
 
 
 def cmd_calibration_convert(args: argparse.Namespace) -> int:
@@ -143,7 +167,10 @@ def _posed_by_person(args: argparse.Namespace) -> Any:
 
     if args.height is None:
         raise SystemExit("--person needs --height: the subject's height in metres (the scale)")
-    result, check = person_calibration(Path(args.person), args.height, args.frames)
+    result, check, crowded = person_calibration(Path(args.person), args.height, args.frames)
+    for cam, frames in crowded.items():
+        print(f"warning: camera {cam!r}: {len(frames)} frame(s) show two or more people "
+              f"(first {frames[:5]}); left out of the calibration", file=sys.stderr)  # fmt: skip
     for cam in result.rig:
         c = cam.centre_world
         print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection median "
@@ -216,6 +243,19 @@ def add_calibration_commands(sub: Any) -> None:
                      help="the format, if detection fails")  # fmt: skip
     chk.add_argument("--video", action="append", default=[], metavar="NAME=PATH",
                      help="a camera's video, to compare image sizes (repeatable)")  # fmt: skip
+    chk.add_argument("--scene-points", default=None, metavar="FILE",
+                     help="reproject these marked scene points (the extrinsics' points file)")  # fmt: skip
+    chk.add_argument("--board", default=None, metavar="SPEC", help="with --views: a board")
+    chk.add_argument("--views", default=None, metavar="DIR",
+                     help="reproject the board's corners found in these views (as the "
+                     "extrinsics command reads them), triangulated from every camera")  # fmt: skip
+    chk.add_argument("--every", type=float, default=1.0, metavar="SECONDS",
+                     help="with --views of videos: a frame every this many seconds")  # fmt: skip
+    chk.add_argument("--recording", default=None, metavar="CONFIG",
+                     help="triangulate the 2D keypoints of this track configuration's "
+                     "recording with the calibration checked")  # fmt: skip
+    chk.add_argument("--frames", type=int, default=None, metavar="N",
+                     help="with --recording: its first N frames (default: all)")  # fmt: skip
     chk.add_argument("--size", action="append", default=[], metavar="NAME=WxH",
                      help="a camera's video size (repeatable)")  # fmt: skip
     chk.set_defaults(func=cmd_calibration_check)

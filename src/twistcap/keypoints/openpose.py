@@ -25,15 +25,18 @@ class KeypointFileError(ValueError):
     """A keypoint file that cannot be used; the message names the file."""
 
 
-def read_openpose_json(path: str, kset: KeypointSet = OPENPOSE_BODY25) -> Array:
-    """The subject's keypoints ``(K, 3)`` (x, y, confidence) from one OpenPose JSON file;
-    confidence 0 and NaN pixels where nothing was detected (also when nobody is in the file)."""
+MIN_PERSON_KEYPOINTS = 4  # confident keypoints that make an entry of "people" a person
+
+
+def read_openpose_people(path: str, kset: KeypointSet = OPENPOSE_BODY25) -> list[Array]:
+    """Every person's keypoints ``(K, 3)`` (x, y, confidence; NaN pixels where confidence is 0)
+    in one OpenPose JSON file, as listed."""
     data = read_json(path, "OpenPose keypoint file", KeypointFileError)
     people = data.get("people") if isinstance(data, dict) else None
     if not isinstance(people, list):
         raise KeypointFileError(f"{path}: expected an object with a list 'people'")
     K = len(kset)
-    best, best_area = no_detection(K), -1.0
+    out = []
     for i, person in enumerate(people):
         flat = person.get("pose_keypoints_2d") if isinstance(person, dict) else None
         if not isinstance(flat, list):
@@ -49,18 +52,26 @@ def read_openpose_json(path: str, kset: KeypointSet = OPENPOSE_BODY25) -> Array:
                 f"{path}: people[{i}].pose_keypoints_2d has {a.size} numbers, {kset.name} needs "
                 f"{3 * K} (x, y, confidence for {K} keypoints)"
             )
-        kp = a.reshape(K, 3)
+        kp = a.reshape(K, 3).copy()
         if not np.all(np.isfinite(kp)) or np.any(kp[:, 2] < 0) or np.any(kp[:, 2] > 1):
             raise KeypointFileError(
                 f"{path}: people[{i}] has a non-finite number or a confidence outside [0, 1]"
             )
-        seen = kp[kp[:, 2] > 0]
-        area = float(np.prod(np.ptp(seen[:, :2], axis=0))) if len(seen) >= 2 else 0.0
-        if area > best_area:
-            kp = kp.copy()
-            kp[kp[:, 2] == 0, :2] = np.nan
-            best, best_area = kp, area
-    return best
+        kp[kp[:, 2] == 0, :2] = np.nan
+        out.append(kp)
+    return out
+
+
+def _box_area(kp: Array) -> float:
+    seen = kp[kp[:, 2] > 0]
+    return float(np.prod(np.ptp(seen[:, :2], axis=0))) if len(seen) >= 2 else 0.0
+
+
+def read_openpose_json(path: str, kset: KeypointSet = OPENPOSE_BODY25) -> Array:
+    """The subject's keypoints ``(K, 3)`` (x, y, confidence) from one OpenPose JSON file;
+    confidence 0 and NaN pixels where nothing was detected (also when nobody is in the file)."""
+    people = read_openpose_people(path, kset)
+    return max(people, key=_box_area) if people else no_detection(len(kset))
 
 
 class OpenPoseFolders:
@@ -83,6 +94,13 @@ class OpenPoseFolders:
             raise KeypointFileError(
                 f"the input has frames up to {need - 1}, but there are fewer keypoint files: {detail}"
             )
+
+    def people(self, k: int) -> NDArray[np.int64]:
+        """``(C,)`` how many people frame ``k``'s file lists per camera (each with at least
+        :data:`MIN_PERSON_KEYPOINTS` confident keypoints)."""
+        return np.array([sum(int((p[:, 2] > 0).sum()) >= MIN_PERSON_KEYPOINTS for p in
+                             read_openpose_people(self.files[c][self.frames[k]], self.keypoint_set))
+                         for c in self.rig.names])  # fmt: skip
 
     def keypoints(self, k: int) -> Array:
         return np.stack(

@@ -63,6 +63,12 @@ class WithKeypoints:
     def keypoints(self, k: int) -> NDArray[np.float64]:
         return self.provider.keypoints(k)
 
+    def people(self, k: int) -> NDArray[np.int64] | None:
+        """``(C,)`` how many people each camera's detector listed in frame ``k``, when the
+        provider says (OpenPose files do; MediaPipe sees one person)."""
+        count = getattr(self.provider, "people", None)
+        return None if count is None else count(k)
+
 
 class FirstFrames:
     """The first ``n`` frames of a frame source (with its keypoints, if it has them)."""
@@ -75,6 +81,8 @@ class FirstFrames:
         if hasattr(source, "keypoint_set"):
             self.keypoint_set = source.keypoint_set
             self.keypoints = source.keypoints
+        if hasattr(source, "people"):
+            self.people = source.people
 
     def __len__(self) -> int:
         return self.n
