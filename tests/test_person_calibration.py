@@ -10,6 +10,7 @@ from tests.helpers import unposed
 from twistcap import lie
 from twistcap.body.pose import Pose
 from twistcap.body.skeleton import JointKind
+from twistcap.calibration.compare import similarity_errors
 from twistcap.calibration.person import (
     NOSE_TO_STATURE,
     PersonCalibrationError,
@@ -38,19 +39,10 @@ def _walk(model, rng, n):
 
 
 def _similarity(got: CameraRig, truth: CameraRig):
-    """Umeyama's similarity from the recovered camera centres to the true ones: scale, and per
-    camera the rotation error (degrees) and centre error (mm) after it."""
-    A = np.array([c.centre_world for c in got])
-    B = np.array([c.centre_world for c in truth])
-    ma, mb = A.mean(axis=0), B.mean(axis=0)
-    U, S, Vt = np.linalg.svd((B - mb).T @ (A - ma))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
-    s = float(np.trace(np.diag(S) @ D) / np.sum((A - ma) ** 2))
-    centre = 1000 * np.linalg.norm(s * (A - ma) @ R.T + mb - B, axis=1)
-    rot = [np.degrees(np.linalg.norm(lie.so3_log(g.R_cam_world @ R.T @ t.R_cam_world.T)))
-           for g, t in zip(got, truth, strict=True)]  # fmt: skip
-    return s, np.array(rot), centre, R
+    """Scale, per camera rotation (degrees) and centre (mm) errors, and the similarity's
+    rotation, of ``got`` against ``truth``."""
+    e = similarity_errors(got, truth)
+    return e.scale, e.rotation_deg, e.centre_mm, e.R
 
 
 @pytest.fixture(scope="module")
@@ -129,3 +121,20 @@ def test_views_of_two_people_are_left_out(human, studio):
     with pytest.raises(PersonCalibrationError, match=r"cameras \['cam05'\] see two or more people "
                        "in every frame"):  # fmt: skip
         leave_out_crowded(mixed, people, rig.names)
+
+
+def test_the_similarity_of_two_rigs_is_undone():
+    """A rig moved by a known similarity (scale 1.3, a turn, a shift): no error after it, and
+    the similarity found."""
+    rig = studio_ring(8)
+    R = lie.so3_exp(np.array([0.3, -0.2, 1.1]))
+    s, shift = 1.3, np.array([0.5, -2.0, 0.7])
+    # world' = s R world + shift: the camera sees world' points as it saw world ones
+    moved = CameraRig(tuple(Camera(c.name, c.K, c.dist, c.R_cam_world @ R.T,
+                                   s * c.t_cam_world - c.R_cam_world @ R.T @ shift,
+                                   c.width, c.height) for c in rig))  # fmt: skip
+    np.testing.assert_allclose(moved[2].centre_world, s * R @ rig[2].centre_world + shift)
+    e = similarity_errors(moved, rig)
+    assert e.scale == pytest.approx(1 / s) and e.rotation_deg.max() < 1e-6
+    assert e.centre_mm.max() < 1e-6
+    np.testing.assert_allclose(e.R, R.T, atol=1e-9)
