@@ -39,6 +39,7 @@ results: install
 		--board checkerboard:4x7:60mm --camera cam01 --out twistcap-out/calibration/cam01.toml \
 		--figures twistcap-out/calibration/figures
 	$(BIN)/python tools/angles_table.py --frames 60 --out twistcap-out/angles
+	$(BIN)/python tools/calibration_table.py --person-frames 100
 	$(BIN)/twistcap experiment convergence --out twistcap-out/convergence
 	$(BIN)/twistcap experiment grid --out twistcap-out/grid
 	$(BIN)/python benchmarks/run.py
