@@ -165,3 +165,22 @@ def test_the_check_reprojects_the_board_corners(drawn, tmp_path, capsys):
     assert max(per_camera["true"].values()) < 0.3, per_camera
     turned = per_camera["turned"]
     assert max(turned, key=turned.get) == "cam03" and turned["cam03"] > 1.0, turned
+
+
+def test_synchronised_videos_are_views_at_the_same_instants(drawn, tmp_path):
+    """Two cameras' views as videos at 1 frame/s: a frame every second is a position named by
+    its time, and the corners are those found in the images (within the codec's blur)."""
+    folder, two = drawn[CHECKERBOARD], ["cam00", "cam01"]
+    for cam in two:
+        vw = cv2.VideoWriter(str(tmp_path / f"{cam}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 1.0,
+                             (RIG[0].width, RIG[0].height))  # fmt: skip
+        for k in range(12):
+            vw.write(cv2.imread(str(folder / cam / f"view_{k:02d}.png")))
+        vw.release()
+    board = parse_board(CHECKERBOARD)
+    videos = read_board_views(tmp_path, two, board, every_s=1.0)
+    images = read_board_views(folder, two, board)
+    assert videos.positions == tuple(f"{k:.1f}s" for k in range(12))
+    assert set(videos.observations) == set(images.observations)
+    for key, (px, _) in images.observations.items():
+        assert np.abs(videos.observations[key][0] - px).max() < 0.5
