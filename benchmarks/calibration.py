@@ -17,16 +17,11 @@ from twistcap.calibration.board_poses import board_extrinsics
 from twistcap.calibration.board_views import read_board_views
 from twistcap.calibration.extrinsics import ScenePoints, scene_point_extrinsics
 from twistcap.calibration.intrinsics import calibrate_intrinsics
-from twistcap.camera import Camera, CameraRig, studio_ring
+from twistcap.camera import CameraRig, studio_ring
 from twistcap.synth.boards import board_positions, write_board_views
 
 IMAGES = Path(__file__).parents[1] / "tests" / "data" / "pose2sim-calibration" / "intrinsics"
 BOARD = "checkerboard:5x8:100mm"
-
-
-def _unposed(rig: CameraRig) -> CameraRig:
-    return CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
-                           for c in rig))  # fmt: skip
 
 
 def _scene_points(rig: CameraRig) -> ScenePoints:
@@ -53,9 +48,9 @@ def bench_calibration(report: Callable[..., None],
         best, med = measure(lambda: read_board_views(tmp, rig.names, studio_board), repeat=3)
     report("board views found, studio, 8 cameras x 12 positions, 1000x1000", best, med,
            note=f"{len(views.observations)} views with the board")  # fmt: skip
-    best, med = measure(lambda: board_extrinsics(_unposed(rig), studio_board, views.observations),
+    best, med = measure(lambda: board_extrinsics(rig.at_origin(), studio_board, views.observations),
                         repeat=3)  # fmt: skip
     report("camera poses from the board views (bundle adjustment), studio, 8 cameras", best, med)
     points = _scene_points(rig)
-    best, med = measure(lambda: scene_point_extrinsics(_unposed(rig), points), repeat=3)
+    best, med = measure(lambda: scene_point_extrinsics(rig.at_origin(), points), repeat=3)
     report("camera poses from 16 scene points, studio, 8 cameras", best, med)

@@ -25,12 +25,7 @@ def with_(cfg, **sections):
 
 def unposed(rig):
     """``rig``'s intrinsics, every camera at the origin: what an intrinsic calibration gives."""
-    import numpy as np
-
-    from twistcap.camera import Camera, CameraRig
-
-    return CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
-                           for c in rig))  # fmt: skip
+    return rig.at_origin()
 
 
 def pose_errors(got, truth) -> tuple[float, float]:

@@ -168,19 +168,56 @@ def test_the_check_reprojects_the_board_corners(drawn, tmp_path, capsys):
 
 
 def test_synchronised_videos_are_views_at_the_same_instants(drawn, tmp_path):
-    """Two cameras' views as videos at 1 frame/s: a frame every second is a position named by
-    its time, and the corners are those found in the images (within the codec's blur)."""
+    """Two cameras' views as videos, cam00 at 1 frame/s and cam01 at 3 (each view held for 3
+    frames): a frame every second is a position named by its time, alike in both, and the
+    corners are those found in the images (within the codec's blur)."""
     folder, two = drawn[CHECKERBOARD], ["cam00", "cam01"]
-    for cam in two:
-        vw = cv2.VideoWriter(str(tmp_path / f"{cam}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 1.0,
+    for cam, fps in zip(two, (1, 3), strict=True):
+        vw = cv2.VideoWriter(str(tmp_path / f"{cam}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), fps,
                              (RIG[0].width, RIG[0].height))  # fmt: skip
         for k in range(12):
-            vw.write(cv2.imread(str(folder / cam / f"view_{k:02d}.png")))
+            for _ in range(fps):
+                vw.write(cv2.imread(str(folder / cam / f"view_{k:02d}.png")))
         vw.release()
     board = parse_board(CHECKERBOARD)
     videos = read_board_views(tmp_path, two, board, every_s=1.0)
     images = read_board_views(folder, two, board)
-    assert videos.positions == tuple(f"{k:.1f}s" for k in range(12))
+    assert videos.positions == tuple(f"{k}s" for k in range(12))
     assert set(videos.observations) == set(images.observations)
     for key, (px, _) in images.observations.items():
         assert np.abs(videos.observations[key][0] - px).max() < 0.5
+    with pytest.raises(ValueError, match=r"cam00\.avi: a frame every 0\.5 s is more often than "
+                       "the video's 1 frames per second"):  # fmt: skip
+        read_board_views(tmp_path, two, board, every_s=0.5)
+
+
+def test_checkerboard_corners_are_numbered_from_the_dark_square(drawn):
+    """Every drawn checkerboard view where the board is found: its corners, given in either
+    order (OpenCV may find them from either end), come back numbered from the dark first
+    square, where the projection of the board's first corner is."""
+    from twistcap.calibration.board import _dark_square_first, detect
+
+    board = parse_board(CHECKERBOARD)
+    positions = board_positions(12, np.random.default_rng(0))
+    checked = 0
+    for cam in RIG:
+        for k, T in enumerate(positions):
+            gray = cv2.imread(str(drawn[CHECKERBOARD] / cam.name / f"view_{k:02d}.png"), 0)
+            found = detect(board, gray)
+            if found is None:
+                continue
+            truth = cam.project(board.corners_board() @ T[:3, :3].T + T[:3, 3])[0]
+            for given in (found[0], found[0][::-1]):
+                got = _dark_square_first(board, gray, given)
+                assert np.abs(got - truth).max() < 1.0, (cam.name, k)
+            checked += 1
+    assert checked >= 30
+
+
+def test_a_first_position_that_cannot_be_posed_is_refused():
+    """The board on the floor seen with too few corners to be posed: the world cannot be put on
+    it, and the calibration says so rather than using another position."""
+    obs = _observations(0.0, seed=0)
+    obs = {key: (px[:5], ids[:5]) if key[1] == 0 else (px, ids) for key, (px, ids) in obs.items()}
+    with pytest.raises(ValueError, match=r"the first board position \(0\), which sets the world"):
+        board_extrinsics(unposed(RIG), BOARD, obs)

@@ -178,5 +178,5 @@ def test_frames_from_a_video_every_n_seconds(tmp_path):
         writer.write(np.full((48, 64, 3), 30 * k, np.uint8))
     writer.release()
     got = list(frames([path], every_s=0.5))
-    assert [name for name, _ in got] == [f"board.avi@{t:.1f}s" for t in (0, 0.5, 1.0, 1.5)]
+    assert [name for name, _ in got] == [f"board.avi@{t:g}s" for t in (0, 0.5, 1.0, 1.5)]
     np.testing.assert_allclose([img.mean() for _, img in got], [0, 60, 120, 180], atol=3)

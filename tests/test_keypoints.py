@@ -566,18 +566,21 @@ def test_fit_lengths_finds_the_rendered_size(human):
 
 
 def test_openpose_folders_count_the_people_in_each_view(tmp_path):
-    """Two people listed in cam01's file, and a third entry with three confident keypoints (a
-    stray detection, not a person); cam00 has one person."""
+    """Two people listed in cam01's file, and two stray detections that are not people: three
+    confident keypoints, and ten of confidence 0.1; cam00 has one person."""
     from twistcap.camera import studio_ring
 
-    def person(n_confident: int) -> dict:
+    def person(n_confident: int, confidence: float = 0.9) -> dict:
         flat = np.zeros((len(OPENPOSE_BODY25), 3))
-        flat[:n_confident] = [100.0, 200.0, 0.9]
+        flat[:n_confident] = [100.0, 200.0, confidence]
         flat[:n_confident, 0] += np.arange(n_confident)
         return {"pose_keypoints_2d": flat.ravel().tolist()}
 
     rig = studio_ring(2)
-    for cam, people in (("cam00", [person(10)]), ("cam01", [person(10), person(6), person(3)])):
+    for cam, people in (
+        ("cam00", [person(10)]),
+        ("cam01", [person(10), person(6), person(3), person(10, 0.1)]),
+    ):
         (tmp_path / cam).mkdir()
         (tmp_path / cam / "f_0.json").write_text(json.dumps({"people": people}))
     folders = OpenPoseFolders(rig, {c: str(tmp_path / c / "*.json") for c in rig.names}, [0])

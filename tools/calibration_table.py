@@ -27,7 +27,7 @@ from twistcap.calibration.compare import similarity_errors
 from twistcap.calibration.extrinsics import ScenePoints, scene_point_extrinsics
 from twistcap.calibration.intrinsics import calibrate_intrinsics
 from twistcap.calibration.person import person_extrinsics
-from twistcap.camera import Camera, CameraRig, studio_ring
+from twistcap.camera import CameraRig, studio_ring
 from twistcap.provenance import versions
 from twistcap.synth.boards import board_positions, write_board_views
 
@@ -39,11 +39,6 @@ BOARDS = ("checkerboard:5x8:100mm", "charuco:6x9:100mm:75mm")
 NOISES_PX = (0.0, 0.5, 1.0, 2.0)
 DRAWS = 3
 HEIGHT_M = 1.64  # the example recording's subject
-
-
-def _unposed(rig: CameraRig) -> CameraRig:
-    return CameraRig(tuple(Camera(c.name, c.K, c.dist, np.eye(3), np.zeros(3), c.width, c.height)
-                           for c in rig))  # fmt: skip
 
 
 def _errors(got: CameraRig, truth: CameraRig) -> tuple[float, float, float, float]:
@@ -87,7 +82,7 @@ def board_rows(rig: CameraRig) -> list[str]:
                 rng = np.random.default_rng(seed)
                 obs = {k: (px + rng.normal(0, noise, px.shape), ids)
                        for k, (px, ids) in views.observations.items()}  # fmt: skip
-                errs.append(_errors(board_extrinsics(_unposed(rig), board, obs)[0], rig))
+                errs.append(_errors(board_extrinsics(rig.at_origin(), board, obs)[0], rig))
             e = np.mean(errs, axis=0)
             rows.append(f"| `{spec}` | {noise:g} px | {e[0]:.3f} / {e[1]:.3f} deg | "
                         f"{e[2]:.1f} / {e[3]:.1f} mm |")  # fmt: skip
@@ -103,7 +98,7 @@ def scene_rows(rig: CameraRig) -> list[str]:
             world = np.c_[rng.uniform(-1.5, 1.5, (16, 2)), rng.choice([0.0, 0.5, 1.0], 16)]
             pixels = {c.name: c.project(world)[0] + rng.normal(0, noise, (16, 2)) for c in rig}
             points = ScenePoints(tuple(f"p{i}" for i in range(16)), world, pixels)
-            errs.append(_errors(scene_point_extrinsics(_unposed(rig), points)[0], rig))
+            errs.append(_errors(scene_point_extrinsics(rig.at_origin(), points)[0], rig))
         e = np.mean(errs, axis=0)
         rows.append(f"| {noise:g} px | {e[0]:.3f} / {e[1]:.3f} deg | {e[2]:.1f} / {e[3]:.1f} mm |")
     return rows

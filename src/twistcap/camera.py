@@ -159,6 +159,12 @@ class Camera:
         h = max(1, round(self.height * factor))
         return Camera(self.name, K, self.dist, self.R_cam_world, self.t_cam_world, w, h)
 
+    def at_origin(self) -> Camera:
+        """The same intrinsics at the world's origin, looking along +z: a camera as an
+        intrinsic calibration leaves it, or one whose frame is the world's."""
+        return Camera(self.name, self.K, self.dist, np.eye(3), np.zeros(3), self.width,
+                      self.height)  # fmt: skip
+
     @property
     def centre_world(self) -> Array:
         """Camera centre ``(3,)`` in world coordinates, ``-R^T t``."""
@@ -262,6 +268,10 @@ class CameraRig:
     def names(self) -> tuple[str, ...]:
         """The cameras' names, in the rig's order."""
         return tuple(c.name for c in self.cameras)
+
+    def at_origin(self) -> CameraRig:
+        """Every camera's intrinsics at the world's origin (:meth:`Camera.at_origin`)."""
+        return CameraRig(tuple(c.at_origin() for c in self.cameras))
 
 
 def look_at(

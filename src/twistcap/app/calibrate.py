@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from twistcap.app.inputs import close_source, open_calibration, open_source
-from twistcap.calibration.board import parse_board
+from twistcap.calibration.board import Board, parse_board
 from twistcap.calibration.board_poses import board_extrinsics
 from twistcap.calibration.board_views import BoardViews, read_board_views
 from twistcap.calibration.person import PersonCalibration, leave_out_crowded, person_extrinsics
@@ -87,7 +87,7 @@ def board_check(rig: CameraRig, board_spec: str, views: Path,
     """Per camera, the RMS distance (px) between the board corners it found in ``views`` and
     the projections of those corners triangulated from every camera that found them."""
     board = parse_board(board_spec)
-    found = read_board_views(views, rig.names, board, every_s)
+    found = _board_views(rig, board, views, every_s)
     C, n = len(rig), board.n_corners
     squares: dict[str, list[np.ndarray]] = {c: [] for c in rig.names}
     for k in range(len(found.positions)):
@@ -108,11 +108,17 @@ def board_calibration(rig: CameraRig, board_spec: str, views: Path, every_s: flo
     """``rig``'s cameras posed from the board views in ``views`` (intrinsics kept, the world on
     the board of the first position); each camera's reprojection RMS (px) and the views read."""
     board = parse_board(board_spec)
+    found = _board_views(rig, board, views, every_s)
+    posed, rms = board_extrinsics(rig, board, found.observations)
+    return posed, rms, found
+
+
+def _board_views(rig: CameraRig, board: Board, views: Path, every_s: float) -> BoardViews:
+    """The board's views, for cameras whose images are the size their intrinsics are for."""
     found = read_board_views(views, rig.names, board, every_s)
     for cam in rig:
         if found.sizes[cam.name] != (cam.width, cam.height):
             w, h = found.sizes[cam.name]
             raise ValueError(f"camera {cam.name!r}: its board views are {w}x{h}, its intrinsics "
                              f"are for {cam.width}x{cam.height}")  # fmt: skip
-    posed, rms = board_extrinsics(rig, board, found.observations)
-    return posed, rms, found
+    return found

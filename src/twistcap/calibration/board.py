@@ -47,8 +47,8 @@ class Board:
 
     @property
     def symmetric(self) -> bool:
-        """A checkerboard with an even number of inner corners in all looks the same turned
-        half a turn: its corners cannot be numbered alike in two cameras."""
+        """A checkerboard whose inner corners are odd by odd or even by even looks the same
+        turned half a turn: its corners cannot be numbered alike in two cameras."""
         return self.kind == "checkerboard" and (self.columns + self.rows) % 2 == 0
 
     @property

@@ -5,7 +5,8 @@ then one bundle adjustment refines every camera pose and every board pose togeth
 ``least_squares``, sparse Jacobian, Huber loss).
 
 The world frame: ``"board"`` puts it on the board at its first position, a board laid on the
-floor printed side up: the origin at its first corner, x along its columns, z up out of the
+floor printed side up: the origin at the board's origin (a checkerboard's first inner corner, a
+ChArUco board's outer corner, as OpenCV places them), x along its columns, z up out of the
 board (the board's own z points into it, as OpenCV's does); ``"camera"`` on the first camera
 (OpenCV axes).
 """
@@ -106,6 +107,9 @@ def board_extrinsics(rig: CameraRig, board: Board, obs: Observations,
     seen = _board_in_camera(rig, board, obs)
     cams, boards = _chain(names, seen, {key: len(obs[key][1]) for key in seen})
     positions = sorted(boards)
+    if world == "board" and positions[0] != min(k for _, k in obs):
+        raise ValueError(f"the first board position ({min(k for _, k in obs)}), which sets the "
+                         "world, could not be posed in any camera")  # fmt: skip
     keys = [key for key in seen if key[1] in boards]
     x0 = np.concatenate([*(_vec(cams[n]) for n in names), *(_vec(boards[k]) for k in positions)])
     # camera 0 stays at the origin (the gauge); every residual depends on one camera, one board

@@ -92,7 +92,8 @@ def read_board_views(folder: str | Path, cameras: Sequence[str], board: Board,
         raise ValueError(f"board {board.spec}: with {board.columns} x {board.rows} inner corners "
                          "it looks the same turned half a turn, so two cameras may number its "
                          "corners differently; use one with an odd number of inner corners on "
-                         "one side (e.g. 5x8), or a ChArUco board")  # fmt: skip
+                         "one side and an even number on the other (e.g. 5x8), or a ChArUco "
+                         "board")  # fmt: skip
     per_camera, rejected, sizes, every = {}, {}, {}, set()
     for cam in cameras:
         per_camera[cam], left_out, sizes[cam], names = _camera_views(board, folder, cam, every_s)

@@ -27,7 +27,8 @@ class PoseErrors:
 
 
 def similarity_errors(got: CameraRig, reference: CameraRig) -> PoseErrors:
-    """The camera poses of ``got`` against ``reference`` (the cameras in the same order)."""
+    """The camera poses of ``got`` against ``reference`` (the cameras in the same order; three
+    or more whose centres are not on one line, or the similarity is not fixed)."""
     A = np.array([c.centre_world for c in got])
     B = np.array([c.centre_world for c in reference])
     ma, mb = A.mean(axis=0), B.mean(axis=0)

@@ -63,29 +63,43 @@ class Intrinsics:
 
 
 def frames(inputs: Sequence[str | Path], every_s: float) -> Iterator[tuple[str, Image]]:
-    """Grey images from image files and videos (a frame every ``every_s`` seconds), named
-    ``file`` or ``file@<seconds>s``."""
+    """Grey images from image files and videos, named ``file`` or ``file@<seconds>s``: of a
+    video, the frame nearest to each multiple of ``every_s`` seconds, named by that multiple,
+    so that synchronised videos at different frame rates give the same names."""
     for path in map(Path, inputs):
         if path.suffix.lower() in VIDEO_SUFFIXES:
-            cap = cv2.VideoCapture(str(path))
-            if not cap.isOpened():
-                raise ValueError(f"{path}: OpenCV cannot read this video")
-            fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
-            step = max(1, round(every_s * fps))
-            k = 0
-            while True:
-                ok, img = cap.read()
-                if not ok:
-                    break
-                if k % step == 0:
-                    yield f"{path.name}@{k / fps:.1f}s", cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-                k += 1
-            cap.release()
+            yield from _video_frames(path, every_s)
         else:
             img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
             if img is None:
                 raise ValueError(f"{path}: not an image OpenCV can read")
             yield path.name, img
+
+
+def _video_frames(path: Path, every_s: float) -> Iterator[tuple[str, Image]]:
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise ValueError(f"{path}: OpenCV cannot read this video")
+    fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+    if every_s * fps < 1.0:
+        cap.release()
+        raise ValueError(f"{path}: a frame every {every_s:g} s is more often than the video's "
+                         f"{fps:g} frames per second")  # fmt: skip
+    k, j = 0, 0
+    try:
+        while True:
+            ok, img = cap.read()
+            if not ok:
+                break
+            if k >= round(j * every_s * fps):
+                yield (
+                    f"{path.name}@{round(j * every_s, 6):g}s",
+                    cv2.cvtColor(img, cv2.COLOR_BGR2GRAY),
+                )
+                j += 1
+            k += 1
+    finally:
+        cap.release()
 
 
 def _edge_px(board: Board, gray: Image, pixels: Array) -> float:

@@ -28,6 +28,7 @@ def cmd_calibration_check(args: argparse.Namespace) -> int:
     from twistcap.calibration import load_calibration
     from twistcap.calibration.check import check_rig
 
+    _board_and_views(args)
     sizes: dict[str, tuple[int, int]] = {}
     for name, size in _pairs(args.size, "--size").items():
         try:
@@ -65,9 +66,6 @@ def _reprojection_checks(args: argparse.Namespace, rig: Any) -> None:
     from twistcap.app.calibrate import board_check, recording_check
     from twistcap.calibration.extrinsics import load_scene_points, scene_point_rms
 
-    if (args.board is None) != (args.views is None):
-        raise SystemExit("--board and --views go together: the board's spec and the folder of "
-                         "its views")  # fmt: skip
     checks = []
     if args.scene_points:
         checks.append(
@@ -181,23 +179,29 @@ def _posed_by_person(args: argparse.Namespace) -> Any:
     return result.rig
 
 
-def _posed_by_points(args: argparse.Namespace, rig: Any) -> Any:
+def _board_and_views(args: argparse.Namespace) -> None:
+    if (args.board is None) != (args.views is None):
+        raise SystemExit("--board and --views go together: the board's spec and the folder of "
+                         "its views")  # fmt: skip
+
+
+def _posed_by_board_or_points(args: argparse.Namespace, rig: Any) -> Any:
     from twistcap.app.calibrate import board_calibration
     from twistcap.calibration.extrinsics import load_scene_points, scene_point_extrinsics
 
     if args.board is not None:
-        posed, rms, views = board_calibration(rig, args.board, Path(args.views), args.every)
-        for name, why in views.rejected.items():
+        posed, rms, found = board_calibration(rig, args.board, Path(args.views), args.every)
+        for name, why in found.rejected.items():
             print(f"left out {name}: {why}", file=sys.stderr)
-        used = {c: sum(cam == c for cam, _ in views.observations) for c in rig.names}
+        used = {c: sum(cam == c for cam, _ in found.observations) for c in rig.names}
     else:
         posed, rms = scene_point_extrinsics(rig, load_scene_points(args.scene_points))
         used = {}
     for cam in posed:
         c = cam.centre_world
-        views = f" over {used[cam.name]} board views" if used else ""
+        over = f" over {used[cam.name]} board views" if used else ""
         print(f"{cam.name}: centre ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m, reprojection RMS "
-              f"{rms[cam.name]:.2f} px{views}")  # fmt: skip
+              f"{rms[cam.name]:.2f} px{over}")  # fmt: skip
     return posed
 
 
@@ -209,15 +213,13 @@ def cmd_calibration_extrinsics(args: argparse.Namespace) -> int:
         raise SystemExit("give one method: --board SPEC --views DIR --intrinsics CALIBRATION, "
                          "--scene-points FILE --intrinsics CALIBRATION, or --person CONFIG.toml "
                          "--height METRES")  # fmt: skip
-    if (args.board is None) != (args.views is None):
-        raise SystemExit("--board and --views go together: the board's spec and the folder of "
-                         "its views")  # fmt: skip
+    _board_and_views(args)
     if args.person is not None:
         posed = _posed_by_person(args)
     else:
         if args.intrinsics is None:
             raise SystemExit("--board and --scene-points need --intrinsics CALIBRATION")
-        posed = _posed_by_points(args, load_calibration(args.intrinsics))
+        posed = _posed_by_board_or_points(args, load_calibration(args.intrinsics))
     out = Path(args.out)
     fmt = _out_format(out, args.to)
     save_calibration(out, posed, fmt)
@@ -322,8 +324,8 @@ def _add_extrinsics(csub: Any) -> None:
         "loss.",
     )
     extr.add_argument("--board", default=None, metavar="SPEC",
-                      help="checkerboard:COLSxROWS:SQUARE (inner corners; an odd number on one "
-                      "side) or charuco:COLSxROWS:SQUARE:MARKER[:DICT]")  # fmt: skip
+                      help="checkerboard:COLSxROWS:SQUARE (inner corners, odd on one side and "
+                      "even on the other) or charuco:COLSxROWS:SQUARE:MARKER[:DICT]")  # fmt: skip
     extr.add_argument("--views", default=None, metavar="DIR", help="with --board: its views")
     extr.add_argument("--every", type=float, default=1.0, metavar="SECONDS",
                       help="with --views of videos: a frame every this many seconds "

@@ -25,7 +25,10 @@ class KeypointFileError(ValueError):
     """A keypoint file that cannot be used; the message names the file."""
 
 
-MIN_PERSON_KEYPOINTS = 4  # confident keypoints that make an entry of "people" a person
+# an entry of "people" is a person with this many keypoints of this confidence (Pose2Sim's
+# default likelihood threshold); fewer is a stray detection
+MIN_PERSON_KEYPOINTS = 4
+MIN_PERSON_CONFIDENCE = 0.3
 
 
 def read_openpose_people(path: str, kset: KeypointSet = OPENPOSE_BODY25) -> list[Array]:
@@ -97,8 +100,8 @@ class OpenPoseFolders:
 
     def people(self, k: int) -> NDArray[np.int64]:
         """``(C,)`` how many people frame ``k``'s file lists per camera (each with at least
-        :data:`MIN_PERSON_KEYPOINTS` confident keypoints)."""
-        return np.array([sum(int((p[:, 2] > 0).sum()) >= MIN_PERSON_KEYPOINTS for p in
+        :data:`MIN_PERSON_KEYPOINTS` keypoints of :data:`MIN_PERSON_CONFIDENCE`)."""
+        return np.array([sum(int((p[:, 2] >= MIN_PERSON_CONFIDENCE).sum()) >= MIN_PERSON_KEYPOINTS for p in
                              read_openpose_people(self.files[c][self.frames[k]], self.keypoint_set))
                          for c in self.rig.names])  # fmt: skip
 

@@ -57,8 +57,7 @@ def _image_box(cam: Camera, T_cam_board: Array, corners_m: Array) -> tuple[int, 
     in_cam = edges @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
     if np.any(in_cam[:, 2] <= 1e-3):
         return None
-    at_cam = Camera(cam.name, cam.K, cam.dist, np.eye(3), np.zeros(3), cam.width, cam.height)
-    uv, _ = at_cam.project(in_cam)
+    uv, _ = cam.at_origin().project(in_cam)
     x0, y0 = np.maximum(np.floor(uv.min(axis=0)).astype(int), 0)
     x1 = min(int(np.ceil(uv[:, 0].max())) + 1, cam.width)
     y1 = min(int(np.ceil(uv[:, 1].max())) + 1, cam.height)
@@ -81,8 +80,7 @@ def draw_board(image: Image, cam: Camera, board: Board, T_world_board: Array) ->
     u = (np.arange(x0, x1)[:, None] + sub).ravel()
     v = (np.arange(y0, y1)[:, None] + sub).ravel()
     uu, vv = np.meshgrid(u, v)
-    at_cam = Camera(cam.name, cam.K, cam.dist, np.eye(3), np.zeros(3), cam.width, cam.height)
-    rays = np.concatenate([at_cam.pixels_to_normalised(np.stack([uu, vv], -1)),
+    rays = np.concatenate([cam.pixels_to_normalised(np.stack([uu, vv], -1)),
                            np.ones((*uu.shape, 1))], axis=-1)  # fmt: skip
     T_board_cam = np.linalg.inv(T_cam_board)
     o, d = T_board_cam[:3, 3], rays @ T_board_cam[:3, :3].T
