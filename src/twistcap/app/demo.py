@@ -49,7 +49,9 @@ def motion_names(cfg: DemoConfig) -> list[str]:
 
 
 def demo_motion(cfg: DemoConfig, name: str, frames: int) -> tuple[list[Pose], float]:
-    """The first ``frames`` poses of the default human in motion ``name``, and their rate."""
+    """The first ``frames`` poses of the default human in motion ``name`` (all a clip has when
+    it has fewer), and their rate. A clip is retargeted whole, so that where it stands in the
+    studio does not depend on how many of its frames are used."""
     from twistcap.body import load_default_human
     from twistcap.synth.bvh import load_bvh
     from twistcap.synth.motions import fast_arm_rotations
@@ -59,10 +61,25 @@ def demo_motion(cfg: DemoConfig, name: str, frames: int) -> tuple[list[Pose], fl
     if name == ARMS:
         return fast_arm_rotations(model, frames, TARGET_FPS), TARGET_FPS
     bvh = load_bvh(cfg.studio.motion or default_clip_path())
-    stride = max(1, round(bvh.fps / TARGET_FPS))
-    # only the frames used are retargeted
-    rt = retarget_bvh(bvh, model, frames=slice(0, frames * stride), stride=stride)
+    rt = retarget_bvh(bvh, model, stride=max(1, round(bvh.fps / TARGET_FPS)))
     return rt.poses[:frames], rt.fps
+
+
+def clip_frames(cfg: DemoConfig, name: str) -> int | None:
+    """How many frames motion ``name`` has at the rate the demo reads it (``None``: as many as
+    asked, a generated motion)."""
+    from twistcap.synth.bvh import load_bvh
+
+    if name == ARMS:
+        return None
+    bvh = load_bvh(cfg.studio.motion or default_clip_path())
+    return -(-bvh.n_frames // max(1, round(bvh.fps / TARGET_FPS)))
+
+
+def short_clips(cfg: DemoConfig) -> dict[str, int]:
+    """The motions with fewer frames than ``[studio] frames`` asks for, and how many they have."""
+    lengths = {n: clip_frames(cfg, n) for n in motion_names(cfg)}
+    return {n: f for n, f in lengths.items() if f is not None and f < cfg.studio.frames}
 
 
 def _studio(cfg: DemoConfig, poses: list[Pose]) -> tuple[Any, Any, Any, Any]:
@@ -157,6 +174,10 @@ def run_demo(cfg: DemoConfig, out: Path, resume: bool = False,
 
     t0 = time.perf_counter()
     names = motion_names(cfg)
+    short = short_clips(cfg)
+    for name, n in short.items():
+        print(f"warning: {name} has {n} frames at {TARGET_FPS:g} frames/s; --frames "
+              f"{cfg.studio.frames} tracks those {n}", file=sys.stderr)  # fmt: skip
     runs = [out / kind / name for kind in cfg.studio.models for name in names]
     resuming = begin(out, cfg, resume, runs)
     workers = cfg.studio.workers
@@ -168,6 +189,7 @@ def run_demo(cfg: DemoConfig, out: Path, resume: bool = False,
         "config": RESOLVED,
         "versions": versions(),
         "runs": {m: combine(r) for m, r in zip(cfg.studio.models, per_model, strict=True)},
+        "clips_shorter_than_frames": short,
         "wall_s": time.perf_counter() - t0,
     }
     write_json(out / "summary.json", summary)
@@ -194,8 +216,15 @@ def combine(per_motion: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
     return {
         "mpjpe_mm": wmean("mpjpe_mm"),
+        "p99_joint_error_mm_worst_motion": max(
+            (r.get("p99_joint_error_mm", np.nan) for r in runs), default=None
+        ),
         "max_joint_error_mm": max(
             (r.get("max_joint_error_mm", np.nan) for r in runs), default=None
+        ),
+        "frames_over_50mm": int(sum(len(r.get("frames_over_50mm", [])) for r in runs)),
+        "longest_run_over_100mm": max(
+            (r.get("longest_run_over_100mm", 0) for r in runs), default=0
         ),
         "mean_iterations": wmean("mean_iterations"),
         "mean_rounds": wmean("mean_rounds"),
@@ -214,21 +243,25 @@ def summary_table(summary: dict[str, Any]) -> str:
     def fmt(v: Any, spec: str) -> str:
         return "-" if v is None else format(v, spec)
 
-    head = f"{'model':<10} {'motion':<20} {'frames':>6} {'MPJPE mm':>9} {'worst mm':>9} "
-    head += f"{'>100mm':>6} {'iters':>6} {'fps':>6} {'IoU':>6}"
+    head = f"{'model':<10} {'motion':<20} {'frames':>6} {'MPJPE mm':>9} {'p99 mm':>7} "
+    head += f"{'worst mm':>9} {'>50mm':>6} {'>100mm':>6} {'iters':>6} {'fps':>6} {'IoU':>6}"
     lines = [head, "-" * len(head)]
     for m, run in summary["runs"].items():
         for name, r in run["motions"].items():
             lines.append(
                 f"{m:<10} {name:<20} {r.get('frames', 0):>6} {fmt(r.get('mpjpe_mm'), '9.1f')} "
+                f"{fmt(r.get('p99_joint_error_mm'), '7.1f')} "
                 f"{fmt(r.get('max_joint_error_mm'), '9.1f')} "
+                f"{len(r.get('frames_over_50mm', [])):>6} "
                 f"{len(r.get('frames_over_100mm', [])):>6} "
                 f"{fmt(r.get('mean_iterations'), '6.1f')} {fmt(r.get('fps'), '6.2f')} "
                 f"{fmt((r.get('iou') or {}).get('mean'), '6.3f')}"
             )
         lines.append(
             f"{m:<10} {'all':<20} {run['frames']:>6} {fmt(run['mpjpe_mm'], '9.1f')} "
-            f"{fmt(run['max_joint_error_mm'], '9.1f')} {run['frames_over_100mm']:>6} "
+            f"{fmt(run['p99_joint_error_mm_worst_motion'], '7.1f')} "
+            f"{fmt(run['max_joint_error_mm'], '9.1f')} {run['frames_over_50mm']:>6} "
+            f"{run['frames_over_100mm']:>6} "
             f"{fmt(run['mean_iterations'], '6.1f')} {fmt(run['fps'], '6.2f')}"
         )
     return "\n".join(lines)

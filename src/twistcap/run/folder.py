@@ -16,7 +16,11 @@ Layout (``DIR/``):
   ``(N, J)`` with ground truth; ``keypoint_px`` ``(N, C)`` and ``keypoint_swapped`` with
   keypoints), ``angle_sigma`` ``(N, A)`` (1-sigma of each anatomical angle, named in
   ``angle_names``) and, with the studio's truth, ``angle_error`` ``(N, A)``.
-  Rewritten atomically after every frame: it is the record a resumed run continues from.
+  Rewritten atomically after a frame when the last rewrite took at most
+  :data:`SAVE_SHARE` of the time since, and when the run ends: after every frame of a short
+  run, every few frames of a long one (a rewrite costs in proportion to the frames done). It is
+  the record a resumed run continues from; the CSV rows of frames after it are dropped and
+  tracked again.
 * ``diagnostics.csv``: per frame: ICP rounds, solver iterations, mean match distance (px),
   condition number of A, seconds, correspondences and silhouette IoU per camera, and the errors
   against ground truth when there is one; with keypoints, the mean distance per camera between
@@ -41,6 +45,7 @@ from __future__ import annotations
 
 import csv
 import shutil
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +59,7 @@ from twistcap.body.angle_sigma import SIGMA_CAP_DEG, SIGMA_CAP_M
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
+from twistcap.run.clock import input_step, run_times_s
 from twistcap.textfiles import atomic_write, write_json
 
 Array = NDArray[np.float64]
@@ -61,6 +67,7 @@ Array = NDArray[np.float64]
 SUMMARY = "summary.json"
 JOINTS = "joints.csv"
 POSES = "poses.npz"
+SAVE_SHARE = 0.1  # of a run's time, at most, spent rewriting poses.npz
 DIAGNOSTICS = "diagnostics.csv"
 MOTION = "motion.bvh"
 MARKERS = "joints.trc"
@@ -111,26 +118,6 @@ class FrameRecord:
             object.__setattr__(self, "index", self.frame)
 
 
-def input_step(frames: NDArray[np.int64], index: NDArray[np.int64]) -> int:
-    """How many input frames one step of the run spans (its stride): ``n`` when the input's
-    frame numbers are ``frames[0] + n * (index - index[0])`` for the positions ``index`` in the
-    run, else 1 (the exports then take the frame numbers as they are)."""
-    if frames.size < 2 or np.any(np.diff(index) <= 0):
-        return 1
-    span, steps = int(frames[-1] - frames[0]), int(index[-1] - index[0])
-    n = span // steps if steps and span % steps == 0 else 0
-    if n >= 1 and np.array_equal(frames - frames[0], n * (index - index[0])):
-        return n
-    return 1
-
-
-def run_times_s(index: NDArray[np.int64], fps: float) -> Array:
-    """``(N,)`` seconds from the run's first frame: positions in the run's input over its rate
-    (``arange`` when they do not increase, which no run writes)."""
-    steps = index - index[0] if index.size and np.all(np.diff(index) > 0) else np.arange(index.size)
-    return steps / fps
-
-
 def camera_arrays(rig: CameraRig) -> dict[str, np.ndarray]:
     """The calibration as ``poses.npz`` keeps it: ``camera_K`` ``(C, 3, 3)``, ``camera_dist``
     ``(C, 5)``, ``camera_R_cam_world`` ``(C, 3, 3)``, ``camera_t_cam_world`` ``(C, 3)``,
@@ -179,6 +166,8 @@ class RunFolder:
         (self.path / "plots").mkdir(exist_ok=True)
         (self.path / "overlays").mkdir(exist_ok=True)
         self._params: list[Array] = []  # flat parameter vectors, computed once per frame
+        self._saved = 0  # frames poses.npz holds
+        self._save_s, self._saved_at = 0.0, 0.0  # the last rewrite's duration and end
         if resume and (self.path / POSES).exists():
             self._reopen()
         else:
@@ -289,6 +278,7 @@ class RunFolder:
         self._write_header(JOINTS, ["frame", "joint", "x", "y", "z"])
         self._write_header(DIAGNOSTICS, self.diagnostic_columns())
         self._append_csv(self.records)
+        self._saved = len(self.records)
 
     # --- writing -------------------------------------------------------------------------
     def _joint_rows(self, rec: FrameRecord) -> list[list[Any]]:
@@ -347,15 +337,23 @@ class RunFolder:
         self.write_many([rec])
 
     def write_many(self, recs: Sequence[FrameRecord]) -> None:
-        """Append frames to every per-frame file, ``poses.npz`` rewritten once (a run writes
-        each frame as it is done: :meth:`write`)."""
+        """Append frames to every per-frame file (a run writes each frame as it is done:
+        :meth:`write`); ``poses.npz`` is rewritten when that costs at most :data:`SAVE_SHARE`
+        of the time since its last rewrite, and by :meth:`flush`."""
         self._append_csv(recs)
         for rec in recs:
             self.records.append(rec)
             self._params.append(rec.pose.to_vector(self.model.skeleton))
-        self._save_poses()
+        if time.perf_counter() - self._saved_at >= self._save_s / SAVE_SHARE:
+            self._save_poses()
+
+    def flush(self) -> None:
+        """``poses.npz`` with every frame written (a run calls it when it ends, however)."""
+        if self._saved != len(self.records):
+            self._save_poses()
 
     def _save_poses(self) -> None:
+        t0 = time.perf_counter()
         sk = self.model.skeleton
         recs = self.records
         N, J, C = len(recs), sk.n_joints, len(self.cameras)
@@ -414,6 +412,8 @@ class RunFolder:
                 np.savez(f, **arrays)
 
         atomic_write(self.path / POSES, write)
+        self._saved, self._saved_at = N, time.perf_counter()
+        self._save_s = self._saved_at - t0
 
     def input_clock(self) -> tuple[NDArray[np.int64], int]:
         """The records' input frame numbers and the stride between them (:func:`input_step`):

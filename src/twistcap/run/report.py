@@ -23,7 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twistcap.export.gltf import GLTF_FROM_OURS
-from twistcap.run.folder import MOTION_GLB, POSES, REPORT, RUN_FORMAT, SUMMARY, run_times_s
+from twistcap.run.clock import run_times_s
+from twistcap.run.folder import MOTION_GLB, POSES, REPORT, RUN_FORMAT, SUMMARY
 from twistcap.textfiles import atomic_write, json_ready, read_json
 
 Array = NDArray[np.float64]

@@ -117,6 +117,13 @@ def _keypoint_figures(records: Sequence[FrameRecord], camera_names: Sequence[str
     }
 
 
+def longest_run(flags: np.ndarray) -> int:
+    """The length of the longest run of consecutive ``True`` in ``flags`` (0 if none)."""
+    padded = np.r_[False, np.asarray(flags, dtype=bool), False]
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return int((edges[1::2] - edges[::2]).max()) if edges.size else 0
+
+
 def _truth_figures(records: Sequence[FrameRecord], joint_names: Sequence[str]) -> dict:
     """Joint position and segment rotation errors against the ground truth."""
     E = np.array([r.joint_error_mm for r in records])  # (N, J)
@@ -125,9 +132,12 @@ def _truth_figures(records: Sequence[FrameRecord], joint_names: Sequence[str]) -
     k, j = np.unravel_index(int(np.argmax(E)), E.shape)
     return {
         "mpjpe_mm": float(E.mean()),
+        "p99_joint_error_mm": float(np.percentile(E, 99)),
         "max_joint_error_mm": float(E.max()),
         "worst": {"frame": int(records[k].frame), "joint": joint_names[j]},
+        "frames_over_50mm": [int(records[i].frame) for i in np.flatnonzero(worst > 50)],
         "frames_over_100mm": [int(records[i].frame) for i in np.flatnonzero(worst > 100)],
+        "longest_run_over_100mm": longest_run(worst > 100),
         "per_joint_mpjpe_mm": {n: float(E[:, i].mean()) for i, n in enumerate(joint_names)},
         "mean_rotation_error_deg": float(R.mean()),
         "per_joint_rotation_error_deg": {

@@ -275,6 +275,7 @@ class _Session:
         finally:
             bar.close()
             self.fitter.close()
+            self.folder.flush()
         # nothing may read the source after the run, nor beside the overlays: wait for a frame
         # still being read (after Ctrl-C too; a second Ctrl-C stops waiting)
         if status == "interrupted" and self.display.progress and frames.reading():

@@ -2,15 +2,19 @@
 in every camera of a rig, with the named noises of :mod:`twistcap.synth.noise` applied to the
 masks, and the ground truth of every frame.
 
-The silhouettes are rendered when a frame is first asked for and kept, as crops with their
-contour search trees (about 1.5 MB per frame with 8 cameras at 1000 x 1000: 135 MB for the
-demo's 90 frames). Mask noise for frame ``k`` and camera ``c`` draws from a generator seeded
-by ``(seed, k, c)``, so a frame's views do not depend on the order in which frames are visited
-(a resumed run sees the same silhouettes).
+The silhouettes are rendered when a frame is asked for, as crops with their contour search trees
+(about 2 MB per frame with 8 cameras at 1000 x 1000), and the last :data:`VIEW_CACHE_FRAMES`
+frames are kept (the tracker asks for a frame more than once: to fit it and to measure it; the
+preparation goes over its first frames several times), so that a run's memory does not grow with
+its length. Mask noise for frame ``k`` and camera ``c`` draws from a generator seeded by
+``(seed, k, c)``, so a frame's views do not depend on the order in which frames are visited (a
+resumed run sees the same silhouettes).
 """
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
@@ -26,6 +30,8 @@ from twistcap.sources.truth import GroundTruth
 from twistcap.synth.noise import NoiseSpec, blobs_and_holes, erode_dilate
 
 Image = NDArray[np.uint8]
+
+VIEW_CACHE_FRAMES = 12
 
 
 class StudioSource:
@@ -45,7 +51,8 @@ class StudioSource:
         self.rig = rig
         self.poses = list(poses)
         self.noise = noise or NoiseSpec()
-        self._views: dict[int, list[CameraView]] = {}
+        self._views: OrderedDict[int, list[CameraView]] = OrderedDict()
+        self._lock = threading.Lock()  # frames are read ahead in another thread
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -84,10 +91,16 @@ class StudioSource:
     def views(self, k: int) -> list[CameraView]:
         if not 0 <= k < len(self.poses):
             raise IndexError(f"frame {k} is outside the sequence (0..{len(self.poses) - 1})")
-        if k not in self._views:
-            masks = self.render(k)
-            self._views[k] = [observe(self._noisy(m, k, c)) for c, m in enumerate(masks)]
-        return self._views[k]
+        with self._lock:
+            if k in self._views:
+                self._views.move_to_end(k)
+                return self._views[k]
+        views = [observe(self._noisy(m, k, c)) for c, m in enumerate(self.render(k))]
+        with self._lock:
+            self._views[k] = views
+            while len(self._views) > VIEW_CACHE_FRAMES:
+                self._views.popitem(last=False)
+        return views
 
     def image(self, k: int, c: int) -> Image | None:
         return None
