@@ -11,13 +11,10 @@ from twistcap.body.poses import walk_pose
 from twistcap.camera import studio_ring
 from twistcap.render.raster import rasterize
 from twistcap.sources.studio import StudioSource
-from twistcap.track import recovery
+from twistcap.track import limbs, recovery
 from twistcap.track.icp import FrameFit, IcpOptions, SilhouetteFitter
-from twistcap.track.recovery import (
-    limbs_of,
-    recover_limbs,
-    silhouette_scores,
-)
+from twistcap.track.limbs import limbs_of
+from twistcap.track.recovery import recover_limbs, silhouette_scores
 
 RIG = studio_ring()
 
@@ -116,7 +113,7 @@ def test_the_three_revolute_variant_recovers_too(human):
 
 
 def test_a_model_without_the_limbs_is_refused(human, monkeypatch):
-    monkeypatch.setattr(recovery, "LIMB_ROOTS", ("Tail",))  # limbs the model does not have
+    monkeypatch.setattr(limbs, "LIMB_ROOTS", ("Tail",))  # limbs the model does not have
     fitter = SilhouetteFitter(human, RIG, IcpOptions(threads=1))
     views = StudioSource(human, RIG, [walk_pose(human)]).views(0)
     fit = FrameFit(walk_pose(human), 1, 1, 0.0, np.zeros(len(RIG), np.int64), 1.0)

@@ -61,6 +61,7 @@ from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
 from twistcap.run.clock import input_step, run_times_s
 from twistcap.textfiles import atomic_write, write_json
+from twistcap.track.limbs import limbs_of
 
 Array = NDArray[np.float64]
 
@@ -79,7 +80,7 @@ REPORT = "report.html"
 OPENSIM_DIR = "opensim"
 RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB,
              ANGLES, ANGLES_MOT, REPORT)  # fmt: skip
-RUN_FORMAT = 3  # summary.json's run_format: the layout of a run folder that --resume continues
+RUN_FORMAT = 4  # summary.json's run_format: the layout of a run folder that --resume continues
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,12 @@ class FrameRecord:
     notes: str = ""  # JSON: camera -> why it sat the frame out ("fit": why the fit failed)
     angle_sigma: Array | None = None  # (A,) 1-sigma of the anatomical angles (degrees, metres)
     angle_error: Array | None = None  # (A,) estimated minus true angles, with ground truth
+    # the limb check (twistcap.track.limb_check): (L,) share of each limb outside the
+    # silhouettes, (C,) share of each camera's silhouette the model leaves uncovered, and the
+    # limbs declared lost (space-separated)
+    limb_outside: Array | None = None
+    unexplained: Array | None = None
+    lost_limbs: str = ""
 
     def __post_init__(self) -> None:
         if self.index < 0:
@@ -162,6 +169,7 @@ class RunFolder:
         self.ground_truth = ground_truth
         self.records: list[FrameRecord] = []
         self.anatomy = anatomy_of(self.export_model)
+        self.limbs = tuple(limb.name for limb in limbs_of(model))
         self.path.mkdir(parents=True, exist_ok=True)
         (self.path / "plots").mkdir(exist_ok=True)
         (self.path / "overlays").mkdir(exist_ok=True)
@@ -187,6 +195,8 @@ class RunFolder:
         cols = ["frame", "rounds", "iterations", "residual_px", "condition", "seconds"]
         cols += [f"correspondences_{c}" for c in self.cameras]
         cols += [f"iou_{c}" for c in self.cameras]
+        cols += [f"outside_{n}" for n in self.limbs]
+        cols += [f"unexplained_{c}" for c in self.cameras] + ["lost_limbs"]
         if self.keypoints:
             cols += [f"keypoint_px_{c}" for c in self.cameras]
             cols += ["keypoints_swapped"]
@@ -226,7 +236,8 @@ class RunFolder:
             raise ValueError(f"{where}: cannot resume from it ({type(e).__name__}: {e})") from None
         needed = {"frame", "root", "rotations", "angles", "joints_world", "rounds", "iterations",
                   "residual_px", "condition", "seconds", "correspondences", "iou",
-                  "camera_names", "fps", "index", "notes", "angle_sigma"}  # fmt: skip
+                  "camera_names", "fps", "index", "notes", "angle_sigma", "limb_outside_share",
+                  "unexplained_share", "lost_limbs"}  # fmt: skip
         missing = sorted(needed - set(cols))
         if missing:
             raise ValueError(f"{where}: cannot resume from it (missing arrays {missing})")
@@ -270,6 +281,9 @@ class RunFolder:
                     str(cols["notes"][k]),
                     cols["angle_sigma"][k],
                     cols["angle_error"][k] if "angle_error" in cols else None,
+                    cols["limb_outside_share"][k],
+                    cols["unexplained_share"][k],
+                    str(cols["lost_limbs"][k]),
                 )
             )
             self._params.append(pose.to_vector(sk))
@@ -300,6 +314,8 @@ class RunFolder:
         ]
         row += [int(c) for c in rec.correspondences]
         row += ["" if not np.isfinite(v) else f"{v:.4f}" for v in rec.iou]
+        row += _shares(rec.limb_outside, len(self.limbs))
+        row += _shares(rec.unexplained, len(self.cameras)) + [rec.lost_limbs]
         if self.keypoints:
             kpx = rec.keypoint_px if rec.keypoint_px is not None else np.full(len(rec.iou), np.nan)
             row += ["" if not np.isfinite(v) else f"{v:.3f}" for v in kpx]
@@ -384,6 +400,12 @@ class RunFolder:
             "dof_labels": np.array(sk.dof_labels()),
             "camera_names": np.array(self.cameras),
             "angle_names": np.array(self.anatomy.names),
+            "limb_names": np.array(self.limbs, dtype=str),
+            "limb_outside_share": stack(
+                lambda r: _or_nan(r.limb_outside, len(self.limbs)), (len(self.limbs),)
+            ),
+            "unexplained_share": stack(lambda r: _or_nan(r.unexplained, C), (C,)),
+            "lost_limbs": np.array([r.lost_limbs for r in recs], dtype=str),
             "angle_sigma": self.angle_sigma(),
             **camera_arrays(self.rig),
             "fps": np.float64(self.fps),
@@ -481,3 +503,11 @@ class RunFolder:
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         write_json(self.path / SUMMARY, summary)
+
+
+def _or_nan(x: Array | None, n: int) -> Array:
+    return np.full(n, np.nan) if x is None else x
+
+
+def _shares(x: Array | None, n: int) -> list[str]:
+    return ["" if not np.isfinite(v) else f"{v:.4f}" for v in _or_nan(x, n)]

@@ -69,6 +69,7 @@ def summarise(
         "lost_frames": lost,
         "frames_without_views": [r.frame for r in records if r.rounds == 0],
         "iou": _per_camera(np.array([r.iou for r in records]), camera_names, "mean", "min"),
+        **_loss_figures(records),
     }
     if records[0].keypoint_px is not None:
         out.update(_keypoint_figures(records, camera_names))
@@ -77,6 +78,21 @@ def summarise(
     if records[0].angle_error is not None:
         out.update(_angle_figures(records, angle_names))
     return out
+
+
+def _loss_figures(records: Sequence[FrameRecord]) -> dict[str, Any]:
+    """The limbs the limb check declared lost: the frames with any, and per limb how many
+    frames and the longest run of consecutive ones."""
+    lost = [set(r.lost_limbs.split()) for r in records]
+    limbs = sorted(set().union(*lost))
+    return {
+        "frames_with_a_limb_lost": [r.frame for r, s in zip(records, lost, strict=True) if s],
+        "limbs_lost": {
+            n: {"frames": sum(n in s for s in lost),
+                "longest_run": longest_run(np.array([n in s for s in lost]))}
+            for n in limbs
+        },
+    }  # fmt: skip
 
 
 def _mean(x: np.ndarray) -> float | None:

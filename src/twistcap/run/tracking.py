@@ -39,7 +39,6 @@ from twistcap.camera import CameraRig
 from twistcap.keypoints.sets import KeypointSet, resolve_sides
 from twistcap.keypoints.triangulate import triangulate
 from twistcap.provenance import versions
-from twistcap.render.raster import rasterize
 from twistcap.run.ahead import FramesAhead, Loaded
 from twistcap.run.folder import RUN_FORMAT, FrameRecord, RunFolder
 from twistcap.run.opensim_step import check_opensim, write_opensim
@@ -51,7 +50,7 @@ from twistcap.run.summary import (
     reference_count,
     summarise,
 )
-from twistcap.silhouette.views import CameraView, CroppedMask, iou
+from twistcap.silhouette.views import CameraView
 from twistcap.sources.base import FrameSource, source_keypoints
 from twistcap.sources.truth import (
     GroundTruth,
@@ -68,7 +67,9 @@ from twistcap.track.icp import (
     NoCorrespondences,
     SilhouetteFitter,
 )
-from twistcap.track.recovery import LIMB_ROOTS, limbs_of, recover_limbs
+from twistcap.track.limb_check import check_limbs
+from twistcap.track.limbs import LIMB_ROOTS, limbs_of
+from twistcap.track.recovery import recover_limbs
 
 Array = NDArray[np.float64]
 Image = NDArray[np.uint8]
@@ -77,12 +78,6 @@ Image = NDArray[np.uint8]
 # Read frame k + 1 (views and keypoints) in a background thread while frame k is tracked (see
 # FramesAhead); the result is the same either way.
 READ_AHEAD = True
-
-
-def _model_mask(rig: CameraRig, c: int, vertices: Array, faces: NDArray[np.int64]) -> CroppedMask:
-    cam = rig[c]
-    r = rasterize(cam, vertices, faces, crop=True)
-    return CroppedMask(r.mask, r.origin, (cam.width, cam.height))
 
 
 @dataclass(frozen=True)
@@ -233,6 +228,7 @@ class _Session:
         self.folder, self.icp, self.run, self.exported = folder, icp, run, exported
         self.truth, self.display = truth, display
         self.sigma = AngleSigma(folder.anatomy, model.skeleton, exported.from_tracked)
+        self.limbs = limbs_of(model)
         diagonal = max(float(np.hypot(c.width, c.height)) for c in rig)
         self.lost_px = LOST_PX_PER_DIAGONAL * diagonal
         self.reference = reference_count(folder.records)
@@ -312,7 +308,8 @@ class _Session:
                 fit.residual_px, fit.condition, seconds, fit.correspondences, m["iou"],
                 m["error"], m["rotation"], m["keypoint_px"], m["swapped"], m["triangulation"],
                 index=k, notes=json.dumps(notes) if notes else "", angle_sigma=m["sigma"],
-                angle_error=m["angle_error"],
+                angle_error=m["angle_error"], limb_outside=m["check"].outside_share,
+                unexplained=m["check"].unexplained_share, lost_limbs=" ".join(m["check"].lost),
             )
         )  # fmt: skip
         self.t_other += time.perf_counter() - t1
@@ -341,13 +338,11 @@ class _Session:
         exports_itself = exported.model is model
         kin = kin_tracked if exports_itself else exported.model.kinematics(
             exported.from_tracked(fit.pose))  # fmt: skip
-        ious = [np.nan if v.contour is None
-                else iou(_model_mask(rig, c, verts, model.mesh.faces), v.mask)
-                for c, v in enumerate(views)]  # fmt: skip
+        check = check_limbs(model, rig, fit.pose, views, self.limbs, (kin_tracked, verts))
         out: dict[str, Any] = dict.fromkeys(
             ("keypoint_px", "swapped", "triangulation", "error", "rotation")
         )
-        out.update(joints=kin.centres_world, iou=np.array(ious), angle_error=None,
+        out.update(joints=kin.centres_world, iou=check.iou, angle_error=None, check=check,
                    sigma=self.sigma.sigmas(fit.pose, fit.covariance))  # fmt: skip
         if detections is not None:
             e = triangulate(rig, detections).reprojection_px  # (C, K), dropped views too

@@ -26,53 +26,21 @@ from numpy.typing import NDArray
 from twistcap.body.kinematics import apply_update
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
-from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
-from twistcap.render.raster import rasterize
-from twistcap.silhouette.views import CameraView, CroppedMask, iou
+from twistcap.silhouette.views import CameraView
 from twistcap.track.icp import FrameFit, NoCorrespondences, SilhouetteFitter
+from twistcap.track.limb_check import OUTSIDE_SHARE, check_limbs
+from twistcap.track.limbs import LIMB_ROOTS, Limb, limbs_of
 
 Array = NDArray[np.float64]
-
-LIMB_ROOTS = ("LeftArm", "RightArm", "LeftUpLeg", "RightUpLeg")
-
 
 # Chosen before measuring, not tuned: a quarter of a limb's rendered pixels outside the
 # silhouettes is far more than the 1-2 px of a well-tracked outline; restarts of 0.4 and 0.8 rad
 # cover the motion of a fast limb between frames at 60 fps several times over; one percentage
 # point of IoU is about the change that one misplaced forearm makes in the studio's views.
-SUSPECT_SHARE = 0.25
+SUSPECT_SHARE = OUTSIDE_SHARE
 ANGLES_RAD = (0.4, 0.8)
 MIN_GAIN = 0.01
-
-
-@dataclass(frozen=True)
-class Limb:
-    """A limb of a skeleton: ``name`` (its root joint in the ball model), ``dofs`` the root's
-    parameters (one ball joint's three, or three revolute joints' one each) and ``segments``
-    ``(J,)`` bool, the segments it carries."""
-
-    name: str
-    dofs: NDArray[np.int64]
-    segments: NDArray[np.bool_]
-
-
-def limbs_of(model: BodyModel, names: Sequence[str] | None = None) -> list[Limb]:
-    """The limbs ``names`` (default ``LIMB_ROOTS``) of ``model`` (a ball-joint model or its
-    three-revolute variant, whose joints are named ``<name>.r1`` ... ``<name>.r3``); names the
-    model lacks are skipped."""
-    sk = model.skeleton
-    out = []
-    for name in LIMB_ROOTS if names is None else names:
-        joints = [j for j, n in enumerate(sk.names) if n == name or n.startswith(name + ".r")]
-        if not joints:
-            continue
-        dofs = np.concatenate([sk.dof_offsets[j] + np.arange(sk.dofs[j]) for j in joints]).astype(
-            np.int64
-        )
-        segments = sk.chain_mask[:, joints[0]].copy()  # the root's subtree
-        out.append(Limb(name, dofs, segments))
-    return out
 
 
 def silhouette_scores(
@@ -84,29 +52,9 @@ def silhouette_scores(
 ) -> tuple[float, Array]:
     """``(mean IoU over the cameras with a silhouette, (L,) share of each limb's rendered pixels
     outside the observed silhouettes, summed over those cameras)``."""
-    faces = model.mesh.faces
-    face_segment = model.mesh.dominant_segment[faces[:, 0]]
-    verts = skin_vertices(model.kinematics(pose), model.mesh)
-    ious = []
-    outside = np.zeros(len(limbs))
-    total = np.zeros(len(limbs))
-    for cam, view in zip(rig, views, strict=True):
-        mask = view.mask
-        if view.contour is None or mask is None:
-            continue
-        r = rasterize(cam, verts, faces, crop=True)
-        face, origin = r.face, r.origin
-        model_px = face >= 0
-        ious.append(iou(CroppedMask(model_px, origin, mask.image_size), mask))
-        seen = mask.region(origin, face.shape)
-        seg = face_segment[face[model_px]]
-        off = ~seen[model_px]
-        for i, limb in enumerate(limbs):
-            on_limb = limb.segments[seg]
-            total[i] += on_limb.sum()
-            outside[i] += (on_limb & off).sum()
-    share = np.divide(outside, total, out=np.zeros_like(outside), where=total > 0)
-    return (float(np.mean(ious)) if ious else float("nan")), share
+    check = check_limbs(model, rig, pose, views, limbs)
+    seen = np.isfinite(check.iou)
+    return (float(check.iou[seen].mean()) if seen.any() else float("nan")), check.outside_share
 
 
 @dataclass(frozen=True)

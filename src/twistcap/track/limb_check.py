@@ -1,0 +1,110 @@
+"""Whether a limb is lost, from the images alone: after a frame's fit, one render per camera of
+the fitted body (with each pixel's face, hence its segment) against the observed silhouette.
+
+Two things show a lost limb, and both are measured:
+
+* a limb the images do not hold: the share of its rendered pixels outside the silhouettes,
+  summed over the cameras; above :data:`OUTSIDE_SHARE` the limb is declared lost;
+* an image the model does not explain: per camera, the share of the silhouette that no part of
+  the model covers, after an opening of :data:`OPENING_PX` (a band a few pixels wide along the
+  outline is segmentation error, not a limb). Above :data:`UNEXPLAINED_SHARE` in a camera, the
+  uncovered region is given to the limb whose root joint (shoulder or hip) projects nearest
+  to it; a limb given the regions of :data:`MIN_CAMERAS` cameras or more is declared lost (an
+  arm the model folded in front of the body while the images show it out to the side).
+
+The thresholds were chosen before measuring any loss, from the default human in the studio: a
+quarter of a limb outside the silhouettes is far more than the 1-2 px of a well-tracked outline,
+and one forearm with its hand covers 3.6 to 9.5 % of the body's silhouette in the studio's
+cameras at rest, so 3 % uncovered is at least about that much.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.body.model import BodyModel
+from twistcap.body.pose import Pose
+from twistcap.body.skinning import skin_vertices
+from twistcap.camera import CameraRig
+from twistcap.render.raster import rasterize
+from twistcap.silhouette.views import CameraView, CroppedMask, iou
+from twistcap.track.limbs import Limb
+
+Array = NDArray[np.float64]
+
+OUTSIDE_SHARE = 0.25
+UNEXPLAINED_SHARE = 0.03
+OPENING_PX = 3
+MIN_CAMERAS = 2
+_OPENING = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * OPENING_PX + 1, 2 * OPENING_PX + 1))
+
+
+@dataclass(frozen=True)
+class LimbCheck:
+    """One frame's check: ``iou`` ``(C,)`` per camera (NaN without a silhouette),
+    ``outside_share`` ``(L,)`` per limb, ``unexplained_share`` ``(C,)`` per camera (NaN without
+    a silhouette), and the limbs declared ``lost``."""
+
+    iou: Array
+    outside_share: Array
+    unexplained_share: Array
+    lost: tuple[str, ...]
+
+
+def _uncovered(mask: CroppedMask, model_px: CroppedMask) -> tuple[float, Array | None]:
+    """The share of ``mask`` no model pixel covers (after the opening) and the uncovered
+    region's centroid in pixels (``None`` when there is none)."""
+    bits = mask.bits
+    if bits.size == 0 or not bits.any():
+        return 0.0, None
+    covered = model_px.region(mask.origin, bits.shape)
+    opened = cv2.morphologyEx((bits & ~covered).astype(np.uint8), cv2.MORPH_OPEN, _OPENING)
+    ys, xs = np.nonzero(opened)
+    if xs.size == 0:
+        return 0.0, None
+    centroid = np.array([xs.mean() + mask.origin[0], ys.mean() + mask.origin[1]])
+    return float(xs.size / bits.sum()), centroid
+
+
+def check_limbs(model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[CameraView],
+                limbs: Sequence[Limb], posed: tuple[Any, Array] | None = None) -> LimbCheck:  # fmt: skip
+    """Render ``pose`` in every camera and check each limb against ``views`` (see the module
+    docstring); ``posed`` is the pose's kinematics and skinned vertices when the caller has
+    them."""
+    faces = model.mesh.faces
+    face_segment = model.mesh.dominant_segment[faces[:, 0]]
+    if posed is None:
+        kin = model.kinematics(pose)
+        posed = (kin, skin_vertices(kin, model.mesh))
+    kin, verts = posed
+    roots = np.array([kin.centres_world[np.flatnonzero(limb.segments)[0]] for limb in limbs])
+    C, L = len(rig), len(limbs)
+    ious, unexplained = np.full(C, np.nan), np.full(C, np.nan)
+    outside, total, votes = np.zeros(L), np.zeros(L), np.zeros(L, np.int64)
+    for c, (cam, view) in enumerate(zip(rig, views, strict=True)):
+        mask = view.mask
+        if view.contour is None or mask is None:
+            continue
+        r = rasterize(cam, verts, faces, crop=True)
+        model_px = CroppedMask(r.face >= 0, r.origin, mask.image_size)
+        ious[c] = iou(model_px, mask)
+        seg = face_segment[r.face[model_px.bits]]
+        off = ~mask.region(r.origin, r.face.shape)[model_px.bits]
+        for i, limb in enumerate(limbs):
+            on_limb = limb.segments[seg]
+            total[i] += on_limb.sum()
+            outside[i] += (on_limb & off).sum()
+        unexplained[c], centroid = _uncovered(mask, model_px)
+        if L and centroid is not None and unexplained[c] > UNEXPLAINED_SHARE:
+            uv, _ = cam.project(roots)
+            votes[int(np.argmin(np.linalg.norm(uv - centroid, axis=1)))] += 1
+    share = np.divide(outside, total, out=np.zeros_like(outside), where=total > 0)
+    lost = tuple(limb.name for i, limb in enumerate(limbs)
+                 if share[i] > OUTSIDE_SHARE or votes[i] >= MIN_CAMERAS)  # fmt: skip
+    return LimbCheck(ious, share, unexplained, lost)
