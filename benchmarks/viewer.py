@@ -15,7 +15,9 @@ from twistcap.body import load_default_human
 from twistcap.camera import studio_ring
 from twistcap.export.bvh import write_bvh
 from twistcap.export.gltf import write_glb
-from twistcap.run.folder import RUN_FORMAT, FrameRecord, RunFolder, run_times_s
+from twistcap.run.clock import run_times_s
+from twistcap.run.folder import RUN_FORMAT, RunFolder
+from twistcap.run.record import FrameRecord
 from twistcap.run.report import write_report
 from twistcap.synth.motions import fast_arm_rotations
 

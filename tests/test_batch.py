@@ -251,9 +251,8 @@ def test_resume_after_the_client_was_killed_redoes_no_complete_trial(tmp_path):
                 a = json.loads((results / "a" / "summary.json").read_text())["status"]
             except (OSError, ValueError, KeyError):
                 a = None
-            b = results / "b" / "diagnostics.csv"
-            if a == "complete" and b.exists() and len(b.read_text().splitlines()) >= 3:
-                break  # a done, b two frames in
+            if a == "complete" and _frames_saved(results / "b") >= 2:
+                break  # a done, b two frames in (kept in poses.npz, what a resume reads)
             assert time.monotonic() < t_end and batch.poll() is None, "the batch did not get on"
             time.sleep(0.05)
     finally:
@@ -269,6 +268,15 @@ def test_resume_after_the_client_was_killed_redoes_no_complete_trial(tmp_path):
     assert 2 <= resumed_from < 24  # b went on from its frames
     assert (results / "a" / "report.html").is_file() and list((results / "a").glob("plots/*"))
     same_run(results / "b", _alone(session, "b", tmp_path / "alone"))
+
+
+def _frames_saved(run: Path) -> int:
+    """The frames ``run``'s poses.npz holds (0 while there is none)."""
+    try:
+        with np.load(run / "poses.npz") as z:
+            return int(z["frame"].size)
+    except (OSError, ValueError, KeyError, EOFError):
+        return 0
 
 
 def _alone(session: Path, trial: str, out: Path) -> Path:

@@ -47,7 +47,6 @@ import csv
 import shutil
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +59,7 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
 from twistcap.run.clock import input_step, run_times_s
+from twistcap.run.record import FrameRecord, or_nan, shares
 from twistcap.textfiles import atomic_write, write_json
 from twistcap.track.limbs import limbs_of
 
@@ -81,48 +81,6 @@ OPENSIM_DIR = "opensim"
 RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB,
              ANGLES, ANGLES_MOT, REPORT)  # fmt: skip
 RUN_FORMAT = 4  # summary.json's run_format: the layout of a run folder that --resume continues
-
-
-@dataclass(frozen=True)
-class FrameRecord:
-    """One tracked frame as the run folder stores it.
-
-    ``correspondences`` and ``iou`` are ``(C,)`` per camera (IoU NaN for a camera that sat the
-    frame out); ``joint_error_mm`` and ``rotation_error_deg`` are ``(J,)`` (export joints) or
-    ``None`` without ground truth."""
-
-    frame: int
-    pose: Pose
-    joints_world: Array  # (J, 3)
-    rounds: int
-    iterations: int
-    residual_px: float
-    condition: float
-    seconds: float
-    correspondences: NDArray[np.int64]
-    iou: Array
-    joint_error_mm: Array | None = None
-    rotation_error_deg: Array | None = None
-    keypoint_px: Array | None = None  # (C,) keypoint reprojection error per camera, or None
-    keypoint_swapped: NDArray[np.bool_] | None = None  # (C,) detections used left/right swapped
-    # (C,) per camera, the median reprojection error of the keypoints triangulated from this
-    # frame's detections alone, over all its detections with a point (also the views the
-    # triangulation left out): a check of the calibration that does not involve the model
-    triangulation_px: Array | None = None
-    index: int = -1  # position in the run's input (``frame`` is the input's own frame number)
-    notes: str = ""  # JSON: camera -> why it sat the frame out ("fit": why the fit failed)
-    angle_sigma: Array | None = None  # (A,) 1-sigma of the anatomical angles (degrees, metres)
-    angle_error: Array | None = None  # (A,) estimated minus true angles, with ground truth
-    # the limb check (twistcap.track.limb_check): (L,) share of each limb outside the
-    # silhouettes, (C,) share of each camera's silhouette the model leaves uncovered, and the
-    # limbs declared lost (space-separated)
-    limb_outside: Array | None = None
-    unexplained: Array | None = None
-    lost_limbs: str = ""
-
-    def __post_init__(self) -> None:
-        if self.index < 0:
-            object.__setattr__(self, "index", self.frame)
 
 
 def camera_arrays(rig: CameraRig) -> dict[str, np.ndarray]:
@@ -314,8 +272,8 @@ class RunFolder:
         ]
         row += [int(c) for c in rec.correspondences]
         row += ["" if not np.isfinite(v) else f"{v:.4f}" for v in rec.iou]
-        row += _shares(rec.limb_outside, len(self.limbs))
-        row += _shares(rec.unexplained, len(self.cameras)) + [rec.lost_limbs]
+        row += shares(rec.limb_outside, len(self.limbs))
+        row += shares(rec.unexplained, len(self.cameras)) + [rec.lost_limbs]
         if self.keypoints:
             kpx = rec.keypoint_px if rec.keypoint_px is not None else np.full(len(rec.iou), np.nan)
             row += ["" if not np.isfinite(v) else f"{v:.3f}" for v in kpx]
@@ -402,9 +360,9 @@ class RunFolder:
             "angle_names": np.array(self.anatomy.names),
             "limb_names": np.array(self.limbs, dtype=str),
             "limb_outside_share": stack(
-                lambda r: _or_nan(r.limb_outside, len(self.limbs)), (len(self.limbs),)
+                lambda r: or_nan(r.limb_outside, len(self.limbs)), (len(self.limbs),)
             ),
-            "unexplained_share": stack(lambda r: _or_nan(r.unexplained, C), (C,)),
+            "unexplained_share": stack(lambda r: or_nan(r.unexplained, C), (C,)),
             "lost_limbs": np.array([r.lost_limbs for r in recs], dtype=str),
             "angle_sigma": self.angle_sigma(),
             **camera_arrays(self.rig),
@@ -503,11 +461,3 @@ class RunFolder:
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         write_json(self.path / SUMMARY, summary)
-
-
-def _or_nan(x: Array | None, n: int) -> Array:
-    return np.full(n, np.nan) if x is None else x
-
-
-def _shares(x: Array | None, n: int) -> list[str]:
-    return ["" if not np.isfinite(v) else f"{v:.4f}" for v in _or_nan(x, n)]

@@ -9,7 +9,8 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.camera import CameraRig
-from twistcap.run.folder import FrameRecord, RunFolder
+from twistcap.run.folder import RunFolder
+from twistcap.run.record import FrameRecord
 from twistcap.sources.base import FrameSource
 
 if TYPE_CHECKING:

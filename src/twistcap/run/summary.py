@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from twistcap.body.angle_sigma import SIGMA_CAP_DEG
-from twistcap.run.folder import FrameRecord
+from twistcap.run.record import FrameRecord
 from twistcap.track.icp import FrameFit
 
 # A frame is lost when its mean match distance exceeds this share of the largest camera's image

@@ -40,10 +40,11 @@ from twistcap.keypoints.sets import KeypointSet, resolve_sides
 from twistcap.keypoints.triangulate import triangulate
 from twistcap.provenance import versions
 from twistcap.run.ahead import FramesAhead, Loaded
-from twistcap.run.folder import RUN_FORMAT, FrameRecord, RunFolder
+from twistcap.run.folder import RUN_FORMAT, RunFolder
 from twistcap.run.opensim_step import check_opensim, write_opensim
 from twistcap.run.options import RunOptions
 from twistcap.run.overlays import write_figures
+from twistcap.run.record import FrameRecord
 from twistcap.run.summary import (
     LOST_PX_PER_DIAGONAL,
     is_lost,
