@@ -36,12 +36,13 @@ def _rows(out: Path, noise: str) -> list[str]:
             worst = z["joint_error_mm"].max(axis=1)
             flagged = np.char.str_len(z["lost_limbs"]) > 0
         off, off50 = worst > 100, worst > 50
-        seconds = json.loads((folder / "summary.json").read_text())["fps"]
-        rows.append(f"| {noise or 'clean'} | {folder.name} | {worst.size} | {int(off.sum())} | "
-                    f"{int(flagged.sum())} | {_share(int((flagged & off).sum()), int(off.sum()))} | "
-                    f"{_share(int((flagged & off).sum()), int(flagged.sum()))} | "
-                    f"{_share(int((flagged & off50).sum()), int(flagged.sum()))} | "
-                    f"{seconds:.1f} |")  # fmt: skip
+        hit = int((flagged & off).sum())
+        s = json.loads((folder / "summary.json").read_text())
+        cells = [noise or "clean", folder.name, str(worst.size), f"{s['mpjpe_mm']:.1f} mm",
+                 str(int(off.sum())), str(s["longest_run_over_100mm"]), str(int(flagged.sum())),
+                 _share(hit, int(off.sum())), _share(hit, int(flagged.sum())),
+                 _share(int((flagged & off50).sum()), int(flagged.sum())), f"{s['fps']:.1f}"]  # fmt: skip
+        rows.append("| " + " | ".join(cells) + " |")
     return rows
 
 
@@ -50,15 +51,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--noise", default=",erosion,dilation,calibration",
                     help="the studio's noises, comma-separated ('' clean)")  # fmt: skip
+    ap.add_argument("--recover-limbs", action="store_true",
+                    help="with the lost-limb restarts (twistcap demo --recover-limbs)")  # fmt: skip
+    ap.add_argument("--page", default=str(PAGE), help="the page to write (default: %(default)s)")
     args = ap.parse_args(argv)
-    rows = ["| noise | motion | frames | over 100 mm | flagged | recall | precision (100 mm) | "
-            "precision (50 mm) | frames/s |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    rows = ["| noise | motion | frames | MPJPE | over 100 mm | longest run over 100 mm | flagged | "
+            "recall | precision (100 mm) | precision (50 mm) | frames/s |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for noise in args.noise.split(","):
         with tempfile.TemporaryDirectory() as tmp:
             cmd = [str(TWISTCAP), "demo", "--frames", str(args.frames), "--models", "ball",
                    "--no-overlay-video", "--no-report", "--quiet", "--out", tmp]  # fmt: skip
             if noise:
                 cmd += ["--noise", noise]
+            cmd += ["--recover-limbs" if args.recover_limbs else "--no-recover-limbs"]
             subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             rows += _rows(Path(tmp), noise)
         print(rows[-1], flush=True)
@@ -66,12 +72,13 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([
         "# Lost limbs: the check against the truth", "",
         f"Measured at commit `{commit}` by `.venv/bin/python tools/loss_table.py --frames "
-        f"{args.frames} --noise \"{args.noise}\"`: `twistcap demo --models ball` (8 cameras, "
-        "limb recovery off), per motion. A frame is flagged when the limb check "
+        f"{args.frames} --noise \"{args.noise}\"{' --recover-limbs' if args.recover_limbs else ''}`"
+        f": `twistcap demo --models ball` (8 cameras, lost-limb restarts "
+        f"{'on' if args.recover_limbs else 'off'}), per motion. A frame is flagged when the limb check "
         "(`twistcap.track.limb_check`) declares any limb lost; it is off when a joint is over "
         "100 mm from the truth.", "", *rows, "",
     ])  # fmt: skip
-    PAGE.write_text(text)
+    Path(args.page).write_text(text)
     print(text)
     return 0
 

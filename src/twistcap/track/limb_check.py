@@ -8,14 +8,15 @@ Two things show a lost limb, and both are measured:
 * an image the model does not explain: per camera, the share of the silhouette that no part of
   the model covers, after an opening of :data:`OPENING_PX` (a band a few pixels wide along the
   outline is segmentation error, not a limb). Above :data:`UNEXPLAINED_SHARE` in a camera, the
-  uncovered region is given to the limb whose root joint (shoulder or hip) projects nearest
-  to it; a limb given the regions of :data:`MIN_CAMERAS` cameras or more is declared lost (an
-  arm the model folded in front of the body while the images show it out to the side).
+  uncovered region is given to the limb whose root joint (shoulder or hip) projects nearest to
+  any of its pixels (a missing limb's region begins at its root); a limb given the regions of
+  :data:`MIN_CAMERAS` cameras or more is declared lost (an arm the model folded in front of the
+  body while the images show it out to the side).
 
 The thresholds were chosen before measuring any loss, from the default human in the studio: a
 quarter of a limb outside the silhouettes is far more than the 1-2 px of a well-tracked outline,
 and one forearm with its hand covers 3.6 to 9.5 % of the body's silhouette in the studio's
-cameras at rest, so 3 % uncovered is at least about that much.
+cameras at rest, and 3 % is below the least of those.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ OUTSIDE_SHARE = 0.25
 UNEXPLAINED_SHARE = 0.03
 OPENING_PX = 3
 MIN_CAMERAS = 2
+MAX_PIXELS = 4000  # of an uncovered region, sampled to find the limb nearest to it
 _OPENING = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * OPENING_PX + 1, 2 * OPENING_PX + 1))
 
 
@@ -59,7 +61,7 @@ class LimbCheck:
 
 def _uncovered(mask: CroppedMask, model_px: CroppedMask) -> tuple[float, Array | None]:
     """The share of ``mask`` no model pixel covers (after the opening) and the uncovered
-    region's centroid in pixels (``None`` when there is none)."""
+    pixels ``(P, 2)`` (``None`` when there are none)."""
     bits = mask.bits
     if bits.size == 0 or not bits.any():
         return 0.0, None
@@ -68,8 +70,17 @@ def _uncovered(mask: CroppedMask, model_px: CroppedMask) -> tuple[float, Array |
     ys, xs = np.nonzero(opened)
     if xs.size == 0:
         return 0.0, None
-    centroid = np.array([xs.mean() + mask.origin[0], ys.mean() + mask.origin[1]])
-    return float(xs.size / bits.sum()), centroid
+    pixels = np.c_[xs + mask.origin[0], ys + mask.origin[1]].astype(np.float64)
+    return float(xs.size / bits.sum()), pixels
+
+
+def _nearest_root(roots_px: Array, uncovered_px: Array) -> int:
+    """The limb whose root joint's projection comes nearest to any uncovered pixel: a missing
+    limb's region begins at its shoulder or hip."""
+    step = max(1, len(uncovered_px) // MAX_PIXELS)  # a sample is enough for the nearest
+    sample = uncovered_px[::step]
+    d = np.linalg.norm(sample[None, :, :] - roots_px[:, None, :], axis=2).min(axis=1)
+    return int(np.argmin(d))
 
 
 def check_limbs(model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[CameraView],
@@ -100,10 +111,9 @@ def check_limbs(model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[Ca
             on_limb = limb.segments[seg]
             total[i] += on_limb.sum()
             outside[i] += (on_limb & off).sum()
-        unexplained[c], centroid = _uncovered(mask, model_px)
-        if L and centroid is not None and unexplained[c] > UNEXPLAINED_SHARE:
-            uv, _ = cam.project(roots)
-            votes[int(np.argmin(np.linalg.norm(uv - centroid, axis=1)))] += 1
+        unexplained[c], uncovered = _uncovered(mask, model_px)
+        if L and uncovered is not None and unexplained[c] > UNEXPLAINED_SHARE:
+            votes[_nearest_root(cam.project(roots)[0], uncovered)] += 1
     share = np.divide(outside, total, out=np.zeros_like(outside), where=total > 0)
     lost = tuple(limb.name for i, limb in enumerate(limbs)
                  if share[i] > OUTSIDE_SHARE or votes[i] >= MIN_CAMERAS)  # fmt: skip

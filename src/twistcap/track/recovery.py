@@ -2,9 +2,9 @@
 
 ICP is a local method. When an arm or a leg falls behind the person (a silhouette that no longer
 separates it from the body, a blob that holds a foot), the matches near it stop pulling it back
-and the limb stays where the image has no person. After a frame's fit, this module measures, per
-limb, the share of the limb's rendered pixels that fall outside the observed silhouettes (summed
-over the cameras). A limb above ``SUSPECT_SHARE`` is suspect: the frame is fitted
+and the limb stays where the image has no person. After a frame's fit, the limb check
+(:mod:`twistcap.track.limb_check`: a limb outside the silhouettes, or silhouette the model
+leaves uncovered) names the limbs it declares lost; each is suspect, and the frame is fitted
 again from restarts (12 per suspect limb by default) in which only that limb's root joint
 (shoulder or hip) is turned by ``ANGLES_RAD`` about each of its three parameter directions, both
 ways (for a ball joint the world axes through its centre; for three revolute joints each angle).
@@ -29,16 +29,14 @@ from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
 from twistcap.silhouette.views import CameraView
 from twistcap.track.icp import FrameFit, NoCorrespondences, SilhouetteFitter
-from twistcap.track.limb_check import OUTSIDE_SHARE, check_limbs
+from twistcap.track.limb_check import check_limbs
 from twistcap.track.limbs import LIMB_ROOTS, Limb, limbs_of
 
 Array = NDArray[np.float64]
 
-# Chosen before measuring, not tuned: a quarter of a limb's rendered pixels outside the
-# silhouettes is far more than the 1-2 px of a well-tracked outline; restarts of 0.4 and 0.8 rad
+# Chosen before measuring, not tuned: restarts of 0.4 and 0.8 rad
 # cover the motion of a fast limb between frames at 60 fps several times over; one percentage
 # point of IoU is about the change that one misplaced forearm makes in the studio's views.
-SUSPECT_SHARE = OUTSIDE_SHARE
 ANGLES_RAD = (0.4, 0.8)
 MIN_GAIN = 0.01
 
@@ -53,8 +51,12 @@ def silhouette_scores(
     """``(mean IoU over the cameras with a silhouette, (L,) share of each limb's rendered pixels
     outside the observed silhouettes, summed over those cameras)``."""
     check = check_limbs(model, rig, pose, views, limbs)
-    seen = np.isfinite(check.iou)
-    return (float(check.iou[seen].mean()) if seen.any() else float("nan")), check.outside_share
+    return _mean_iou(check.iou), check.outside_share
+
+
+def _mean_iou(ious: Array) -> float:
+    seen = np.isfinite(ious)
+    return float(ious[seen].mean()) if seen.any() else float("nan")
 
 
 @dataclass(frozen=True)
@@ -88,8 +90,9 @@ def recover_limbs(
             f"limb recovery: the model has none of the limbs {list(LIMB_ROOTS)} (joints "
             "named like the default human's, or <name>.r1..r3 in a three-revolute variant)"
         )
-    iou0, share = silhouette_scores(model, rig, fit.pose, views, limbs)
-    suspects = [limb for limb, s in zip(limbs, share, strict=True) if s > SUSPECT_SHARE]
+    check = check_limbs(model, rig, fit.pose, views, limbs)
+    iou0 = _mean_iou(check.iou)
+    suspects = [limb for limb in limbs if limb.name in check.lost]
     best, best_iou, best_name, restarts = fit, iou0, "", 0
     mirrored = fitter.last_mirrored.copy()  # the keypoint sides of the fit that is kept
     contours = [v.contour for v in views]
