@@ -344,6 +344,38 @@ def bench_tracking() -> None:
             wall / len(frames), wall / len(frames), "goal: >= 10 frames/s", baseline=base,
             note=note,
         )  # fmt: skip
+    _bench_limb_check(model, rig, poses, walls[0, True, 1.0] / len(frames))
+
+
+def _bench_limb_check(model, rig, poses, tracking_s: float) -> None:
+    """What the lost-limb check adds to every frame (one render per camera and the limbs'
+    shares), and what the restarts cost in a frame with one limb lost (the left arm turned
+    0.8 rad), both against a tracked frame in threads."""
+    from twistcap.body.kinematics import apply_update
+    from twistcap.sources.studio import StudioSource
+    from twistcap.track.icp import FrameFit, IcpOptions, SilhouetteFitter
+    from twistcap.track.limb_check import check_limbs
+    from twistcap.track.limbs import limbs_of
+    from twistcap.track.recovery import recover_limbs
+
+    views = StudioSource(model, rig, poses).views(0)
+    limbs = limbs_of(model)
+    best, med = measure(lambda: check_limbs(model, rig, poses[0], views, limbs), repeat=5)
+    report("lost-limb check, 8 cameras, per frame", best, med, baseline=tracking_s,
+           note="against a tracked frame (cameras in threads)")  # fmt: skip
+    sk = model.skeleton
+    delta = np.zeros(sk.n_dof)
+    delta[sk.dof_offsets[sk.index("LeftArm")]] = 0.8
+    lost = FrameFit(apply_update(sk, poses[0], delta), 1, 1, 1.0, np.zeros(len(rig), np.int64), 1.0)
+    fitter = SilhouetteFitter(model, rig, IcpOptions(threads=0))
+    contours = [v.contour for v in views]
+    fitter.fit(contours, poses[0])  # warm-up
+    _, rec = recover_limbs(fitter, views, lost)
+    best, med = measure(lambda: recover_limbs(fitter, views, lost), repeat=3)
+    fitter.close()
+    report("lost-limb restarts, one arm lost, 8 cameras, per frame", best, med, baseline=tracking_s,
+           note=f"{rec.restarts} restarts, replaced by {rec.replaced_by or 'none'}; against a "
+           "tracked frame")  # fmt: skip
 
 
 RECORDING = Path(__file__).parents[1] / "examples" / "pose2sim-demo"

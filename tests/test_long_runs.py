@@ -90,13 +90,17 @@ def test_the_longest_run_of_frames():
 
 def test_the_summary_gives_the_worst_frames(human, tmp_path):
     """p99, frames over 50 and 100 mm and the longest run over 100 mm, against the joint errors
-    in poses.npz."""
+    in poses.npz; the frames and limbs declared lost, against its lost_limbs."""
     motion = fast_arm_rotations(human, 6)
     summary = _run(human, motion, tmp_path / "run")
     with np.load(tmp_path / "run" / "poses.npz") as z:
-        E, frames = z["joint_error_mm"], z["frame"]
+        E, frames, lost = z["joint_error_mm"], z["frame"], z["lost_limbs"]
     assert summary["p99_joint_error_mm"] == pytest.approx(np.percentile(E, 99))
     assert summary["frames_over_50mm"] == frames[E.max(axis=1) > 50].tolist()
     assert summary["longest_run_over_100mm"] == longest_run(E.max(axis=1) > 100)
+    assert summary["frames_with_a_limb_lost"] == frames[np.char.str_len(lost) > 0].tolist()
+    for limb, figures in summary["limbs_lost"].items():
+        declared = np.array([limb in str(x).split() for x in lost])
+        assert figures == {"frames": int(declared.sum()), "longest_run": longest_run(declared)}
     on_disk = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert on_disk["p99_joint_error_mm"] == summary["p99_joint_error_mm"]

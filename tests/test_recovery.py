@@ -124,8 +124,9 @@ def test_a_model_without_the_limbs_is_refused(human, monkeypatch):
 
 def test_run_tracking_restarts_a_lost_arm_and_says_so(human, tmp_path):
     """A run that starts with the left arm turned 1.2 rad away about its second direction:
-    plain ICP keeps it lost, the restarts bring it back in the first frame, and the run's
-    summary records it. (About the first direction, the tangent-plane matches bring a 1.2 rad
+    plain ICP keeps it lost and the limb check declares it so in both frames; the restarts bring
+    it back in the first frame, the check then declares nothing, and the run's summary records
+    it. (About the first direction, the tangent-plane matches bring a 1.2 rad
     turn back without restarts; the ray matches did not.)"""
     from twistcap.run.tracking import Display, RunOptions, run_tracking
 
@@ -146,7 +147,11 @@ def test_run_tracking_restarts_a_lost_arm_and_says_so(human, tmp_path):
             assert rec["suspects"] == ["LeftArm"] and rec["replaced_by"] == "LeftArm"
             assert rec["iou_after"] > rec["iou_before"] + 0.01
             assert s["limbs_replaced_this_session"] == 1
+            assert s["frames_with_a_limb_lost"] == []  # the check passes the recovered fit
         else:
             assert "limb_recoveries_this_session" not in s
+            # the check, from the images alone, declares the arm lost in both frames
+            assert s["limbs_lost"] == {"LeftArm": {"frames": 2, "longest_run": 2}}
+            assert s["frames_with_a_limb_lost"] == [0, 1]
     assert worst[False] > 150.0  # millimetres: plain ICP leaves the arm lost
     assert worst[True] < 50.0
