@@ -12,6 +12,7 @@ back sees it blank.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 from pathlib import Path
 
 import cv2
@@ -31,9 +32,11 @@ BACK_GREY = 200  # the board's blank back
 OUTLINE_SAMPLES = 32  # per edge of the board, to bound it in a distorted image
 
 
+@lru_cache(maxsize=4)
 def board_texture(board: Board) -> tuple[Image, Array, float]:
     """The board's picture with a white margin of half a square, the board coordinates (m) of
-    the picture's top-left corner, and its pixels per metre."""
+    the picture's top-left corner, and its pixels per metre (made once per board and shared:
+    not to be written to)."""
     px = TEXTURE_PX_PER_SQUARE
     if board.kind == "charuco":
         inner = board.charuco().generateImage((board.columns * px, board.rows * px), marginSize=0)
