@@ -1,7 +1,11 @@
 """``twistcap batch`` on 1 and on 2 workers: the wall time of a 4-trial session of the example
 recording (frames 0-19, 20-39, 40-59 and 60-79, each trial with its four videos, segmented from
 scratch: each batch writes to a results folder of its own), the 2-worker time against the
-1-worker time of the same run (goal: ratio <= 0.6), and each worker's peak memory."""
+1-worker time of the same run (goal: ratio <= 0.6), and each worker's peak memory.
+
+The batches run in the order 1, 2, 2, 1 workers and each figure is the mean of its two runs, so
+that a machine whose speed drifts during the minutes this takes (a shared host) slows both
+alike."""
 
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ DEMO = Path(__file__).parents[1] / "examples" / "pose2sim-demo"
 CAMERAS = ("cam01", "cam02", "cam03", "cam04")
 TRIAL_FRAMES = 20
 TRIALS = 4
+ORDER = (1, 2, 2, 1)  # workers per batch, in turn: see the docstring
 
 
 def _session(root: Path) -> Path:
@@ -38,24 +43,28 @@ def _session(root: Path) -> Path:
 
 
 def bench_batch(report: Callable[..., None]) -> None:
-    times, memory, frames = {}, {}, 0
+    times: dict[int, list[float]] = {1: [], 2: []}
+    memory: dict[int, float] = {}
+    frames = 0
     with tempfile.TemporaryDirectory() as tmp:
         session = _session(Path(tmp))
-        for workers in (1, 2):
-            out = Path(tmp) / f"results-{workers}"
+        for run, workers in enumerate(ORDER):
+            out = Path(tmp) / f"results-{run}"
             t0 = time.perf_counter()
             rows = run_batch(session, out, workers=workers, progress=False)
-            times[workers] = time.perf_counter() - t0
+            times[workers].append(time.perf_counter() - t0)
             failed = [r["trial"] for r in rows if r["status"] != "complete"]
             if failed:
                 raise RuntimeError(f"the benchmark's trials {failed} did not complete: {rows}")
             frames = sum(r["frames"] for r in rows)
-            memory[workers] = max(json.loads((out / "session.json").read_text())
-                                  ["workers_peak_rss_mib"].values())  # fmt: skip
+            peaks = json.loads((out / "session.json").read_text())["workers_peak_rss_mib"]
+            memory[workers] = max(memory.get(workers, 0.0), *peaks.values())
+    mean = {w: sum(t) / len(t) for w, t in times.items()}
     for workers in (1, 2):
         report(f"twistcap batch, recording, {TRIALS} trials x {frames // TRIALS} frames, "
-               f"{workers} worker(s)", times[workers], times[workers],
-               goal="goal: 2 workers / 1 worker <= 0.6" if workers == 2 else "",
-               baseline=times[1] if workers == 2 else None,
-               note=f"peak memory per worker {memory[workers]:.0f} MiB; one batch each, so best "
-               "= median")  # fmt: skip
+               f"{workers} worker(s)", mean[workers], mean[workers],
+               goal="goal: 2 workers / 1 worker <= 0.6 (ratio of the means)" if workers == 2
+               else "", baseline=mean[1] if workers == 2 else None,
+               note=f"runs {', '.join(f'{t:.1f}' for t in times[workers])} s (order "
+               f"{ORDER}), best and median their mean; peak memory per worker "
+               f"{memory[workers]:.0f} MiB")  # fmt: skip

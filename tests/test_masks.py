@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -62,3 +63,50 @@ def test_bad_images_are_reported():
         difference_mask(np.zeros((4, 4, 3)), np.zeros((5, 4, 3)))
     with pytest.raises(ValueError, match="frames differ in shape"):
         median_background([np.zeros((4, 4)), np.zeros((4, 5))])
+
+
+def _reference_clean(mask, open_px, close_px, max_hole_px):
+    """clean_mask on the whole image, its components counted by scipy."""
+    from scipy import ndimage
+
+    m = mask.astype(np.uint8)
+    for op, r in ((cv2.MORPH_OPEN, open_px), (cv2.MORPH_CLOSE, close_px)):
+        if r > 0:
+            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+            m = cv2.morphologyEx(m, op, k)
+    labels, n = ndimage.label(m, structure=np.ones((3, 3)))
+    if n > 1:
+        areas = ndimage.sum(np.ones_like(m), labels, index=np.arange(1, n + 1))
+        m = (labels == 1 + int(np.argmax(areas))).astype(np.uint8)
+    holes, n = ndimage.label(m == 0)  # 4-connected
+    border = set(np.unique(np.concatenate([holes[0], holes[-1], holes[:, 0], holes[:, -1]])))
+    for lab in range(1, n + 1):
+        if lab not in border and (holes == lab).sum() < max_hole_px:
+            m[holes == lab] = 1
+    return m.astype(bool)
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_the_cropped_cleaning_is_that_of_the_whole_image(seed):
+    """Blobs with specks, gaps and holes of every size, some at the image's edges: cleaning
+    the mask's bounding box gives the whole image's result, pixel for pixel."""
+    rng = np.random.default_rng(seed)
+    H, W = 120, 160
+    mask = np.zeros((H, W), np.uint8)
+    for _ in range(rng.integers(1, 4)):
+        centre = (int(rng.integers(0, W)), int(rng.integers(0, H)))  # may lie on an edge
+        axes = (int(rng.integers(5, 40)), int(rng.integers(5, 40)))
+        cv2.ellipse(mask, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    for _ in range(rng.integers(0, 6)):  # holes from a pixel to a few hundred
+        r = int(rng.integers(0, 12))
+        cv2.circle(mask, (int(rng.integers(0, W)), int(rng.integers(0, H))), r, 0, -1)
+    mask[rng.random((H, W)) < 0.01] ^= 1  # specks and pinholes
+    open_px, close_px = int(rng.integers(0, 3)), int(rng.integers(0, 5))
+    max_hole = int(rng.choice([0, 50, 400]))
+    got = clean_mask(mask.astype(bool), open_px, close_px, max_hole_px=max_hole)
+    want = _reference_clean(mask, open_px, close_px, max_hole)
+    assert np.array_equal(got, want), f"{np.sum(got != want)} pixels differ"
+
+
+def test_an_empty_mask_stays_empty():
+    assert not clean_mask(np.zeros((30, 40), bool)).any()

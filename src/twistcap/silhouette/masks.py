@@ -52,11 +52,35 @@ def clean_mask(
     """Remove specks (opening with a disc of radius ``open_px``), close small gaps (closing,
     ``close_px``), keep the largest connected component, and fill holes smaller than
     ``max_hole_px`` pixels (larger ones can be real: an arm resting on the hip encloses
-    background)."""
-    m = np.asarray(mask, dtype=np.uint8)
-    if open_px > 0:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * open_px + 1, 2 * open_px + 1))
-        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
+    background).
+
+    After the opening, the work is done on the mask's bounding box with a margin the closing
+    cannot cross: the result is that of :func:`_clean_whole` on the whole image (a person fills
+    a small part of a camera's frame, and connected components cost in proportion to pixels)."""
+    m = _opened(np.asarray(mask, dtype=np.uint8), open_px)
+    rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+    if rows.size == 0:
+        return np.zeros(m.shape, dtype=bool)
+    margin = 2 * max(close_px, 0) + 2
+    y0, x0 = max(rows[0] - margin, 0), max(cols[0] - margin, 0)
+    y1, x1 = min(rows[-1] + margin + 1, m.shape[0]), min(cols[-1] + margin + 1, m.shape[1])
+    out = np.zeros(m.shape, dtype=bool)
+    out[y0:y1, x0:x1] = _clean_whole(m[y0:y1, x0:x1], 0, close_px, largest_only, max_hole_px)
+    return out
+
+
+def _opened(m: NDArray[np.uint8], open_px: int) -> NDArray[np.uint8]:
+    if open_px <= 0:
+        return m
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * open_px + 1, 2 * open_px + 1))
+    return cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
+
+
+def _clean_whole(m: NDArray[np.uint8], open_px: int, close_px: int, largest_only: bool,
+                 max_hole_px: int) -> Mask:  # fmt: skip
+    """:func:`clean_mask` on every pixel of ``m``: holes are the background components that do
+    not touch the image's border."""
+    m = _opened(m, open_px)
     if close_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
@@ -66,13 +90,11 @@ def clean_mask(
             biggest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
             m = (labels == biggest).astype(np.uint8)
     if max_hole_px > 0:
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(
-            (1 - m).astype(np.uint8), connectivity=4
-        )
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(1 - m, connectivity=4)
         H, W = m.shape
-        for lab in range(1, n):
-            x, y, w, h, area = stats[lab]
-            touches_border = x == 0 or y == 0 or x + w == W or y + h == H
-            if not touches_border and area < max_hole_px:
-                m[labels == lab] = 1
+        x, y, w, h, area = stats.T
+        touches_border = (x == 0) | (y == 0) | (x + w == W) | (y + h == H)
+        filled = ~touches_border & (area < max_hole_px)
+        filled[0] = False  # label 0 is the mask itself
+        m = m | filled[labels]
     return m.astype(bool)
