@@ -196,7 +196,7 @@ def test_flags_come_from_the_fields(tmp_path, capsys):
         main(["demo", "--help"])
     help_text = re.sub(r"\s+", " ", capsys.readouterr().out)
     for name in ("--fit-lengths {auto,keypoints,silhouettes,off}", "--fit-girth, --no-fit-girth",
-                 "frames per motion (default: 90)", "--workers WORKERS"):  # fmt: skip
+                 "rotations for 600) (default: 90)", "--workers WORKERS"):  # fmt: skip
         assert name in help_text, name
     # a value a section refuses names the flag
     assert main(["demo", "--out", str(tmp_path), "--max-rounds", "0"]) == 2

@@ -1,8 +1,9 @@
 """``twistcap demo``: the synthetic studio end to end, as a synthetic source, its truth and the
 same pipeline as ``twistcap track``.
 
-The default human is moved by two motions, a real CMU capture (subject 131, "start, walk,
-stop", retargeted, at 60 fps) and the generated fast arm rotations, rendered as silhouettes in
+By default the default human is moved by two motions, a real CMU capture (subject 131, "start,
+walk, stop", retargeted, at 60 fps) and the generated fast arm rotations; ``[studio] motions =
+["stress"]`` adds the generated motions of :mod:`twistcap.synth.stress`. They are rendered as silhouettes in
 the studio ring (with ``[studio] noise``, through a calibration and a body that may differ), and
 each motion is prepared once (:func:`twistcap.prepare.prepare`, its first frames' fits; in
 parallel over the motions) and then tracked from its first true pose by every model of
@@ -37,6 +38,9 @@ from twistcap.track.icp import usable_cores
 DEFAULT_CLIP = "cmu_131_01.bvh"
 TARGET_FPS = 60.0
 ARMS = "fast_arm_rotations"
+CLIP = "clip"  # in [studio] motions: the BVH clip, named by its file stem in the run folders
+STRESS_SET = "stress"  # in [studio] motions: the clip, the arm rotations and every stress motion
+ARMS_ALL_FRAMES = 600  # --frames all: the arm rotations' length, 10 s
 
 
 def default_clip_path() -> Path:
@@ -44,22 +48,32 @@ def default_clip_path() -> Path:
 
 
 def motion_names(cfg: DemoConfig) -> list[str]:
-    """The demo's motions: the clip's file stem, then the fast arm rotations."""
-    return [Path(cfg.studio.motion or default_clip_path()).stem, ARMS]
+    """The demo's motions in ``[studio] motions`` order, the clip by its file stem."""
+    from twistcap.synth.stress import STRESS
+
+    wanted = cfg.studio.motions
+    if STRESS_SET in wanted:
+        wanted = (CLIP, ARMS, *STRESS)
+    stem = Path(cfg.studio.motion or default_clip_path()).stem
+    return [stem if m == CLIP else m for m in wanted]
 
 
 def demo_motion(cfg: DemoConfig, name: str, frames: int) -> tuple[list[Pose], float]:
     """The first ``frames`` poses of the default human in motion ``name`` (all a clip has when
-    it has fewer), and their rate. A clip is retargeted whole, so that where it stands in the
-    studio does not depend on how many of its frames are used."""
+    it has fewer; a stress motion holds its last pose), and their rate. A clip is retargeted
+    whole, so that where it stands in the studio does not depend on how many of its frames are
+    used."""
     from twistcap.body import load_default_human
     from twistcap.synth.bvh import load_bvh
     from twistcap.synth.motions import fast_arm_rotations
     from twistcap.synth.retarget import retarget_bvh
+    from twistcap.synth.stress import FPS, STRESS, stress_motion
 
     model = load_default_human("decimated")
     if name == ARMS:
         return fast_arm_rotations(model, frames, TARGET_FPS), TARGET_FPS
+    if name in STRESS:
+        return stress_motion(model, name, frames), FPS
     bvh = load_bvh(cfg.studio.motion or default_clip_path())
     rt = retarget_bvh(bvh, model, stride=max(1, round(bvh.fps / TARGET_FPS)))
     return rt.poses[:frames], rt.fps
@@ -67,17 +81,31 @@ def demo_motion(cfg: DemoConfig, name: str, frames: int) -> tuple[list[Pose], fl
 
 def clip_frames(cfg: DemoConfig, name: str) -> int | None:
     """How many frames motion ``name`` has at the rate the demo reads it (``None``: as many as
-    asked, a generated motion)."""
+    asked, the arm rotations)."""
     from twistcap.synth.bvh import load_bvh
+    from twistcap.synth.stress import STRESS, stress_frames
 
     if name == ARMS:
         return None
+    if name in STRESS:
+        return stress_frames(name)
     bvh = load_bvh(cfg.studio.motion or default_clip_path())
     return -(-bvh.n_frames // max(1, round(bvh.fps / TARGET_FPS)))
 
 
+def motion_frames(cfg: DemoConfig, name: str) -> int:
+    """The frames of motion ``name`` that the demo tracks (``[studio] frames``, at most the
+    motion's own; with ``"all"``, all of it)."""
+    own = clip_frames(cfg, name)
+    if cfg.studio.frames == "all":
+        return ARMS_ALL_FRAMES if own is None else own
+    return cfg.studio.frames if own is None else min(cfg.studio.frames, own)
+
+
 def short_clips(cfg: DemoConfig) -> dict[str, int]:
     """The motions with fewer frames than ``[studio] frames`` asks for, and how many they have."""
+    if cfg.studio.frames == "all":
+        return {}
     lengths = {n: clip_frames(cfg, n) for n in motion_names(cfg)}
     return {n: f for n, f in lengths.items() if f is not None and f < cfg.studio.frames}
 
@@ -117,7 +145,7 @@ def _prepare_motion(
         return
     with threadpool_limits(1):  # small dense algebra; BLAS threads only contend here
         need = frames_needed(cfg.preparation, cfg.studio.keypoints != "off", auto_pose=False)
-        poses, _ = demo_motion(cfg, name, max(cfg.studio.frames, need))
+        poses, _ = demo_motion(cfg, name, max(motion_frames(cfg, name), need))
         source, _, body, rig = _studio(cfg, poses)
         say = say_on_stderr(progress)
         say(f"{name}: preparing (fit_lengths = {lengths_by(cfg.preparation, source)!r})")
@@ -136,7 +164,7 @@ def _track_model(kind: str, cfg: DemoConfig, out: Path, ctx: tuple[bool, bool],
     with threadpool_limits(1):
         for name in motion_names(cfg):
             prepared = load_prepared(out / PREPARED / name)
-            poses, fps = demo_motion(cfg, name, cfg.studio.frames)
+            poses, fps = demo_motion(cfg, name, motion_frames(cfg, name))
             source, truth, _, _ = _studio(cfg, poses)
             results[name] = track_prepared(
                 kind, prepared, source, out / kind / name, fps,
@@ -185,7 +213,7 @@ def run_demo(cfg: DemoConfig, out: Path, resume: bool = False,
     per_model = _in_parallel(_track_model, list(cfg.studio.models), workers, cfg, out,
                              (resuming, progress))  # fmt: skip
     summary = {
-        "demo": "synthetic studio: default human, CMU clip and fast arm rotations",
+        "demo": f"synthetic studio: default human, {', '.join(names)}",
         "config": RESOLVED,
         "versions": versions(),
         "runs": {m: combine(r) for m, r in zip(cfg.studio.models, per_model, strict=True)},

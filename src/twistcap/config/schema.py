@@ -229,12 +229,23 @@ class Studio(Checked):
     motion: str = option(
         "",
         doc="a BVH file with CMU-style joint names instead of the embedded CMU clip 131_01 "
-        "(the generated fast arm rotations are tracked too)",
+        "(the motion named 'clip' in motions)",
         why="your own motion capture to test against",
         path="file",
     )
-    frames: int = option(
-        90, doc="frames per motion", why="a quick check or a long test", resume_may_change=True
+    motions: tuple[str, ...] = option(
+        ("clip", "fast_arm_rotations"),
+        doc="the motions tracked: 'clip' (the BVH clip), 'fast_arm_rotations', the generated "
+        "stress motions 'turn', 'crouch', 'arms_crossing', 'jumping_jacks', 'hop', 'kick', "
+        "'hands_on_torso', or 'stress' for all of them",
+        why="the weakness you are testing",
+    )
+    frames: int | Literal["all"] = option(
+        90,
+        doc="frames per motion, at most the motion's own ('all': each motion whole, the arm "
+        "rotations for 600)",
+        why="a quick check or a long test",
+        resume_may_change=True,
     )
     cameras: int = option(8, doc="cameras on the studio ring", why="how many views you have")
     noise: str = option(
@@ -264,11 +275,17 @@ class Studio(Checked):
 
     def __post_init__(self) -> None:
         from twistcap.synth.noise import NoiseSpec
+        from twistcap.synth.stress import STRESS
 
         super().__post_init__()
-        if self.frames < 1 or self.cameras < 1:
-            key = "frames" if self.frames < 1 else "cameras"
+        if (self.frames != "all" and self.frames < 1) or self.cameras < 1:
+            key = "cameras" if self.cameras < 1 else "frames"
             raise OptionError(key, f"must be at least 1, got {getattr(self, key)}")
+        known = ("clip", "fast_arm_rotations", *STRESS, "stress")
+        unknown = [m for m in self.motions if m not in known]
+        if unknown or not self.motions or len(set(self.motions)) < len(self.motions):
+            raise OptionError("motions", f"must name motions of {list(known)} once each, got "
+                              f"{list(self.motions)}")  # fmt: skip
         if self.keypoints != "off" and not float(self.keypoints) >= 0:
             raise OptionError("keypoints", f"must be 'off' or >= 0 px, got {self.keypoints}")
         if not self.models or len(set(self.models)) < len(self.models):
