@@ -28,7 +28,7 @@ from twistcap.options import OptionError
 # one demo for the module: the angles' files and the OpenSim step
 TINY = with_(
     DemoConfig(),
-    studio={"frames": 6, "cameras": 8, "motion": str(CLIP), "workers": 1},
+    studio={"frames": 6, "cameras": 8, "motion": str(CLIP), "workers": 1, "surface": "model"},
     run={
         "overlay_video": False,
         "report": False,

@@ -17,7 +17,7 @@ from twistcap.config import RESOLVED, ConfigError, DemoConfig, load_toml
 MOTIONS = ("cmu_131_01_first40", "fast_arm_rotations")
 TINY = with_(
     DemoConfig(),
-    studio={"frames": 3, "cameras": 4, "motion": str(CLIP), "workers": 1},
+    studio={"frames": 3, "cameras": 4, "motion": str(CLIP), "workers": 1, "surface": "model"},
     run={"overlay_video": False},
 )
 
@@ -33,7 +33,8 @@ def _per(out, model, motion):
 def test_demo_writes_both_runs_and_their_folders(tmp_path, capsys):
     out = tmp_path / "demo"
     rc = main(["demo", "--out", str(out), "--frames", "3", "--cameras", "4", "--workers", "1",
-               "--motion", str(CLIP), "--no-overlay-video", "--quiet"])  # fmt: skip
+               "--motion", str(CLIP), "--surface", "model", "--no-overlay-video",
+               "--quiet"])  # fmt: skip
     assert rc == 0
     table = capsys.readouterr().out
     assert "ball" in table and "revolute3" in table

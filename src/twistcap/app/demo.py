@@ -110,10 +110,11 @@ def short_clips(cfg: DemoConfig) -> dict[str, int]:
     return {n: f for n, f in lengths.items() if f is not None and f < cfg.studio.frames}
 
 
-def _studio(cfg: DemoConfig, poses: list[Pose]) -> tuple[Any, Any, Any, Any]:
+def _studio(cfg: DemoConfig, poses: list[Pose], fps: float) -> tuple[Any, Any, Any, Any]:
     """The studio's source of ``poses`` (with the simulated keypoints when asked), its ground
     truth, the tracker's body and the tracker's cameras (both as ``[studio] noise`` makes
-    them)."""
+    them). The studio renders ``[studio] surface``; the truth and the tracker's body are the
+    decimated model's."""
     from twistcap.body import load_default_human
     from twistcap.camera import studio_ring
     from twistcap.sources.base import WithKeypoints
@@ -123,7 +124,12 @@ def _studio(cfg: DemoConfig, poses: list[Pose]) -> tuple[Any, Any, Any, Any]:
     noise = NoiseSpec.parse(cfg.studio.noise)
     rendered = load_default_human("decimated")
     rig = studio_ring(cfg.studio.cameras)
-    studio = StudioSource(rendered, rig, poses, noise)
+    surface = None
+    if cfg.studio.surface == "clothed":
+        from twistcap.synth.surface import ClothedSurface
+
+        surface = ClothedSurface(load_default_human("full"), poses, fps)
+    studio = StudioSource(rendered, rig, poses, noise, surface)
     source: Any = studio
     if cfg.studio.keypoints != "off":
         detector = SimulatedDetector(rendered, rig, poses, float(cfg.studio.keypoints),
@@ -145,8 +151,8 @@ def _prepare_motion(
         return
     with threadpool_limits(1):  # small dense algebra; BLAS threads only contend here
         need = frames_needed(cfg.preparation, cfg.studio.keypoints != "off", auto_pose=False)
-        poses, _ = demo_motion(cfg, name, max(motion_frames(cfg, name), need))
-        source, _, body, rig = _studio(cfg, poses)
+        poses, fps = demo_motion(cfg, name, max(motion_frames(cfg, name), need))
+        source, _, body, rig = _studio(cfg, poses, fps)
         say = say_on_stderr(progress)
         say(f"{name}: preparing (fit_lengths = {lengths_by(cfg.preparation, source)!r})")
         icp = replace(cfg.tracking, threads=threads)
@@ -165,7 +171,7 @@ def _track_model(kind: str, cfg: DemoConfig, out: Path, ctx: tuple[bool, bool],
         for name in motion_names(cfg):
             prepared = load_prepared(out / PREPARED / name)
             poses, fps = demo_motion(cfg, name, motion_frames(cfg, name))
-            source, truth, _, _ = _studio(cfg, poses)
+            source, truth, _, _ = _studio(cfg, poses, fps)
             results[name] = track_prepared(
                 kind, prepared, source, out / kind / name, fps,
                 replace(cfg.tracking, threads=threads), cfg.run,

@@ -248,6 +248,14 @@ class Studio(Checked):
         resume_may_change=True,
     )
     cameras: int = option(8, doc="cameras on the studio ring", why="how many views you have")
+    surface: Literal["clothed", "model"] = option(
+        "clothed",
+        doc="what the studio renders: 'clothed', the full mesh (13,380 vertices) with soft "
+        "tissue that lags and wobbles and clothing of varying thickness, while the tracker "
+        "fits the decimated model; 'model', the decimated model itself, so that the true pose "
+        "explains every pixel (for testing the solver)",
+        why="how much the studio's figures flatter the tracker",
+    )
     noise: str = option(
         "",
         doc="a named noise ('erosion', 'dilation', 'blobs_holes', 'calibration', 'body_model') "

@@ -16,6 +16,7 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,9 +35,18 @@ Image = NDArray[np.uint8]
 VIEW_CACHE_FRAMES = 12
 
 
+class Surface(Protocol):
+    """What the studio renders when it is not ``model`` itself (:mod:`twistcap.synth.surface`)."""
+
+    faces: NDArray[np.int64]
+
+    def vertices(self, k: int) -> NDArray[np.float64]: ...
+
+
 class StudioSource:
     """Silhouettes of ``poses`` of ``model`` seen by ``rig`` (the true calibration), with the
-    mask noises of ``noise`` (``mask_px``, ``blobs``, ``holes``)."""
+    mask noises of ``noise`` (``mask_px``, ``blobs``, ``holes``). With ``surface``, that is what
+    is rendered (its frames are the poses'), and ``model`` gives the truth only."""
 
     def __init__(
         self,
@@ -44,6 +54,7 @@ class StudioSource:
         rig: CameraRig,
         poses: Sequence[Pose],
         noise: NoiseSpec | None = None,
+        surface: Surface | None = None,
     ) -> None:
         if len(poses) == 0:
             raise ValueError("the studio needs at least one pose")
@@ -51,6 +62,7 @@ class StudioSource:
         self.rig = rig
         self.poses = list(poses)
         self.noise = noise or NoiseSpec()
+        self.surface = surface
         self._views: OrderedDict[int, list[CameraView]] = OrderedDict()
         self._lock = threading.Lock()  # frames are read ahead in another thread
 
@@ -59,10 +71,13 @@ class StudioSource:
 
     def render(self, k: int) -> list[CroppedMask]:
         """Frame ``k``'s exact silhouettes, before noise."""
-        verts = self.model.vertices(self.poses[k])
+        if self.surface is None:
+            verts, faces = self.model.vertices(self.poses[k]), self.model.mesh.faces
+        else:
+            verts, faces = self.surface.vertices(k), self.surface.faces
         out = []
         for cam in self.rig:
-            r = rasterize(cam, verts, self.model.mesh.faces, crop=True)
+            r = rasterize(cam, verts, faces, crop=True)
             out.append(CroppedMask(r.mask, r.origin, (cam.width, cam.height)))
         return out
 

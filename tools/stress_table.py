@@ -1,0 +1,86 @@
+"""The stress set tracked whole: ``twistcap demo --motions stress --frames all`` (both models,
+no overlay video or report) for each camera count asked, and per motion the figures against
+the truth beside what the run knew (frames the limb check declared a limb lost). Writes
+``docs/stress-results.md`` (with the commit it measured) and prints it.
+
+    .venv/bin/python tools/stress_table.py [--cameras 8,4] [--keep DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from twistcap.provenance import versions
+
+ROOT = Path(__file__).parents[1]
+PAGE = ROOT / "docs" / "stress-results.md"
+TWISTCAP = Path(sys.executable).with_name("twistcap")
+MODELS = ("ball", "revolute3")
+
+
+def _demo(cameras: int, out: Path) -> dict[str, Any]:
+    cmd = [str(TWISTCAP), "demo", "--motions", "stress", "--frames", "all", "--cameras",
+           str(cameras), "--no-overlay-video", "--no-report", "--quiet", "--out", str(out)]  # fmt: skip
+    done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    if done.returncode:
+        raise SystemExit(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stderr[-2000:]}")
+    return json.loads((out / "summary.json").read_text())
+
+
+def _cells(r: dict[str, Any]) -> str:
+    over, lost = r.get("frames_over_100mm", []), r.get("frames_with_a_limb_lost", [])
+    return (f"{r['mpjpe_mm']:.1f} | {r['max_joint_error_mm']:.0f} | {len(over)} "
+            f"({r.get('longest_run_over_100mm', 0)}) | {len(lost)} "
+            f"({len(set(lost) & set(over))})")  # fmt: skip
+
+
+def table(summary: dict[str, Any]) -> list[str]:
+    """One row per motion: frames, then per model MPJPE (mm), worst joint (mm), frames over
+    100 mm (the longest run of them) and frames with a limb declared lost (of those over
+    100 mm)."""
+    head = "| motion | frames | " + " | ".join(
+        f"{m} MPJPE mm | {m} worst mm | {m} >100 mm (longest run) | {m} declared lost (>100)"
+        for m in MODELS) + " |"  # fmt: skip
+    rows = [head, "|---|---|" + "---|" * 4 * len(MODELS)]
+    motions = summary["runs"][MODELS[0]]["motions"]
+    for name in motions:
+        per = [summary["runs"][m]["motions"][name] for m in MODELS]
+        rows.append(f"| {name} | {per[0]['frames']} | " + " | ".join(_cells(r) for r in per) + " |")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cameras", default="8,4", help="camera counts (default: %(default)s)")
+    ap.add_argument("--keep", default="", help="keep the run folders under this folder")
+    args = ap.parse_args(argv)
+    parts = []
+    for n in [int(c) for c in args.cameras.split(",")]:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(args.keep) / f"cameras{n}" if args.keep else Path(tmp)
+            rows = table(_demo(n, out))
+        parts += [f"## {n} cameras", "", *rows, ""]
+        print("\n".join(rows), flush=True)
+    commit = versions().get("commit", "unknown")
+    text = "\n".join([
+        "# The stress set, tracked whole", "",
+        f"Measured at commit `{commit}` by `.venv/bin/python tools/stress_table.py --cameras "
+        f"{args.cameras}`: `twistcap demo --motions stress --frames all` with both models, "
+        "the clean studio (clothed, `docs/tracking.md`), defaults otherwise. The motions are described in "
+        "`src/twistcap/synth/stress.py`; the CMU clip and the arm rotations are the default "
+        "demo's. Errors are against the studio's true joints; *declared lost* counts the "
+        "frames in which the run's own limb check (`docs/tracking.md`) declared some limb lost, "
+        "without the truth, and in brackets those of them over 100 mm.", "", *parts])  # fmt: skip
+    PAGE.write_text(text)
+    print(f"wrote {PAGE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
