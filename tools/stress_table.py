@@ -16,8 +16,6 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from twistcap.provenance import versions
-
 ROOT = Path(__file__).parents[1]
 PAGE = ROOT / "docs" / "stress-results.md"
 TWISTCAP = Path(sys.executable).with_name("twistcap")
@@ -35,19 +33,20 @@ def _demo(cameras: int, out: Path) -> dict[str, Any]:
 
 def _cells(r: dict[str, Any]) -> str:
     over, lost = r.get("frames_over_100mm", []), r.get("frames_with_a_limb_lost", [])
-    return (f"{r['mpjpe_mm']:.1f} | {r['max_joint_error_mm']:.0f} | {len(over)} "
+    return (f"{r['mpjpe_mm']:.1f} | {r['p99_joint_error_mm']:.0f} | "
+            f"{r['max_joint_error_mm']:.0f} | {len(over)} "
             f"({r.get('longest_run_over_100mm', 0)}) | {len(lost)} "
             f"({len(set(lost) & set(over))})")  # fmt: skip
 
 
 def table(summary: dict[str, Any]) -> list[str]:
-    """One row per motion: frames, then per model MPJPE (mm), worst joint (mm), frames over
-    100 mm (the longest run of them) and frames with a limb declared lost (of those over
-    100 mm)."""
+    """One row per motion: frames, then per model MPJPE, the 99th percentile and the worst
+    joint error (mm), frames over 100 mm (the longest run of them) and frames with a limb
+    declared lost (of those over 100 mm)."""
     head = "| motion | frames | " + " | ".join(
-        f"{m} MPJPE mm | {m} worst mm | {m} >100 mm (longest run) | {m} declared lost (>100)"
-        for m in MODELS) + " |"  # fmt: skip
-    rows = [head, "|---|---|" + "---|" * 4 * len(MODELS)]
+        f"{m} MPJPE mm | {m} p99 mm | {m} worst mm | {m} >100 mm (longest run) | "
+        f"{m} declared lost (>100)" for m in MODELS) + " |"  # fmt: skip
+    rows = [head, "|---|---|" + "---|" * 5 * len(MODELS)]
     motions = summary["runs"][MODELS[0]]["motions"]
     for name in motions:
         per = [summary["runs"][m]["motions"][name] for m in MODELS]
@@ -59,15 +58,26 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cameras", default="8,4", help="camera counts (default: %(default)s)")
     ap.add_argument("--keep", default="", help="keep the run folders under this folder")
+    ap.add_argument(
+        "--from",
+        dest="source",
+        default="",
+        help="write the page from the runs kept under this folder (no new runs)",
+    )
     args = ap.parse_args(argv)
-    parts = []
+    parts, commits = [], set()
     for n in [int(c) for c in args.cameras.split(",")]:
         with tempfile.TemporaryDirectory() as tmp:
-            out = Path(args.keep) / f"cameras{n}" if args.keep else Path(tmp)
-            rows = table(_demo(n, out))
+            if args.source:
+                summary = json.loads((Path(args.source) / f"cameras{n}" / "summary.json")
+                                     .read_text())  # fmt: skip
+            else:
+                summary = _demo(n, Path(args.keep) / f"cameras{n}" if args.keep else Path(tmp))
+        rows = table(summary)
+        commits.add(summary["versions"].get("commit", "unknown"))
         parts += [f"## {n} cameras", "", *rows, ""]
         print("\n".join(rows), flush=True)
-    commit = versions().get("commit", "unknown")
+    commit = ", ".join(sorted(commits))
     text = "\n".join([
         "# The stress set, tracked whole", "",
         f"Measured at commit `{commit}` by `.venv/bin/python tools/stress_table.py --cameras "
