@@ -492,8 +492,12 @@ def _bench_angles(model, fits, tracking_s: float, covariance_s: float) -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        err = run_opensim(Path(tmp), model, [f.pose for f in fits], np.arange(n), 60.0,
-                          mass_kg=70.0)  # fmt: skip
+        try:
+            err = run_opensim(Path(tmp), model, [f.pose for f in fits], np.arange(n), 60.0,
+                              mass_kg=70.0)  # fmt: skip
+        except RuntimeError as e:  # OpenSim's ScaleTool fails in some processes (CHANGELOG)
+            print(f"OpenSim benchmark: OpenSim's tools failed in this process ({e})")
+            return
         wall = time.perf_counter() - t0
     report(f"OpenSim scaling and inverse kinematics on the recording, {n} frames, per frame",
            wall / n, wall / n, baseline=tracking_s,
