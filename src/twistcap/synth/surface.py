@@ -99,7 +99,9 @@ def _springs(model: BodyModel, poses: list[Pose], fps: float, rest: Array,
              dominant: NDArray[np.int64]) -> Array:  # fmt: skip
     """``(K, J, 3)`` each segment's flesh offset (world, metres) at each frame: ``x'' + 2 z w
     x' + w^2 x = -a`` for the acceleration ``a`` of the segment's centre, integrated exactly
-    over each frame with ``a`` held (the spring starts at rest)."""
+    over each frame with ``a`` held (the spring starts at rest). ``a`` is the central second
+    difference, so frame ``k`` depends on the poses up to ``k + 1``, and a motion's last frame
+    is pushed by none: the same frame of a shorter list of poses can differ."""
     J = model.skeleton.n_joints
     centre = np.array([rest[dominant == s].mean(axis=0) if np.any(dominant == s) else
                        model.skeleton.centres_rest[s] for s in range(J)])  # fmt: skip
