@@ -33,13 +33,11 @@ from twistcap.config import RESOLVED, DemoConfig
 from twistcap.prepare import is_prepared, lengths_by, load_prepared, prepare
 from twistcap.prepare.options import frames_needed
 from twistcap.run.tracking import Display
+from twistcap.synth.stress import ARMS, CLIP, STRESS_SET
 from twistcap.track.icp import usable_cores
 
 DEFAULT_CLIP = "cmu_131_01.bvh"
 TARGET_FPS = 60.0
-ARMS = "fast_arm_rotations"
-CLIP = "clip"  # in [studio] motions: the BVH clip, named by its file stem in the run folders
-STRESS_SET = "stress"  # in [studio] motions: the clip, the arm rotations and every stress motion
 ARMS_ALL_FRAMES = 600  # --frames all: the arm rotations' length, 10 s
 
 

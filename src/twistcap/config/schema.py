@@ -283,13 +283,13 @@ class Studio(Checked):
 
     def __post_init__(self) -> None:
         from twistcap.synth.noise import NoiseSpec
-        from twistcap.synth.stress import STRESS
+        from twistcap.synth.stress import ARMS, CLIP, STRESS, STRESS_SET
 
         super().__post_init__()
         if (self.frames != "all" and self.frames < 1) or self.cameras < 1:
             key = "cameras" if self.cameras < 1 else "frames"
             raise OptionError(key, f"must be at least 1, got {getattr(self, key)}")
-        known = ("clip", "fast_arm_rotations", *STRESS, "stress")
+        known = (CLIP, ARMS, *STRESS, STRESS_SET)
         unknown = [m for m in self.motions if m not in known]
         if unknown or not self.motions or len(set(self.motions)) < len(self.motions):
             raise OptionError("motions", f"must name motions of {list(known)} once each, got "

@@ -55,7 +55,7 @@ def clean_mask(
     background).
 
     After the opening, the work is done on the mask's bounding box with a margin the closing
-    cannot cross: the result is that of :func:`_clean_whole` on the whole image (a person fills
+    cannot cross: the result is that of :func:`_clean_opened` on the whole image (a person fills
     a small part of a camera's frame, and connected components cost in proportion to pixels)."""
     m = _opened(np.asarray(mask, dtype=np.uint8), open_px)
     rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
@@ -65,7 +65,7 @@ def clean_mask(
     y0, x0 = max(rows[0] - margin, 0), max(cols[0] - margin, 0)
     y1, x1 = min(rows[-1] + margin + 1, m.shape[0]), min(cols[-1] + margin + 1, m.shape[1])
     out = np.zeros(m.shape, dtype=bool)
-    out[y0:y1, x0:x1] = _clean_whole(m[y0:y1, x0:x1], 0, close_px, largest_only, max_hole_px)
+    out[y0:y1, x0:x1] = _clean_opened(m[y0:y1, x0:x1], close_px, largest_only, max_hole_px)
     return out
 
 
@@ -76,11 +76,10 @@ def _opened(m: NDArray[np.uint8], open_px: int) -> NDArray[np.uint8]:
     return cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
 
 
-def _clean_whole(m: NDArray[np.uint8], open_px: int, close_px: int, largest_only: bool,
-                 max_hole_px: int) -> Mask:  # fmt: skip
-    """:func:`clean_mask` on every pixel of ``m``: holes are the background components that do
-    not touch the image's border."""
-    m = _opened(m, open_px)
+def _clean_opened(m: NDArray[np.uint8], close_px: int, largest_only: bool,
+                  max_hole_px: int) -> Mask:  # fmt: skip
+    """:func:`clean_mask`'s steps after the opening, on every pixel of ``m``: holes are the
+    background components that do not touch ``m``'s border."""
     if close_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)

@@ -26,6 +26,8 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 
 FPS = 60.0
+# [studio] motions' names besides STRESS's: the BVH clip, the fast arm rotations, the whole set
+CLIP, ARMS, STRESS_SET = "clip", "fast_arm_rotations", "stress"
 Vector = tuple[float, float, float]
 FORWARD, INWARD, UP = np.array([0.0, -1.0, 0.0]), np.array([-1.0, 0.0, 0.0]), np.array([0, 0, 1.0])
 
@@ -213,17 +215,17 @@ class _Builder:
         rot[ix["Spine"]] = lie.so3_exp([tg.trunk_flexion, 0.0, 0.0])
         turn = lie.so3_exp([0.0, 0.0, tg.yaw]) @ lie.so3_exp([tg.pelvis_pitch, 0.0, 0.0])
         root = lie.se3_from_rt(turn, self.hips - turn @ self.hips)  # about the hips
+        G = self.model.kinematics(Pose(root, rot, ang)).G_world_segment  # the ankles move no shank
         for side, foot in enumerate(("LeftFoot", "RightFoot")):
             if tg.ankle[side] is None:
-                ang[ix[foot], 0] = self._level(Pose(root, rot, ang), foot, tg.yaw)
+                j = ix[foot]
+                ang[j, 0] = self._level(G[sk.parents[j], :3, :3], j)
         return self._planted(Pose(root, rot, ang), tg)
 
-    def _level(self, pose: Pose, foot: str, yaw: float) -> float:
-        """The ankle angle that keeps the foot's forward axis horizontal: ``A cos a + B sin a
-        + C = 0`` for the z part of the shank's rotation of ``exp(a w) f`` (Rodrigues), the
-        root nearest the shank's own tilt."""
-        j = self.ix[foot]
-        shank = self.model.kinematics(pose).G_world_segment[self.sk.parents[j], :3, :3]
+    def _level(self, shank: np.ndarray, j: int) -> float:
+        """The angle of ankle ``j`` that keeps its foot's forward axis horizontal under the
+        ``shank``'s world rotation: ``A cos a + B sin a + C = 0`` for the z part of ``shank
+        exp(a w) f`` (Rodrigues), the root nearest the shank's own tilt."""
         w, f = shank.T @ np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0])
         axis = self.sk.axes_rest[j, 0]
         C = (w @ axis) * (axis @ f)
