@@ -24,7 +24,8 @@ demo: install
 test: install
 	$(BIN)/ruff check src tests benchmarks tools
 	$(BIN)/lint-imports
-	$(BIN)/pytest -q
+	@# one worker per core, each taking whole files (their module fixtures are built once)
+	$(BIN)/pytest -q -n auto --dist loadfile
 
 bench: install
 	$(BIN)/python benchmarks/run.py
