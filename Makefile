@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# test workers: one per core, at most 4 (each holds the recording's models and run folders)
+TEST_WORKERS := $(shell n=$$(nproc 2>/dev/null || echo 1); [ "$$n" -gt 4 ] && n=4; echo $$n)
 
 .PHONY: install demo test bench results lint clean
 
@@ -24,8 +26,8 @@ demo: install
 test: install
 	$(BIN)/ruff check src tests benchmarks tools
 	$(BIN)/lint-imports
-	@# one worker per core, each taking whole files (their module fixtures are built once)
-	$(BIN)/pytest -q -n auto --dist loadfile
+	@# each worker takes whole files, so that their module fixtures are built once
+	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 bench: install
 	$(BIN)/python benchmarks/run.py
