@@ -216,6 +216,16 @@ def _bone_child(model: BodyModel, j: int) -> int | None:
     return int(kids[np.argmax(rise)])
 
 
+def head_vertices(model: BodyModel) -> NDArray[np.bool_]:
+    """``(V,)`` the vertices skinned to the head alone: to the leaf segment that ends the spine
+    (the bones' chain from the root, :func:`_bone_child`), with weight 1 (no clothes reach
+    them, and :func:`thickened_model` leaves them alone)."""
+    j = 0
+    while (child := _bone_child(model, j)) is not None:
+        j = child
+    return model.mesh.weights[:, j] >= 1.0 - 1e-9
+
+
 def thickened_model(model: BodyModel, girth: float) -> BodyModel:
     """A body model whose limbs and torso are ``girth`` times as thick (lengths unchanged).
 

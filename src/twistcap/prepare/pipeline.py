@@ -9,7 +9,7 @@
 3. The contour offset (``contour_offset_px = "auto"``) with that body. When it does not settle,
    the views disagree: under ``refine_cameras = "auto"`` the cameras are refined now, step 1 is
    made again and the offset measured again.
-4. The body from the silhouettes, tracked and scored with the offset: the lengths
+4. The body from the silhouettes, tracked with the offset: the lengths
    (``fit_lengths = "silhouettes"``), then the girth (``fit_girth``).
 5. The offset measured again for the new body.
 

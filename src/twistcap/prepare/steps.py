@@ -140,6 +140,7 @@ def lengths_from_silhouettes(
                     n_frames)  # fmt: skip
     record = {"from": "silhouettes", "overall": lf.overall, "limbs": lf.limbs,
               "height_m": lf.model.height, "at_grid_end": lf.at_grid_end,
+              "scored_at": {"girth": lf.girth, "head_grow_px": round(lf.grow_px, 4)},
               "iou": [[o, f, v] for (o, f), v in lf.scores.items()]}  # fmt: skip
     return replace(state, body=lf.model), record
 

@@ -99,8 +99,10 @@ def signed_distances(
     rig: CameraRig,
     frames: Sequence[tuple[Pose, Sequence[CameraView]]],
     icp: IcpOptions,
+    at: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float64]:
-    """``(K,)`` over every contour match of ``frames`` (pose, views), rendered and matched as
+    """``(K,)`` over every contour match of ``frames`` (pose, views) (at the model's vertices
+    ``at`` only, when given: ``(V,)``), rendered and matched as
     the tracker does with ``icp`` (its offset applied to the contours, its outline scale,
     culling and match options): the distance in pixels from the model's outline point to its
     image contour pixel along the contour's inward normal (positive: the contour lies inside
@@ -125,6 +127,8 @@ def signed_distances(
             m = fitter.matches_in(c, verts, contour)
             t = m.tangents
             has = np.any(t != 0.0, axis=1)
+            if at is not None:
+                has &= at[m.vertex]
             if not has.any():
                 continue
             px, _ = rig[c].project(verts[m.vertex[has]])
@@ -143,11 +147,13 @@ def fit_contour_offset_to_source(
     n_frames: int,
     max_rounds: int = MAX_ROUNDS,
     tol_px: float = TOL_PX,
+    at: NDArray[np.bool_] | None = None,
 ) -> ContourOffsetFit:
     """The contour offset that leaves the matches of the first ``n_frames`` frames of
     ``source`` (tracked from ``start`` with ``model``) unbiased, starting from
     ``icp.contour_offset_px`` (see the module docstring and :class:`ContourOffsetFit`; not
-    settled, and no offset, when no frame gives a match)."""
+    settled, and no offset, when no frame gives a match). With ``at`` ``(V,)``, only the
+    matches at those vertices are measured (:func:`signed_distances`)."""
     from twistcap.track.subject import tracked_frames
 
     if max_rounds < 1:
@@ -159,7 +165,7 @@ def fit_contour_offset_to_source(
     for _ in range(max_rounds):
         opts = replace(icp, contour_offset_px=offset)
         frames = tracked_frames(model, rig, source, start, opts, n_frames)
-        s = signed_distances(model, rig, frames, opts)
+        s = signed_distances(model, rig, frames, opts, at)
         if s.size == 0:  # nothing to measure: the contours as segmented
             return ContourOffsetFit(tuple(history), False, len(frames), 0)
         step = -float(np.median(s))  # moving the contours in by o adds o to every distance

@@ -14,6 +14,16 @@ the wrong size bend to make up for it, and at those poses the right size scores 
 factor (:func:`twistcap.body.proportions.scaled_model`), is tracked over the first frames itself
 and scored by the mean IoU it reaches, on a coarse grid and then on a finer one around the best
 (the two factors trade off against each other, so they are searched together).
+
+What makes a silhouette wider than the body is not the size, and a candidate must not be scored
+as if it were: the segmentation's grow (a pixel offset of the whole outline) and the clothing
+and flesh (a thickness of the limbs and torso, which leaves the head and hands bare). The
+contour offset measured on all matches mixes the two; scored at it, a clothed person's
+silhouettes ask for a smaller body with longer limbs, whose smaller head and hands make up for
+the grow that the bare head and hands do not have. So the candidates are scored at the grow
+measured on the head alone (:func:`head_grow_px`) and at the girth that suits them
+(:func:`best_girth`): found once for the input body and kept over the coarse grid, fitted for
+each candidate of the fine one.
 """
 
 from __future__ import annotations
@@ -27,7 +37,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
-from twistcap.body.proportions import scaled_model, thickened_model
+from twistcap.body.proportions import head_vertices, scaled_model, thickened_model
 from twistcap.camera import CameraRig
 from twistcap.render.raster import rasterize
 from twistcap.silhouette.views import CameraView, CroppedMask, grown_iou
@@ -94,6 +104,50 @@ def fit_girth(
     return GirthFit(thickened_model(model, best), best, scores, at_end)
 
 
+def best_girth(
+    model: BodyModel,
+    rig: CameraRig,
+    frames: Sequence[tuple[Pose, Sequence[CameraView]]],
+    grow_px: float = 0.0,
+    start: float = 1.0,
+) -> tuple[float, float]:
+    """The girth factor of :data:`GIRTH_GRID` whose thickened model overlaps the silhouettes of
+    ``frames`` best (:func:`mean_iou` with ``grow_px``), and that IoU: :func:`fit_girth`'s
+    factor found by walking from the grid's factor nearest ``start`` to the better neighbour
+    until neither is better (the IoU has one peak in the girth), in a few scores."""
+    values = [float(g) for g in GIRTH_GRID]
+    scores: dict[int, float] = {}
+
+    def score(i: int) -> float:
+        if i not in scores:
+            scores[i] = mean_iou(thickened_model(model, values[i]), rig, frames, grow_px)
+        return scores[i]
+
+    i = int(np.argmin([abs(g - start) for g in values]))
+    while True:
+        better = [j for j in (i - 1, i + 1) if 0 <= j < len(values) and score(j) > score(i)]
+        if not better:
+            return values[i], score(i)
+        i = max(better, key=score)
+
+
+def head_grow_px(
+    model: BodyModel, rig: CameraRig, source: FrameSource, start: Pose, icp: IcpOptions,
+    n_frames: int,
+) -> float:  # fmt: skip
+    """The segmentation's own grow of the silhouettes (px): the contour offset of the first
+    ``n_frames`` frames measured on the head's matches only (:func:`head_vertices`), which no
+    clothes cover; 0 when it does not settle (see :mod:`twistcap.track.contour_offset`)."""
+    from dataclasses import replace
+
+    from twistcap.track.contour_offset import fit_contour_offset_to_source
+
+    fit = fit_contour_offset_to_source(model, rig, source, start,
+                                       replace(icp, contour_offset_px=0.0), n_frames,
+                                       at=head_vertices(model))  # fmt: skip
+    return fit.offset_px
+
+
 def fit_girth_to_source(
     model: BodyModel,
     rig: CameraRig,
@@ -156,15 +210,18 @@ def track_first_frames(
 @dataclass(frozen=True)
 class LengthFit:
     """The rescaled model, its overall scale and limb factor (relative to the input model), the
-    mean IoU of every candidate tried (``(overall, limbs)``), and whether a factor lies at or
+    mean IoU of every candidate tried (``(overall, limbs)``), whether a factor lies at or
     beyond the coarse grid's ends (the fine step may go one step past them; the truth may lie
-    farther)."""
+    farther), and what the candidates were scored at: the best's girth (the model keeps its
+    own) and the head's grow (see the module docstring)."""
 
     model: BodyModel
     overall: float
     limbs: float
     scores: dict[tuple[float, float], float]
     at_grid_end: bool
+    girth: float = 1.0
+    grow_px: float = 0.0
 
 
 def fit_lengths_to_source(
@@ -179,28 +236,36 @@ def fit_lengths_to_source(
 ) -> LengthFit:
     """The ``(overall, limbs)`` factors whose model, tracked over the first ``n_frames`` frames
     of ``source`` from ``start``, overlaps their silhouettes best: every pair of ``grid``, then
-    the best pair's neighbours ``fine_step`` away (see the module docstring). Costs
-    ``(len(grid)^2 + 8) n_frames`` frame fits. Every candidate starts from ``start`` as it is:
-    a limb factor moves the feet (scaled_model keeps the pelvis), and the fit makes up for it.
-    Candidates are tracked with ``icp``'s contour offset and scored against their silhouettes
-    grown by it (see :func:`mean_iou`).
-    A candidate is scored over the frames it could fit; ``ValueError`` when none could."""
+    the best pair's neighbours ``fine_step`` away. Costs ``(len(grid)^2 + 10) n_frames`` frame
+    fits and the head grow's rounds. Every candidate starts from ``start`` as it is: a limb
+    factor moves the feet (scaled_model keeps the pelvis), and the fit makes up for it.
+    Candidates are tracked with ``icp``'s contour offset and scored at the head's grow and a
+    girth (see the module docstring), over the frames they could fit; ``ValueError`` when none
+    could."""
     values = sorted(float(g) for g in grid)
     if not values or any(not g > 0 for g in values) or not fine_step > 0:
         raise ValueError(
             f"the length grid must hold positive factors and the fine step be positive, got "
             f"{list(grid)} and {fine_step}"
         )
+    grow = head_grow_px(model, rig, source, start, icp, n_frames)
+    first = tracked_frames(model, rig, source, start, icp, n_frames)
+    g0 = best_girth(model, rig, first, grow)[0] if first else 1.0
     scores: dict[tuple[float, float], float] = {}
+    girths: dict[tuple[float, float], float | None] = {}  # None: not walked, at g0
 
-    def score(key: tuple[float, float]) -> float:
+    def score(key: tuple[float, float], walk: bool = False) -> float:
         key = (round(key[0], 6), round(key[1], 6))
-        if key not in scores:
+        if key not in scores or (walk and girths[key] is None):
             m = scaled_model(model, key[0], key[1])
             frames = tracked_frames(m, rig, source, start, icp, n_frames)
-            scores[key] = (
-                mean_iou(m, rig, frames, icp.contour_offset_px) if frames else float("-inf")
-            )
+            if not frames:
+                girths[key], scores[key] = g0, float("-inf")
+            elif walk:
+                girths[key], scores[key] = best_girth(m, rig, frames, grow, g0)
+            else:
+                scores[key] = mean_iou(thickened_model(m, g0), rig, frames, grow)
+                girths[key] = None
         return scores[key]
 
     coarse = max(((o, f) for o in values for f in values), key=score)
@@ -214,10 +279,10 @@ def fit_lengths_to_source(
         if coarse[0] + i * fine_step > 0 and coarse[1] + j * fine_step > 0
     ]  # fmt: skip
     for key in fine:
-        score(key)
+        score(key, walk=True)
     best = max(scores, key=lambda k: scores[k])
     lo, hi = values[0] + 1e-9, values[-1] - 1e-9
     return LengthFit(
         scaled_model(model, best[0], best[1]), best[0], best[1], scores,
-        any(not lo < x < hi for x in best),
+        any(not lo < x < hi for x in best), girths[best] or g0, grow,  # a girth is > 0
     )  # fmt: skip
