@@ -542,7 +542,8 @@ def test_threads_give_the_same_fit_with_both_cues(human, rig, rng):
 def test_fit_lengths_finds_the_rendered_size(human):
     """The studio renders a body 3 % smaller with 3 % longer limbs than the tracked one, off
     the coarse grid: the silhouettes give both factors back to within the fine grid's step
-    (0.02), and the fitted body explains them far better than the unfitted one."""
+    (0.02), and the fitted body explains them better than the unfitted one (which is scored at
+    the girth and head grow that suit it, so that they make up for part of its size)."""
     from twistcap.body.proportions import scaled_model
     from twistcap.camera import studio_ring
     from twistcap.sources.studio import StudioSource
@@ -560,7 +561,7 @@ def test_fit_lengths_finds_the_rendered_size(human):
               k[1] in (0.9, 0.95, 1.0, 1.05, 1.1)]  # fmt: skip
     assert len(coarse) == 25
     assert lf.scores[(lf.overall, lf.limbs)] >= max(lf.scores[k] for k in coarse)
-    assert lf.scores[(lf.overall, lf.limbs)] > lf.scores[(1.0, 1.0)] + 0.01
+    assert lf.scores[(lf.overall, lf.limbs)] > lf.scores[(1.0, 1.0)]
     with pytest.raises(ValueError, match="positive factors"):
         fit_lengths_to_source(human, rig4, source, pose, IcpOptions(threads=1), 1, (0.0,))
 

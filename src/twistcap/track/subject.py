@@ -22,8 +22,11 @@ contour offset measured on all matches mixes the two; scored at it, a clothed pe
 silhouettes ask for a smaller body with longer limbs, whose smaller head and hands make up for
 the grow that the bare head and hands do not have. So the candidates are scored at the grow
 measured on the head alone (:func:`head_grow_px`) and at the girth that suits them
-(:func:`best_girth`): found once for the input body and kept over the coarse grid, fitted for
-each candidate of the fine one.
+(:func:`best_girth`). Both are measured with the input body, and over the fine grid every
+candidate has its own girth. A head of another size than the person's reads as a grow too,
+which holds the fit back towards the input body's size, as the contour offset of all matches
+did; measuring the grow again with the coarse grid's best body changed no fitted factor on the
+cases of tests/test_keypoints.py and tests/test_lengths_fit.py.
 """
 
 from __future__ import annotations
@@ -237,8 +240,9 @@ def fit_lengths_to_source(
     """The ``(overall, limbs)`` factors whose model, tracked over the first ``n_frames`` frames
     of ``source`` from ``start``, overlaps their silhouettes best: every pair of ``grid``, then
     the best pair's neighbours ``fine_step`` away. Costs ``(len(grid)^2 + 10) n_frames`` frame
-    fits and the head grow's rounds. Every candidate starts from ``start`` as it is: a limb
-    factor moves the feet (scaled_model keeps the pelvis), and the fit makes up for it.
+    fits and the head grow's rounds (see :func:`head_grow_px`). Every candidate starts from
+    ``start`` as it is: a limb factor moves the feet (scaled_model keeps the pelvis), and the
+    fit makes up for it.
     Candidates are tracked with ``icp``'s contour offset and scored at the head's grow and a
     girth (see the module docstring), over the frames they could fit; ``ValueError`` when none
     could."""
@@ -248,41 +252,48 @@ def fit_lengths_to_source(
             f"the length grid must hold positive factors and the fine step be positive, got "
             f"{list(grid)} and {fine_step}"
         )
-    grow = head_grow_px(model, rig, source, start, icp, n_frames)
-    first = tracked_frames(model, rig, source, start, icp, n_frames)
+    scene = (rig, source, start, icp, n_frames)
+    grow = head_grow_px(model, *scene)
+    first = tracked_frames(model, *scene)
     g0 = best_girth(model, rig, first, grow)[0] if first else 1.0
-    scores: dict[tuple[float, float], float] = {}
-    girths: dict[tuple[float, float], float | None] = {}  # None: not walked, at g0
-
-    def score(key: tuple[float, float], walk: bool = False) -> float:
-        key = (round(key[0], 6), round(key[1], 6))
-        if key not in scores or (walk and girths[key] is None):
-            m = scaled_model(model, key[0], key[1])
-            frames = tracked_frames(m, rig, source, start, icp, n_frames)
-            if not frames:
-                girths[key], scores[key] = g0, float("-inf")
-            elif walk:
-                girths[key], scores[key] = best_girth(m, rig, frames, grow, g0)
-            else:
-                scores[key] = mean_iou(thickened_model(m, g0), rig, frames, grow)
-                girths[key] = None
-        return scores[key]
-
-    coarse = max(((o, f) for o in values for f in values), key=score)
-    if not np.isfinite(score(coarse)):  # cached
+    scores = {
+        (o, f): _candidate(scaled_model(model, o, f), scene, grow, g0, walk=False)[1]
+        for o in values for f in values
+    }  # fmt: skip
+    coarse = max(scores, key=lambda k: scores[k])
+    if not np.isfinite(scores[coarse]):
         raise ValueError(
             f"no frame of the first {n_frames} could be fitted with any candidate size"
         )
-    fine = [
-        (coarse[0] + i * fine_step, coarse[1] + j * fine_step)
+    fine = {
+        (round(coarse[0] + i * fine_step, 6), round(coarse[1] + j * fine_step, 6)): (
+            _candidate(scaled_model(model, coarse[0] + i * fine_step, coarse[1] + j * fine_step),
+                       scene, grow, g0, walk=True))
         for i in (-1, 0, 1) for j in (-1, 0, 1)
         if coarse[0] + i * fine_step > 0 and coarse[1] + j * fine_step > 0
-    ]  # fmt: skip
-    for key in fine:
-        score(key, walk=True)
-    best = max(scores, key=lambda k: scores[k])
+    }  # fmt: skip
+    best = max(fine, key=lambda k: fine[k][1])
+    scores.update({k: v[1] for k, v in fine.items()})
     lo, hi = values[0] + 1e-9, values[-1] - 1e-9
     return LengthFit(
         scaled_model(model, best[0], best[1]), best[0], best[1], scores,
-        any(not lo < x < hi for x in best), girths[best] or g0, grow,  # a girth is > 0
+        any(not lo < x < hi for x in best), fine[best][0], grow,
     )  # fmt: skip
+
+
+def _candidate(
+    model: BodyModel,
+    scene: tuple[CameraRig, FrameSource, Pose, IcpOptions, int],
+    grow_px: float,
+    girth: float,
+    walk: bool,
+) -> tuple[float, float]:
+    """A candidate body tracked over the scene's first frames (:func:`tracked_frames`): the
+    girth and the mean IoU at ``grow_px``, at ``girth`` or, with ``walk``, at the best girth
+    walked from it (:func:`best_girth`); -inf when no frame could be fitted."""
+    frames = tracked_frames(model, *scene)
+    if not frames:
+        return girth, float("-inf")
+    if walk:
+        return best_girth(model, scene[0], frames, grow_px, girth)
+    return girth, mean_iou(thickened_model(model, girth), scene[0], frames, grow_px)
