@@ -95,3 +95,17 @@ def test_the_lengths_are_the_rendered_ones_under_clothes_or_a_grown_outline(
     lf = fit_lengths_to_source(human, RIG, source, poses[0], icp, N_FRAMES)
     assert abs(lf.overall - 1.0) <= 0.02 + 1e-9 and abs(lf.limbs - 1.0) <= 0.02 + 1e-9, (
         lf.overall, lf.limbs, lf.girth, lf.grow_px)  # fmt: skip
+
+
+@pytest.mark.parametrize(("how", "lo", "hi"), [("clothed", 1.1, 1.25), ("dilated", 0.95, 1.05)])
+def test_the_girth_takes_the_clothes_and_not_the_grow(human, human_full, clip, how, lo, hi):
+    """The girth fit tracked with the contour offset of all matches (as the preparation does):
+    clothes thicken the body, a segmentation's 2 px grow does not."""
+    from twistcap.track.subject import fit_girth_to_source
+
+    poses, _ = clip
+    source = _source(human, human_full, clip, how)
+    offset = fit_contour_offset_to_source(human, RIG, source, poses[0], ICP, N_FRAMES)
+    icp = replace(ICP, contour_offset_px=offset.rounds_px[-1])
+    gf = fit_girth_to_source(human, RIG, source, poses[0], icp, N_FRAMES)
+    assert lo <= gf.girth <= hi, gf.scores

@@ -164,15 +164,18 @@ class _Preparation:
         return replace(state, icp=icp), {**record, "contour_offset": fit.summary()}, fit
 
     def body_fits(self, state: State, record: dict[str, Any]) -> tuple[State, dict[str, Any]]:
-        """Step 4: the lengths and the girth from the silhouettes, as asked."""
+        """Step 4: the lengths and the girth from the silhouettes, as asked, scored at the
+        segmentation's grow: the given contour offset, or, measured ("auto"), the head's."""
         n = self.options.fit_frames
+        asked = self.options.contour_offset_px
+        grow = None if asked == "auto" else float(asked)
         if self.lengths == "silhouettes":
-            state, lengths = lengths_from_silhouettes(state, self.source, n, self.say)
+            state, lengths = lengths_from_silhouettes(state, self.source, n, self.say, grow)
             if record["cameras"]:
                 lengths["through"] = "refined cameras"
             record = {**record, "lengths": lengths}
         if self.options.fit_girth:
-            state, girth = girth_from_silhouettes(state, self.source, n, self.say)
+            state, girth = girth_from_silhouettes(state, self.source, n, self.say, grow)
             record = {**record, "girth": girth}
         return state, record
 

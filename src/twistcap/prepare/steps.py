@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -129,29 +130,32 @@ def views_disagree(fit: ContourOffsetFit) -> bool:
 
 
 def lengths_from_silhouettes(
-    state: State, source: FrameSource, n_frames: int, say: Say
+    state: State, source: FrameSource, n_frames: int, say: Say, grow_px: float | None = None
 ) -> tuple[State, dict[str, Any]]:
     """The state's body with the overall scale and limb factor that fit the first ``n_frames``
-    frames' silhouettes best (each candidate tracked from the first pose)."""
+    frames' silhouettes best (each candidate tracked from the first pose), scored at the
+    segmentation's grow ``grow_px`` (``None``: measured on the head)."""
     from twistcap.track.subject import fit_lengths_to_source
 
     say(f"fitting the height and limb length to the first {n_frames} frame(s)' silhouettes")
-    lf = _track_fit("fit_lengths = 'silhouettes'", fit_lengths_to_source, state, state.rig, source,
-                    n_frames)  # fmt: skip
+    fit = partial(fit_lengths_to_source, grow_px=grow_px)
+    lf = _track_fit("fit_lengths = 'silhouettes'", fit, state, state.rig, source, n_frames)
     record = {"from": "silhouettes", "overall": lf.overall, "limbs": lf.limbs,
               "height_m": lf.model.height, "at_grid_end": lf.at_grid_end,
-              "scored_at": {"girth": lf.girth, "head_grow_px": round(lf.grow_px, 4)},
+              "scored_at": {"girth": lf.girth, "grow_px": round(lf.grow_px, 4)},
               "iou": [[o, f, v] for (o, f), v in lf.scores.items()]}  # fmt: skip
     return replace(state, body=lf.model), record
 
 
 def girth_from_silhouettes(
-    state: State, source: FrameSource, n_frames: int, say: Say
+    state: State, source: FrameSource, n_frames: int, say: Say, grow_px: float | None = None
 ) -> tuple[State, dict[str, Any]]:
-    """The state's body with the girth that fits the first ``n_frames`` frames' silhouettes."""
+    """The state's body with the girth that fits the first ``n_frames`` frames' silhouettes,
+    scored at the segmentation's grow ``grow_px`` (``None``: measured on the head)."""
     from twistcap.track.subject import fit_girth_to_source
 
     say(f"fitting the girth to the first {n_frames} frame(s)' silhouettes")
-    gf = _track_fit("fit_girth", fit_girth_to_source, state, state.rig, source, n_frames)
+    fit = partial(fit_girth_to_source, grow_px=grow_px)
+    gf = _track_fit("fit_girth", fit, state, state.rig, source, n_frames)
     record = {"girth": gf.girth, "at_grid_end": gf.at_grid_end, "iou": gf.scores}
     return replace(state, body=gf.model), record

@@ -159,13 +159,18 @@ def fit_girth_to_source(
     icp: IcpOptions,
     n_frames: int,
     grid: Sequence[float] = GIRTH_GRID,
+    grow_px: float | None = None,
 ) -> GirthFit:
     """:func:`fit_girth` on the first ``n_frames`` frames of a frame source, their poses tracked
     from ``start`` with ``model`` itself (with the source's keypoints when it has them and
     ``icp.cues`` asks for them); frames without any match are left out. The silhouettes are
-    compared with the model's grown by ``icp.contour_offset_px``."""
+    compared with the model's grown by the segmentation's grow ``grow_px``, by default the
+    head's (:func:`head_grow_px`), not by ``icp.contour_offset_px``: that offset holds the
+    clothes' thickness, which is the girth's to take."""
     frames = tracked_frames(model, rig, source, start, icp, n_frames)
-    return fit_girth(model, rig, frames, grid, icp.contour_offset_px)
+    if grow_px is None:
+        grow_px = head_grow_px(model, rig, source, start, icp, n_frames)
+    return fit_girth(model, rig, frames, grid, grow_px)
 
 
 def tracked_frames(
@@ -236,6 +241,7 @@ def fit_lengths_to_source(
     n_frames: int,
     grid: Sequence[float] = LENGTH_GRID,
     fine_step: float = LENGTH_FINE_STEP,
+    grow_px: float | None = None,
 ) -> LengthFit:
     """The ``(overall, limbs)`` factors whose model, tracked over the first ``n_frames`` frames
     of ``source`` from ``start``, overlaps their silhouettes best: every pair of ``grid``, then
@@ -243,9 +249,9 @@ def fit_lengths_to_source(
     fits and the head grow's rounds (see :func:`head_grow_px`). Every candidate starts from
     ``start`` as it is: a limb factor moves the feet (scaled_model keeps the pelvis), and the
     fit makes up for it.
-    Candidates are tracked with ``icp``'s contour offset and scored at the head's grow and a
-    girth (see the module docstring), over the frames they could fit; ``ValueError`` when none
-    could."""
+    Candidates are tracked with ``icp``'s contour offset and scored at the segmentation's grow
+    ``grow_px`` (by default the head's) and a girth (see the module docstring), over the frames
+    they could fit; ``ValueError`` when none could."""
     values = sorted(float(g) for g in grid)
     if not values or any(not g > 0 for g in values) or not fine_step > 0:
         raise ValueError(
@@ -253,7 +259,7 @@ def fit_lengths_to_source(
             f"{list(grid)} and {fine_step}"
         )
     scene = (rig, source, start, icp, n_frames)
-    grow = head_grow_px(model, *scene)
+    grow = head_grow_px(model, *scene) if grow_px is None else grow_px
     first = tracked_frames(model, *scene)
     g0 = best_girth(model, rig, first, grow)[0] if first else 1.0
     scores = {
