@@ -23,6 +23,7 @@ from twistcap.track.subject import (
     GIRTH_GRID,
     best_girth,
     fit_girth,
+    fit_girth_to_source,
     fit_lengths_to_source,
     head_grow_px,
     tracked_frames,
@@ -101,8 +102,6 @@ def test_the_lengths_are_the_rendered_ones_under_clothes_or_a_grown_outline(
 def test_the_girth_takes_the_clothes_and_not_the_grow(human, human_full, clip, how, lo, hi):
     """The girth fit tracked with the contour offset of all matches (as the preparation does):
     clothes thicken the body, a segmentation's 2 px grow does not."""
-    from twistcap.track.subject import fit_girth_to_source
-
     poses, _ = clip
     source = _source(human, human_full, clip, how)
     offset = fit_contour_offset_to_source(human, RIG, source, poses[0], ICP, N_FRAMES)

@@ -32,7 +32,7 @@ cases of tests/test_keypoints.py and tests/test_lengths_fit.py.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -141,8 +141,6 @@ def head_grow_px(
     """The segmentation's own grow of the silhouettes (px): the contour offset of the first
     ``n_frames`` frames measured on the head's matches only (:func:`head_vertices`), which no
     clothes cover; 0 when it does not settle (see :mod:`twistcap.track.contour_offset`)."""
-    from dataclasses import replace
-
     from twistcap.track.contour_offset import fit_contour_offset_to_source
 
     fit = fit_contour_offset_to_source(model, rig, source, start,
@@ -245,10 +243,10 @@ def fit_lengths_to_source(
 ) -> LengthFit:
     """The ``(overall, limbs)`` factors whose model, tracked over the first ``n_frames`` frames
     of ``source`` from ``start``, overlaps their silhouettes best: every pair of ``grid``, then
-    the best pair's neighbours ``fine_step`` away. Costs ``(len(grid)^2 + 10) n_frames`` frame
-    fits and the head grow's rounds (see :func:`head_grow_px`). Every candidate starts from
-    ``start`` as it is: a limb factor moves the feet (scaled_model keeps the pelvis), and the
-    fit makes up for it.
+    the best pair's neighbours ``fine_step`` away. Costs ``(len(grid)^2 + 9) n_frames`` frame
+    fits (the input body's are candidate 1, 1's) and the head grow's rounds (see
+    :func:`head_grow_px`). Every candidate starts from ``start`` as it is: a limb factor moves
+    the feet (scaled_model keeps the pelvis), and the fit makes up for it.
     Candidates are tracked with ``icp``'s contour offset and scored at the segmentation's grow
     ``grow_px`` (by default the head's) and a girth (see the module docstring), over the frames
     they could fit; ``ValueError`` when none could."""
@@ -262,22 +260,24 @@ def fit_lengths_to_source(
     grow = head_grow_px(model, *scene) if grow_px is None else grow_px
     first = tracked_frames(model, *scene)
     g0 = best_girth(model, rig, first, grow)[0] if first else 1.0
-    scores = {
-        (o, f): _candidate(scaled_model(model, o, f), scene, grow, g0, walk=False)[1]
-        for o in values for f in values
-    }  # fmt: skip
+
+    def candidate(key: tuple[float, float], walk: bool) -> tuple[float, float]:
+        m = scaled_model(model, *key)
+        frames = first if key == (1.0, 1.0) else tracked_frames(m, *scene)  # 1, 1: the input
+        return _candidate(m, rig, frames, grow, g0, walk)
+
+    scores = {(o, f): candidate((o, f), walk=False)[1] for o in values for f in values}
     coarse = max(scores, key=lambda k: scores[k])
     if not np.isfinite(scores[coarse]):
         raise ValueError(
             f"no frame of the first {n_frames} could be fitted with any candidate size"
         )
-    fine = {
-        (round(coarse[0] + i * fine_step, 6), round(coarse[1] + j * fine_step, 6)): (
-            _candidate(scaled_model(model, coarse[0] + i * fine_step, coarse[1] + j * fine_step),
-                       scene, grow, g0, walk=True))
+    neighbours = [
+        (round(coarse[0] + i * fine_step, 6), round(coarse[1] + j * fine_step, 6))
         for i in (-1, 0, 1) for j in (-1, 0, 1)
         if coarse[0] + i * fine_step > 0 and coarse[1] + j * fine_step > 0
-    }  # fmt: skip
+    ]  # fmt: skip
+    fine = {key: candidate(key, walk=True) for key in neighbours}
     best = max(fine, key=lambda k: fine[k][1])
     scores.update({k: v[1] for k, v in fine.items()})
     lo, hi = values[0] + 1e-9, values[-1] - 1e-9
@@ -289,17 +289,17 @@ def fit_lengths_to_source(
 
 def _candidate(
     model: BodyModel,
-    scene: tuple[CameraRig, FrameSource, Pose, IcpOptions, int],
+    rig: CameraRig,
+    frames: Sequence[tuple[Pose, Sequence[CameraView]]],
     grow_px: float,
     girth: float,
     walk: bool,
 ) -> tuple[float, float]:
-    """A candidate body tracked over the scene's first frames (:func:`tracked_frames`): the
-    girth and the mean IoU at ``grow_px``, at ``girth`` or, with ``walk``, at the best girth
-    walked from it (:func:`best_girth`); -inf when no frame could be fitted."""
-    frames = tracked_frames(model, *scene)
+    """A candidate body's girth and mean IoU over the frames tracked with it, at ``grow_px``:
+    at ``girth`` or, with ``walk``, at the best girth walked from it (:func:`best_girth`);
+    -inf when no frame could be fitted."""
     if not frames:
         return girth, float("-inf")
     if walk:
-        return best_girth(model, scene[0], frames, grow_px, girth)
-    return girth, mean_iou(thickened_model(model, girth), scene[0], frames, grow_px)
+        return best_girth(model, rig, frames, grow_px, girth)
+    return girth, mean_iou(thickened_model(model, girth), rig, frames, grow_px)
