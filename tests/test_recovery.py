@@ -78,7 +78,7 @@ def test_a_lost_arm_is_brought_back_and_a_good_fit_is_left_alone(human):
     kept, rec = recover_limbs(fitter, views, fit)
     assert rec.suspects == ("LeftArm",)
     assert rec.replaced_by == "LeftArm"
-    assert rec.restarts == 12  # 2 angles x 3 directions x 2 signs
+    assert rec.restarts == 17  # 3 twists, the mirror, the straightened elbow, 12 turns
     assert rec.iou_after > rec.iou_before + recovery.MIN_GAIN
     err = np.linalg.norm(
         human.kinematics(kept.pose).centres_world - human.kinematics(truth).centres_world, axis=1

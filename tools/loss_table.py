@@ -51,8 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--noise", default=",erosion,dilation,calibration",
                     help="the studio's noises, comma-separated ('' clean)")  # fmt: skip
-    ap.add_argument("--recover-limbs", action="store_true",
-                    help="with the lost-limb restarts (twistcap demo --recover-limbs)")  # fmt: skip
+    ap.add_argument("--no-recover-limbs", dest="recover_limbs", action="store_false",
+                    help="without the lost-limb restarts (twistcap demo --no-recover-limbs)")  # fmt: skip
     ap.add_argument("--page", default=str(PAGE), help="the page to write (default: %(default)s)")
     args = ap.parse_args(argv)
     rows = ["| noise | motion | frames | MPJPE | over 100 mm | longest run over 100 mm | flagged | "
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([
         "# Lost limbs: the check against the truth", "",
         f"Measured at commit `{commit}` by `.venv/bin/python tools/loss_table.py --frames "
-        f"{args.frames} --noise \"{args.noise}\"{' --recover-limbs' if args.recover_limbs else ''}`"
+        f"{args.frames} --noise \"{args.noise}\"{'' if args.recover_limbs else ' --no-recover-limbs'}`"
         f": `twistcap demo --models ball` (8 cameras, lost-limb restarts "
         f"{'on' if args.recover_limbs else 'off'}), per motion. A frame is flagged when the limb check "
         "(`twistcap.track.limb_check`) declares any limb lost; it is off when a joint is over "

@@ -3,7 +3,9 @@ no overlay video or report) for each camera count asked, and per motion the figu
 the truth beside what the run knew (frames the limb check declared a limb lost). Writes
 ``docs/stress-results.md`` (with the commit it measured) and prints it.
 
-    .venv/bin/python tools/stress_table.py [--cameras 8,4] [--keep DIR]
+    .venv/bin/python tools/stress_table.py [--cameras 8,4] [--noise NAME] [--keep DIR]
+
+With ``--noise NAME`` (a named noise of the studio) the page is ``docs/stress-results-NAME.md``.
 """
 
 from __future__ import annotations
@@ -17,14 +19,15 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).parents[1]
-PAGE = ROOT / "docs" / "stress-results.md"
+PAGE = ROOT / "docs" / "stress-results{}.md"  # the noise's name, if any
 TWISTCAP = Path(sys.executable).with_name("twistcap")
 MODELS = ("ball", "revolute3")
 
 
-def _demo(cameras: int, out: Path) -> dict[str, Any]:
+def _demo(cameras: int, noise: str, out: Path) -> dict[str, Any]:
     cmd = [str(TWISTCAP), "demo", "--motions", "stress", "--frames", "all", "--cameras",
-           str(cameras), "--no-overlay-video", "--no-report", "--quiet", "--out", str(out)]  # fmt: skip
+           str(cameras), "--noise", noise, "--no-overlay-video", "--no-report", "--quiet",
+           "--out", str(out)]  # fmt: skip
     done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if done.returncode:
         raise SystemExit(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stderr[-2000:]}")
@@ -54,9 +57,25 @@ def table(summary: dict[str, Any]) -> list[str]:
     return rows
 
 
+def detection(summary: dict[str, Any]) -> list[str]:
+    """Per model, over all motions: the limb check's recall (the frames over 100 mm in which it
+    declared a limb lost) and precision (the declared frames that are over 100 mm)."""
+    out = []
+    for m in MODELS:
+        over = declared = both = 0
+        for r in summary["runs"][m]["motions"].values():
+            o, d = set(r.get("frames_over_100mm", [])), set(r.get("frames_with_a_limb_lost", []))
+            over, declared, both = over + len(o), declared + len(d), both + len(o & d)
+        recall = f"{both / over:.2f} ({both}/{over})" if over else "- (no frame over 100 mm)"
+        precision = f"{both / declared:.2f} ({both}/{declared})" if declared else "- (none)"
+        out.append(f"- {m}: the limb check's recall {recall}, precision {precision}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cameras", default="8,4", help="camera counts (default: %(default)s)")
+    ap.add_argument("--noise", default="", help="a named noise of the studio ('': clean)")
     ap.add_argument("--keep", default="", help="keep the run folders under this folder")
     ap.add_argument(
         "--from",
@@ -72,8 +91,9 @@ def main(argv: list[str] | None = None) -> int:
                 summary = json.loads((Path(args.source) / f"cameras{n}" / "summary.json")
                                      .read_text())  # fmt: skip
             else:
-                summary = _demo(n, Path(args.keep) / f"cameras{n}" if args.keep else Path(tmp))
-        rows = table(summary)
+                keep = Path(args.keep) / f"cameras{n}" if args.keep else Path(tmp)
+                summary = _demo(n, args.noise, keep)
+        rows = table(summary) + [""] + detection(summary)
         commits.add(summary["versions"].get("commit", "unknown"))
         parts += [f"## {n} cameras", "", *rows, ""]
         print("\n".join(rows), flush=True)
@@ -81,14 +101,17 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([
         "# The stress set, tracked whole", "",
         f"Measured at commit `{commit}` by `.venv/bin/python tools/stress_table.py --cameras "
-        f"{args.cameras}`: `twistcap demo --motions stress --frames all` with both models, "
-        "the clean studio (clothed, `docs/tracking.md`), defaults otherwise. The motions are described in "
+        f"{args.cameras}{f' --noise {args.noise}' if args.noise else ''}`: `twistcap demo "
+        "--motions stress --frames all` with both models, the studio (clothed, "
+        f"`docs/tracking.md`) {f'with the noise {args.noise}' if args.noise else 'clean'}, "
+        "defaults otherwise. The motions are described in "
         "`src/twistcap/synth/stress.py`; the CMU clip and the arm rotations are the default "
         "demo's. Errors are against the studio's true joints; *declared lost* counts the "
         "frames in which the run's own limb check (`docs/tracking.md`) declared some limb lost, "
         "without the truth, and in brackets those of them over 100 mm.", "", *parts])  # fmt: skip
-    PAGE.write_text(text)
-    print(f"wrote {PAGE}")
+    page = Path(str(PAGE).format(f"-{args.noise}" if args.noise else ""))
+    page.write_text(text)
+    print(f"wrote {page}")
     return 0
 
 

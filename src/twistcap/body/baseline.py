@@ -103,7 +103,7 @@ class RevoluteVariant:
             if kind is JointKind.BALL:
                 idx = self.triples[name]
                 axes = sk_r.axes_rest[list(idx), 0]
-                seq, signs = _euler_sequence(axes, name)
+                seq, signs = euler_sequence(axes, name)
                 # deferred import: scipy.spatial costs ~0.3 s to import
                 from scipy.spatial.transform import Rotation
 
@@ -115,7 +115,10 @@ class RevoluteVariant:
         return Pose(pose.root, rot, ang)
 
 
-def _euler_sequence(axes: Array, name: str) -> tuple[str, Array]:
+def euler_sequence(axes: Array, name: str) -> tuple[str, Array]:
+    """The scipy Euler sequence (intrinsic, e.g. ``"XYZ"``) and the signs ``(3,)`` of three
+    revolute axes ``(3, 3)`` that are signed world axes; ``ValueError`` naming joint ``name``
+    otherwise."""
     seq = ""
     signs = np.ones(3)
     for i, a in enumerate(axes):

@@ -26,9 +26,9 @@ class PrepareOptions(Checked):
         why="a person of other proportions than the body model; off for a body already fitted",
     )
     fit_girth: bool = option(
-        False,
+        True,
         doc="fit the girth of limbs and torso to the first fit_frames frames' silhouettes",
-        why="a person much thicker or thinner than the body model, or in loose clothes",
+        why="off for a body already fitted, or a person tracked from keypoints alone",
     )
     refine_cameras: Literal["auto", "always", "never"] = option(
         "auto",

@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -69,7 +69,7 @@ from twistcap.track.icp import (
     SilhouetteFitter,
 )
 from twistcap.track.limb_check import check_limbs
-from twistcap.track.limbs import LIMB_ROOTS, limbs_of
+from twistcap.track.limbs import LIMB_ROOTS, Limb, limbs_of
 from twistcap.track.recovery import recover_limbs
 
 Array = NDArray[np.float64]
@@ -218,6 +218,18 @@ def _fitter(
         return SilhouetteFitter(model, rig, icp), None
 
 
+def _last_good(records: Sequence[FrameRecord], limbs: Sequence[Limb]) -> dict[str, Pose]:
+    """Each limb's pose in the last of ``records`` where it was not declared lost."""
+    out: dict[str, Pose] = {}
+    for rec in reversed(records):
+        lost = rec.lost_limbs.split()
+        out.update({limb.name: rec.pose for limb in limbs
+                    if limb.name not in lost and limb.name not in out})  # fmt: skip
+        if len(out) == len(limbs):
+            break
+    return out
+
+
 class _Session:
     """One session of a run: tracks the frames not done yet, keeps what each one gave."""
 
@@ -235,6 +247,7 @@ class _Session:
         self.reference = reference_count(folder.records)
         self.numbers = list(getattr(source, "frames", range(len(source))))  # input frame numbers
         self.recoveries: dict[str, Any] = {}  # this session's limb recoveries, by frame number
+        self.last_good = _last_good(folder.records, self.limbs)  # for the limb restarts
         self.t_other = 0.0
         self.wall = 0.0
 
@@ -313,18 +326,20 @@ class _Session:
                 unexplained=m["check"].unexplained_share, lost_limbs=" ".join(m["check"].lost),
             )
         )  # fmt: skip
+        lost = m["check"].lost
+        self.last_good.update({limb.name: fit.pose for limb in self.limbs if limb.name not in lost})
         self.t_other += time.perf_counter() - t1
         return fit
 
     def _recovered(
         self, k: int, views: list[CameraView], fit: FrameFit, detections: Array | None
     ) -> FrameFit:
-        fit, rec = recover_limbs(self.fitter, views, fit, detections)
+        fit, rec = recover_limbs(self.fitter, views, fit, detections, self.last_good)
         if rec.suspects:
             self.recoveries[str(int(self.numbers[k]))] = {
                 "suspects": list(rec.suspects), "replaced_by": rec.replaced_by,
-                "iou_before": round(rec.iou_before, 4), "iou_after": round(rec.iou_after, 4),
-                "restarts": rec.restarts,
+                "start": rec.start, "iou_before": round(rec.iou_before, 4),
+                "iou_after": round(rec.iou_after, 4), "restarts": rec.restarts,
             }  # fmt: skip
         return fit
 

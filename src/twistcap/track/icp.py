@@ -124,11 +124,12 @@ class IcpOptions(Checked):
         why="paper: false reproduces the paper's point-to-ray constraints",
     )
     recover_limbs: bool = option(
-        False,
-        doc="after each frame's fit, refit an arm or leg that lies outside the silhouettes "
-        "from turned starts of its shoulder or hip, keeping a restart that explains the "
-        "silhouettes better (slower)",
-        why="fast motion in which a limb is lost between frames",
+        True,
+        doc="after each frame's fit, refit an arm or leg the limb check declares lost from "
+        "restarts of its chain (its last good pose, twists about the bone, the mirrored other "
+        "limb, a straightened elbow or knee, turns of the root), keeping a restart that "
+        "explains the silhouettes better",
+        why="off to see the plain tracker, or for speed when no limb is ever lost",
     )
     # The image contours are moved this many pixels into their silhouettes before matching
     # (ContourIndex.moved_inward; negative: outward): the preparation measures it.

@@ -16,13 +16,16 @@ LIMB_ROOTS = ("LeftArm", "RightArm", "LeftUpLeg", "RightUpLeg")
 
 @dataclass(frozen=True)
 class Limb:
-    """A limb of a skeleton: ``name`` (its root joint in the ball model), ``dofs`` the root's
-    parameters (one ball joint's three, or three revolute joints' one each) and ``segments``
-    ``(J,)`` bool, the segments it carries."""
+    """A limb of a skeleton: ``name`` (its root joint in the ball model), ``joints`` its root's
+    joints (one ball joint, or three revolute joints in order), ``dofs`` their parameters,
+    ``segments`` ``(J,)`` bool, the segments it carries, and ``middle`` the joint after the root
+    (elbow or knee; -1 when the root has no child)."""
 
     name: str
+    joints: NDArray[np.int64]
     dofs: NDArray[np.int64]
     segments: NDArray[np.bool_]
+    middle: int
 
 
 def limbs_of(model: BodyModel, names: Sequence[str] | None = None) -> list[Limb]:
@@ -39,5 +42,7 @@ def limbs_of(model: BodyModel, names: Sequence[str] | None = None) -> list[Limb]
             np.int64
         )
         segments = sk.chain_mask[:, joints[0]].copy()  # the root's subtree
-        out.append(Limb(name, dofs, segments))
+        children = np.flatnonzero(sk.parents == joints[-1])
+        middle = int(children[0]) if children.size else -1
+        out.append(Limb(name, np.array(joints, np.int64), dofs, segments, middle))
     return out

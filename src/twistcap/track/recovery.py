@@ -5,11 +5,10 @@ separates it from the body, a blob that holds a foot), the matches near it stop 
 and the limb stays where the image has no person. After a frame's fit, the limb check
 (:mod:`twistcap.track.limb_check`: a limb outside the silhouettes, or silhouette the model
 leaves uncovered) names the limbs it declares lost; each is suspect, and the frame is fitted
-again from restarts (12 per suspect limb by default) in which only that limb's root joint
-(shoulder or hip) is turned by ``ANGLES_RAD`` about each of its three parameter directions, both
-ways (for a ball joint the world axes through its centre; for three revolute joints each angle).
-A restart replaces the fit when its silhouette IoU, averaged over the cameras, is higher by more
-than ``MIN_GAIN``.
+again from restarts that change only that limb's chain (:mod:`twistcap.track.restarts`: its
+last good pose, twists about the bone, the mirrored other limb, a straightened elbow or knee,
+turns of the root). A restart replaces the fit when its silhouette IoU, averaged over the
+cameras, is higher by more than ``MIN_GAIN``.
 
 The IoU is the observation, so the choice needs no ground truth; a restart only wins where it
 explains more of the silhouettes than the fit it replaces.
@@ -17,13 +16,12 @@ explains more of the silhouettes than the fit it replaces.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from twistcap.body.kinematics import apply_update
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
@@ -31,13 +29,12 @@ from twistcap.silhouette.views import CameraView
 from twistcap.track.icp import FrameFit, NoCorrespondences, SilhouetteFitter
 from twistcap.track.limb_check import check_limbs
 from twistcap.track.limbs import LIMB_ROOTS, Limb, limbs_of
+from twistcap.track.restarts import limb_starts
 
 Array = NDArray[np.float64]
 
-# Chosen before measuring, not tuned: restarts of 0.4 and 0.8 rad
-# cover the motion of a fast limb between frames at 60 fps several times over; one percentage
-# point of IoU is about the change that one misplaced forearm makes in the studio's views.
-ANGLES_RAD = (0.4, 0.8)
+# Chosen before measuring, not tuned: one percentage point of IoU is about the change that one
+# misplaced forearm makes in the studio's views.
 MIN_GAIN = 0.01
 
 
@@ -62,10 +59,12 @@ def _mean_iou(ious: Array) -> float:
 @dataclass(frozen=True)
 class Recovery:
     """What :func:`recover_limbs` did in a frame: the limbs found suspect, the one restarted
-    (``""``: none replaced the fit), and the mean IoU before and after."""
+    (``""``: none replaced the fit) and the kind of its winning start, the mean IoU before and
+    after, and the restarts fitted."""
 
     suspects: tuple[str, ...]
     replaced_by: str
+    start: str
     iou_before: float
     iou_after: float
     restarts: int
@@ -76,9 +75,11 @@ def recover_limbs(
     views: Sequence[CameraView],
     fit: FrameFit,
     keypoints: NDArray[np.float64] | None = None,
+    last_good: Mapping[str, Pose] | None = None,
 ) -> tuple[FrameFit, Recovery]:
     """Check ``fit`` (the frame's fit from ``views``) for lost limbs and, for each suspect one,
-    refit from restarts (see the module docstring); returns the fit to keep and a record.
+    refit from restarts (:func:`twistcap.track.restarts.limb_starts`; ``last_good`` holds each
+    limb's last pose not declared lost); returns the fit to keep and a record.
 
     Every suspect limb's restarts start from ``fit``, and the best restart of all is kept (at
     most one limb is replaced per frame). Raises ``ValueError`` when the model has none of
@@ -93,28 +94,24 @@ def recover_limbs(
     check = check_limbs(model, rig, fit.pose, views, limbs)
     iou0 = _mean_iou(check.iou)
     suspects = [limb for limb in limbs if limb.name in check.lost]
-    best, best_iou, best_name, restarts = fit, iou0, "", 0
+    best, best_iou, best_name, best_kind, restarts = fit, iou0, "", "", 0
     mirrored = fitter.last_mirrored.copy()  # the keypoint sides of the fit that is kept
     contours = [v.contour for v in views]
-    n_dof = model.skeleton.n_dof
+    kin = model.kinematics(fit.pose)
     for limb in suspects:
-        for angle in ANGLES_RAD:
-            for d in limb.dofs:
-                for sign in (1.0, -1.0):
-                    delta = np.zeros(n_dof)
-                    delta[d] = sign * angle
-                    start = apply_update(model.skeleton, fit.pose, delta)
-                    try:
-                        trial = fitter.fit(contours, start, keypoints)
-                    except NoCorrespondences:  # the restart matched nothing: not a candidate
-                        continue
-                    finally:
-                        restarts += 1
-                    score, _ = silhouette_scores(model, rig, trial.pose, views, limbs)
-                    if score > best_iou + MIN_GAIN:
-                        best, best_iou, best_name = trial, score, limb.name
-                        mirrored = fitter.last_mirrored.copy()
+        good = None if last_good is None else last_good.get(limb.name)
+        starts = limb_starts(model.skeleton, kin, fit.pose, limb, limbs, good, check.lost)
+        for kind, start in starts:
+            restarts += 1
+            try:
+                trial = fitter.fit(contours, start, keypoints)
+            except NoCorrespondences:  # the restart matched nothing: not a candidate
+                continue
+            score, _ = silhouette_scores(model, rig, trial.pose, views, limbs)
+            if score > best_iou + MIN_GAIN:
+                best, best_iou, best_name, best_kind = trial, score, limb.name, kind
+                mirrored = fitter.last_mirrored.copy()
     fitter.last_mirrored = mirrored
     return best, Recovery(
-        tuple(limb.name for limb in suspects), best_name, iou0, best_iou, restarts
+        tuple(limb.name for limb in suspects), best_name, best_kind, iou0, best_iou, restarts
     )
