@@ -108,7 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         "`src/twistcap/synth/stress.py`; the CMU clip and the arm rotations are the default "
         "demo's. Errors are against the studio's true joints; *declared lost* counts the "
         "frames in which the run's own limb check (`docs/tracking.md`) declared some limb lost, "
-        "without the truth, and in brackets those of them over 100 mm.", "", *parts])  # fmt: skip
+        "without the truth, and in brackets those of them over 100 mm. Under each table, over "
+        "all motions, the check's recall (the frames over 100 mm it declared) and precision "
+        "(the declared frames over 100 mm), on the fits kept: after the lost-limb restarts, "
+        "so a loss they found again is neither.", "", *parts])  # fmt: skip
     page = Path(str(PAGE).format(f"-{args.noise}" if args.noise else ""))
     page.write_text(text)
     print(f"wrote {page}")
