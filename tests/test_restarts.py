@@ -14,7 +14,7 @@ from twistcap.camera import studio_ring
 from twistcap.sources.studio import StudioSource
 from twistcap.track.icp import FrameFit, IcpOptions, SilhouetteFitter
 from twistcap.track.limbs import limbs_of
-from twistcap.track.recovery import recover_limbs
+from twistcap.track.recovery import recover_limbs, restart_due
 from twistcap.track.restarts import (
     TURNS_RAD,
     TWISTS_RAD,
@@ -161,3 +161,21 @@ def test_an_arm_twisted_the_wrong_way_is_found_by_the_twist(human):
     assert rec.suspects == ("LeftArm",) and rec.replaced_by == "LeftArm"
     assert rec.start == "twist"
     assert error_m(kept.pose) < 0.01
+
+
+def test_a_limb_that_stays_lost_is_restarted_ever_more_rarely(human):
+    """In the 1st, 2nd, 4th, 8th and 16th frame of a run of frames declared lost, then every
+    16th; a limb not due is still named a suspect but not refitted."""
+    due = [n for n in range(80) if restart_due(n)]
+    assert due == [0, 1, 3, 7, 15, 31, 47, 63, 79]
+    rig = studio_ring(4)
+    truth = _bent_arm_pose(human)
+    views = StudioSource(human, rig, [truth]).views(0)
+    wrong = twisted(human.skeleton, human.kinematics(truth), truth, _limb(human, "LeftArm"), np.pi)
+    fit = FrameFit(wrong, 1, 1, 1.0, np.zeros(len(rig), np.int64), 1.0)
+    fitter = SilhouetteFitter(human, rig, IcpOptions(threads=1))
+    for before, restarted in ((2, False), (3, True)):
+        kept, rec = recover_limbs(fitter, views, fit, declared_before={"LeftArm": before})
+        assert rec.suspects == ("LeftArm",)
+        assert (rec.restarts > 0) is restarted and (kept is not fit) is restarted
+    fitter.close()

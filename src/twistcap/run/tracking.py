@@ -230,6 +230,20 @@ def _last_good(records: Sequence[FrameRecord], limbs: Sequence[Limb]) -> dict[st
     return out
 
 
+def _declared_runs(records: Sequence[FrameRecord], limbs: Sequence[Limb]) -> dict[str, int]:
+    """Each limb's run of frames declared lost at the end of ``records`` (0: not declared in
+    the last one), from which a resumed run knows when the restarts are due."""
+    out = {}
+    for limb in limbs:
+        n = 0
+        for rec in reversed(records):
+            if limb.name not in rec.lost_limbs.split():
+                break
+            n += 1
+        out[limb.name] = n
+    return out
+
+
 class _Session:
     """One session of a run: tracks the frames not done yet, keeps what each one gave."""
 
@@ -248,6 +262,7 @@ class _Session:
         self.numbers = list(getattr(source, "frames", range(len(source))))  # input frame numbers
         self.recoveries: dict[str, Any] = {}  # this session's limb recoveries, by frame number
         self.last_good = _last_good(folder.records, self.limbs)  # for the limb restarts
+        self.declared = _declared_runs(folder.records, self.limbs)  # and when they are due
         self.t_other = 0.0
         self.wall = 0.0
 
@@ -328,13 +343,15 @@ class _Session:
         )  # fmt: skip
         lost = m["check"].lost
         self.last_good.update({limb.name: fit.pose for limb in self.limbs if limb.name not in lost})
+        self.declared = {n: self.declared[n] + 1 if n in lost else 0 for n in self.declared}
         self.t_other += time.perf_counter() - t1
         return fit
 
     def _recovered(
         self, k: int, views: list[CameraView], fit: FrameFit, detections: Array | None
     ) -> FrameFit:
-        fit, rec = recover_limbs(self.fitter, views, fit, detections, self.last_good)
+        fit, rec = recover_limbs(self.fitter, views, fit, detections, self.last_good,
+                                 self.declared)  # fmt: skip
         if rec.suspects:
             self.recoveries[str(int(self.numbers[k]))] = {
                 "suspects": list(rec.suspects), "replaced_by": rec.replaced_by,

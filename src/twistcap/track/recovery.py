@@ -36,6 +36,19 @@ Array = NDArray[np.float64]
 # Chosen before measuring, not tuned: one percentage point of IoU is about the change that one
 # misplaced forearm makes in the studio's views.
 MIN_GAIN = 0.01
+# A limb that stays declared lost is restarted in the 1st, 2nd, 4th, 8th and 16th frame of its
+# run of declared frames, then every 16th: a loss the restarts cannot end (or a declaration
+# the images keep making, as on a real recording) costs a few fits, not some twenty a frame.
+RETRY_EVERY_AT_MOST = 16
+
+
+def restart_due(frames_declared: int) -> bool:
+    """Whether a limb declared lost in the ``frames_declared`` frames just before this one (a
+    consecutive run) is restarted in this frame."""
+    n = frames_declared
+    if n < RETRY_EVERY_AT_MOST:
+        return n & (n + 1) == 0  # n + 1 a power of two: 0, 1, 3, 7, 15
+    return (n + 1) % RETRY_EVERY_AT_MOST == 0
 
 
 def silhouette_scores(
@@ -76,10 +89,13 @@ def recover_limbs(
     fit: FrameFit,
     keypoints: NDArray[np.float64] | None = None,
     last_good: Mapping[str, Pose] | None = None,
+    declared_before: Mapping[str, int] | None = None,
 ) -> tuple[FrameFit, Recovery]:
-    """Check ``fit`` (the frame's fit from ``views``) for lost limbs and, for each suspect one,
-    refit from restarts (:func:`twistcap.track.restarts.limb_starts`; ``last_good`` holds each
-    limb's last pose not declared lost); returns the fit to keep and a record.
+    """Check ``fit`` (the frame's fit from ``views``) for lost limbs and, for each suspect one
+    whose restart is due (:func:`restart_due` of ``declared_before``, each limb's run of frames
+    declared lost just before this one; none: every suspect), refit from restarts
+    (:func:`twistcap.track.restarts.limb_starts`; ``last_good`` holds each limb's last pose not
+    declared lost); returns the fit to keep and a record.
 
     Every suspect limb's restarts start from ``fit``, and the best restart of all is kept (at
     most one limb is replaced per frame). Raises ``ValueError`` when the model has none of
@@ -98,7 +114,10 @@ def recover_limbs(
     mirrored = fitter.last_mirrored.copy()  # the keypoint sides of the fit that is kept
     contours = [v.contour for v in views]
     kin = model.kinematics(fit.pose)
+    before = declared_before or {}
     for limb in suspects:
+        if not restart_due(before.get(limb.name, 0)):
+            continue
         good = None if last_good is None else last_good.get(limb.name)
         starts = limb_starts(model.skeleton, kin, fit.pose, limb, limbs, good, check.lost)
         for kind, start in starts:
