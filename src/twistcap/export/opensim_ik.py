@@ -130,6 +130,21 @@ def _held_to_file(setup: str, coordinates: tuple[str, ...]) -> str:
 def _scale(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: float,
            place_at: tuple[float, float] | None = None, pose_file: str = "",
            coordinates: tuple[str, ...] = ()) -> None:  # fmt: skip
+    """:func:`_scale_once`, made again once when OpenSim's ScaleTool throws the C++ library's
+    ``basic_string::_M_create``: an intermittent failure of the same inputs that pass on
+    another try (seen in one test of a `make test` run of over a thousand, not understood)."""
+    args = (osim, out, model_file, times, mass_kg, place_at, pose_file, coordinates)
+    try:
+        _scale_once(*args)
+    except RuntimeError as e:
+        if "_M_create" not in str(e):
+            raise
+        _scale_once(*args)
+
+
+def _scale_once(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: float,
+                place_at: tuple[float, float] | None = None, pose_file: str = "",
+                coordinates: tuple[str, ...] = ()) -> None:  # fmt: skip
     """OpenSim's ScaleTool into ``model_scaled.osim``: the segments scaled by marker-pair
     distances over ``times``; with ``place_at`` (a time range), every marker moved to its
     experimental position there, the model posed as ``pose_file`` has its ``coordinates``."""
