@@ -113,12 +113,13 @@ def recover_limbs(
     best, best_iou, best_name, best_kind, restarts = fit, iou0, "", "", 0
     mirrored = fitter.last_mirrored.copy()  # the keypoint sides of the fit that is kept
     contours = [v.contour for v in views]
-    kin = model.kinematics(fit.pose)
+    kin = model.kinematics(fit.pose) if suspects else None  # the starts' frame, when needed
     before = declared_before or {}
     for limb in suspects:
         if not restart_due(before.get(limb.name, 0)):
             continue
         good = None if last_good is None else last_good.get(limb.name)
+        assert kin is not None
         starts = limb_starts(model.skeleton, kin, fit.pose, limb, limbs, good, check.lost)
         for kind, start in starts:
             restarts += 1
