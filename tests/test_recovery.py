@@ -13,8 +13,9 @@ from twistcap.render.raster import rasterize
 from twistcap.sources.studio import StudioSource
 from twistcap.track import limbs, recovery
 from twistcap.track.icp import FrameFit, IcpOptions, SilhouetteFitter
+from twistcap.track.limb_check import check_limbs
 from twistcap.track.limbs import limbs_of
-from twistcap.track.recovery import recover_limbs, silhouette_scores
+from twistcap.track.recovery import recover_limbs
 
 RIG = studio_ring()
 
@@ -43,15 +44,20 @@ def test_limbs_of_both_models_name_the_same_segments(human):
     assert carried == {"LeftArm.r1", "LeftArm.r2", "LeftArm.r3", "LeftForeArm", "LeftHand"}
 
 
-def test_silhouette_scores_find_the_limb_that_is_off(human):
+def _scores(human, pose, views, limbs):
+    check = check_limbs(human, RIG, pose, views, limbs)
+    return float(np.nanmean(check.iou)), check.outside_share
+
+
+def test_the_limb_check_scores_find_the_limb_that_is_off(human):
     truth = walk_pose(human)
     views = StudioSource(human, RIG, [truth]).views(0)
     limbs = limbs_of(human)
-    iou, share = silhouette_scores(human, RIG, truth, views, limbs)
+    iou, share = _scores(human, truth, views, limbs)
     assert iou == pytest.approx(1.0, abs=1e-12)  # the studio renders with the same rasteriser
     np.testing.assert_allclose(share, 0.0, atol=1e-12)
     off = _turned(human, truth, "LeftArm", 0, 0.8)
-    iou_off, share_off = silhouette_scores(human, RIG, off, views, limbs)
+    iou_off, share_off = _scores(human, off, views, limbs)
     names = [limb.name for limb in limbs]
     assert iou_off < 0.97
     # the mean IoU is the views' own IoU of the full-image masks
@@ -84,11 +90,20 @@ def test_a_lost_arm_is_brought_back_and_a_good_fit_is_left_alone(human):
         human.kinematics(kept.pose).centres_world - human.kinematics(truth).centres_world, axis=1
     )
     assert err.max() < 0.01  # metres: every joint back, the hand included
+    _assert_same_check(rec.check, check_limbs(human, RIG, kept.pose, views, limbs_of(human)))
     # the truth itself has nothing suspect: the fit is returned as it is
     good = FrameFit(truth, 1, 1, 0.0, zeros, 1.0)
     same, rec = recover_limbs(fitter, views, good)
     assert same is good and rec.suspects == () and rec.restarts == 0
+    _assert_same_check(rec.check, check_limbs(human, RIG, truth, views, limbs_of(human)))
     fitter.close()
+
+
+def _assert_same_check(carried, fresh):
+    """The check a recovery carries is the kept fit's, bit for bit."""
+    for name in ("iou", "outside_share", "unexplained_share"):
+        np.testing.assert_array_equal(getattr(carried, name), getattr(fresh, name))
+    assert carried.lost == fresh.lost
 
 
 def test_the_three_revolute_variant_recovers_too(human):

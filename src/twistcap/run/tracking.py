@@ -68,7 +68,7 @@ from twistcap.track.icp import (
     NoCorrespondences,
     SilhouetteFitter,
 )
-from twistcap.track.limb_check import check_limbs
+from twistcap.track.limb_check import LimbCheck, check_limbs
 from twistcap.track.limbs import LIMB_ROOTS, Limb, limbs_of
 from twistcap.track.recovery import recover_limbs
 
@@ -324,13 +324,14 @@ class _Session:
         except NoCorrespondences as e:  # no camera gave a match: keep the pose, say why
             fit = FrameFit(pose, 0, 0, np.nan, np.zeros(len(rig), np.int64), np.nan)
             notes["fit"] = str(e)
+        check = None  # the kept fit's limb check, when the recovery made it
         if self.icp.recover_limbs and fit.rounds > 0:
-            fit = self._recovered(k, views, fit, detections)
+            fit, check = self._recovered(k, views, fit, detections)
         seconds = time.perf_counter() - t0
         t1 = time.perf_counter()
         if self.reference is None and fit.correspondences.sum() > 0:
             self.reference = int(fit.correspondences.sum())
-        m = self._measures(fit, views, detections, k)
+        m = self._measures(fit, views, detections, k, check)
         self.folder.write(
             FrameRecord(
                 int(self.numbers[k]), fit.pose, m["joints"], fit.rounds, fit.iterations,
@@ -349,7 +350,7 @@ class _Session:
 
     def _recovered(
         self, k: int, views: list[CameraView], fit: FrameFit, detections: Array | None
-    ) -> FrameFit:
+    ) -> tuple[FrameFit, LimbCheck]:
         fit, rec = recover_limbs(self.fitter, views, fit, detections, self.last_good,
                                  self.declared)  # fmt: skip
         if rec.suspects:
@@ -358,20 +359,27 @@ class _Session:
                 "start": rec.start, "iou_before": round(rec.iou_before, 4),
                 "iou_after": round(rec.iou_after, 4), "restarts": rec.restarts,
             }  # fmt: skip
-        return fit
+        return fit, rec.check
 
     def _measures(
-        self, fit: FrameFit, views: list[CameraView], detections: Array | None, k: int
+        self,
+        fit: FrameFit,
+        views: list[CameraView],
+        detections: Array | None,
+        k: int,
+        check: LimbCheck | None = None,
     ) -> dict[str, Any]:
         """What frame ``k``'s record holds besides the fit: the exported joints, the silhouette
-        IoU per camera, the keypoint figures, and the errors against the ground truth."""
+        IoU per camera (from ``check``, the fit's limb check, when given), the keypoint figures,
+        and the errors against the ground truth."""
         model, rig, exported = self.model, self.rig, self.exported
         kin_tracked = model.kinematics(fit.pose)
-        verts = skin_vertices(kin_tracked, model.mesh)
         exports_itself = exported.model is model
         kin = kin_tracked if exports_itself else exported.model.kinematics(
             exported.from_tracked(fit.pose))  # fmt: skip
-        check = check_limbs(model, rig, fit.pose, views, self.limbs, (kin_tracked, verts))
+        if check is None:
+            verts = skin_vertices(kin_tracked, model.mesh)
+            check = check_limbs(model, rig, fit.pose, views, self.limbs, (kin_tracked, verts))
         out: dict[str, Any] = dict.fromkeys(
             ("keypoint_px", "swapped", "triangulation", "error", "rotation")
         )

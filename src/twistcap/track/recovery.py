@@ -22,13 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
-from twistcap.camera import CameraRig
 from twistcap.silhouette.views import CameraView
 from twistcap.track.icp import FrameFit, NoCorrespondences, SilhouetteFitter
-from twistcap.track.limb_check import check_limbs
-from twistcap.track.limbs import LIMB_ROOTS, Limb, limbs_of
+from twistcap.track.limb_check import LimbCheck, check_limbs
+from twistcap.track.limbs import LIMB_ROOTS, limbs_of
 from twistcap.track.restarts import limb_starts
 
 Array = NDArray[np.float64]
@@ -51,19 +49,6 @@ def restart_due(frames_declared: int) -> bool:
     return (n + 1) % RETRY_EVERY_AT_MOST == 0
 
 
-def silhouette_scores(
-    model: BodyModel,
-    rig: CameraRig,
-    pose: Pose,
-    views: Sequence[CameraView],
-    limbs: Sequence[Limb],
-) -> tuple[float, Array]:
-    """``(mean IoU over the cameras with a silhouette, (L,) share of each limb's rendered pixels
-    outside the observed silhouettes, summed over those cameras)``."""
-    check = check_limbs(model, rig, pose, views, limbs)
-    return _mean_iou(check.iou), check.outside_share
-
-
 def _mean_iou(ious: Array) -> float:
     seen = np.isfinite(ious)
     return float(ious[seen].mean()) if seen.any() else float("nan")
@@ -73,7 +58,8 @@ def _mean_iou(ious: Array) -> float:
 class Recovery:
     """What :func:`recover_limbs` did in a frame: the limbs found suspect, the one restarted
     (``""``: none replaced the fit) and the kind of its winning start, the mean IoU before and
-    after, and the restarts fitted."""
+    after, the restarts fitted, and the limb check of the fit kept (so that the caller need not
+    render it again)."""
 
     suspects: tuple[str, ...]
     replaced_by: str
@@ -81,6 +67,7 @@ class Recovery:
     iou_before: float
     iou_after: float
     restarts: int
+    check: LimbCheck
 
 
 def recover_limbs(
@@ -111,6 +98,7 @@ def recover_limbs(
     iou0 = _mean_iou(check.iou)
     suspects = [limb for limb in limbs if limb.name in check.lost]
     best, best_iou, best_name, best_kind, restarts = fit, iou0, "", "", 0
+    best_check = check
     mirrored = fitter.last_mirrored.copy()  # the keypoint sides of the fit that is kept
     contours = [v.contour for v in views]
     kin = model.kinematics(fit.pose) if suspects else None  # the starts' frame, when needed
@@ -127,11 +115,19 @@ def recover_limbs(
                 trial = fitter.fit(contours, start, keypoints)
             except NoCorrespondences:  # the restart matched nothing: not a candidate
                 continue
-            score, _ = silhouette_scores(model, rig, trial.pose, views, limbs)
+            trial_check = check_limbs(model, rig, trial.pose, views, limbs)
+            score = _mean_iou(trial_check.iou)
             if score > best_iou + MIN_GAIN:
                 best, best_iou, best_name, best_kind = trial, score, limb.name, kind
+                best_check = trial_check
                 mirrored = fitter.last_mirrored.copy()
     fitter.last_mirrored = mirrored
     return best, Recovery(
-        tuple(limb.name for limb in suspects), best_name, best_kind, iou0, best_iou, restarts
+        tuple(limb.name for limb in suspects),
+        best_name,
+        best_kind,
+        iou0,
+        best_iou,
+        restarts,
+        best_check,
     )
