@@ -66,6 +66,7 @@ def cmd_track(args: argparse.Namespace) -> int:
         )
         print(f"{'triangulation px':>20}: median {tri['median']:.1f} ({cams})")
     _warn_missing_views(summary)
+    _warn_other_views(summary)
     _warn_findings(summary)
     print(f"wrote the run folder {args.out}")
     return 0
@@ -107,6 +108,30 @@ def _warn_missing_views(summary: dict) -> None:
         cams = ", ".join(f"{c} {n}" for c, n in sorted(per_camera.items()))
         print(f"warning: cameras sat out some frames (frames per camera: {cams}); see "
               "cameras_sat_out in summary.json", file=sys.stderr)  # fmt: skip
+
+
+def _warn_other_views(summary: dict) -> None:
+    """Say on the terminal which cameras saw someone other than the subject, and which are far
+    from the other cameras over the run."""
+    for cam, frames in (summary.get("views_not_the_subject") or {}).items():
+        print(f"warning: camera {cam!r} saw someone other than the subject in {len(frames)} "
+              f"frames ({frame_ranges(frames)}) and sat them out; see subject_iou_{cam} in "
+              "diagnostics.csv", file=sys.stderr)  # fmt: skip
+    for cam, why in (summary.get("cameras_far_from_the_others") or {}).items():
+        print(f"warning: camera {cam!r} is far from the other cameras over the run ({why}): "
+              "check its view for another person, its segmentation and its calibration",
+              file=sys.stderr)  # fmt: skip
+
+
+def frame_ranges(frames: list[int]) -> str:
+    """``[3, 4, 5, 9]`` as ``"3-5, 9"``."""
+    runs: list[list[int]] = []
+    for f in frames:
+        if runs and f == runs[-1][-1] + 1:
+            runs[-1].append(f)
+        else:
+            runs.append([f])
+    return ", ".join(str(r[0]) if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in runs)
 
 
 def cmd_report(args: argparse.Namespace) -> int:

@@ -80,7 +80,7 @@ REPORT = "report.html"
 OPENSIM_DIR = "opensim"
 RUN_FILES = (SUMMARY, JOINTS, POSES, DIAGNOSTICS, MOTION, MARKERS, MARKERS_C3D, MOTION_GLB,
              ANGLES, ANGLES_MOT, REPORT)  # fmt: skip
-RUN_FORMAT = 4  # summary.json's run_format: the layout of a run folder that --resume continues
+RUN_FORMAT = 5  # summary.json's run_format: the layout of a run folder that --resume continues
 
 
 def camera_arrays(rig: CameraRig) -> dict[str, np.ndarray]:
@@ -155,6 +155,7 @@ class RunFolder:
         cols += [f"iou_{c}" for c in self.cameras]
         cols += [f"outside_{n}" for n in self.limbs]
         cols += [f"unexplained_{c}" for c in self.cameras] + ["lost_limbs"]
+        cols += [f"subject_iou_{c}" for c in self.cameras]
         if self.keypoints:
             cols += [f"keypoint_px_{c}" for c in self.cameras]
             cols += ["keypoints_swapped"]
@@ -195,7 +196,7 @@ class RunFolder:
         needed = {"frame", "root", "rotations", "angles", "joints_world", "rounds", "iterations",
                   "residual_px", "condition", "seconds", "correspondences", "iou",
                   "camera_names", "fps", "index", "notes", "angle_sigma", "limb_outside_share",
-                  "unexplained_share", "lost_limbs"}  # fmt: skip
+                  "unexplained_share", "lost_limbs", "subject_iou"}  # fmt: skip
         missing = sorted(needed - set(cols))
         if missing:
             raise ValueError(f"{where}: cannot resume from it (missing arrays {missing})")
@@ -242,6 +243,7 @@ class RunFolder:
                     cols["limb_outside_share"][k],
                     cols["unexplained_share"][k],
                     str(cols["lost_limbs"][k]),
+                    cols["subject_iou"][k],
                 )
             )
             self._params.append(pose.to_vector(sk))
@@ -274,6 +276,7 @@ class RunFolder:
         row += ["" if not np.isfinite(v) else f"{v:.4f}" for v in rec.iou]
         row += shares(rec.limb_outside, len(self.limbs))
         row += shares(rec.unexplained, len(self.cameras)) + [rec.lost_limbs]
+        row += shares(rec.subject_iou, len(self.cameras))
         if self.keypoints:
             kpx = rec.keypoint_px if rec.keypoint_px is not None else np.full(len(rec.iou), np.nan)
             row += ["" if not np.isfinite(v) else f"{v:.3f}" for v in kpx]
@@ -364,6 +367,7 @@ class RunFolder:
             ),
             "unexplained_share": stack(lambda r: or_nan(r.unexplained, C), (C,)),
             "lost_limbs": np.array([r.lost_limbs for r in recs], dtype=str),
+            "subject_iou": stack(lambda r: or_nan(r.subject_iou, C), (C,)),
             "angle_sigma": self.angle_sigma(),
             **camera_arrays(self.rig),
             "fps": np.float64(self.fps),

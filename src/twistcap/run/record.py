@@ -48,6 +48,9 @@ class FrameRecord:
     limb_outside: Array | None = None
     unexplained: Array | None = None
     lost_limbs: str = ""
+    # (C,) the IoU of each camera's silhouette with the body at the last frame's pose, the
+    # test of whether the view sees the subject (twistcap.track.subject_views); NaN: not judged
+    subject_iou: Array | None = None
 
     def __post_init__(self) -> None:
         if self.index < 0:

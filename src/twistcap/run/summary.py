@@ -10,11 +10,16 @@ import numpy as np
 from twistcap.body.angle_sigma import SIGMA_CAP_DEG
 from twistcap.run.record import FrameRecord
 from twistcap.track.icp import FrameFit
+from twistcap.track.subject_views import MIN_OTHERS, SOMEONE_ELSE_RATIO, someone_else
 
 # A frame is lost when its mean match distance exceeds this share of the largest camera's image
 # diagonal, or it has fewer than LOST_FRACTION of the first frame's correspondences.
 LOST_PX_PER_DIAGONAL = 0.01
 LOST_FRACTION = 0.25
+# A camera whose keypoints triangulate this many times worse than the other cameras' (median
+# reprojection over the run) is named: the lab recording's four cameras lie within 1.2 times of
+# each other, a camera on someone else or badly calibrated far beyond.
+FAR_TRIANGULATION_RATIO = 3.0
 
 
 def reference_count(records: Sequence[FrameRecord]) -> int | None:
@@ -73,6 +78,7 @@ def summarise(
     }
     if records[0].keypoint_px is not None:
         out.update(_keypoint_figures(records, camera_names))
+    out.update(_view_figures(records, camera_names, out))
     if records[0].joint_error_mm is not None:
         out.update(_truth_figures(records, joint_names))
     if records[0].angle_error is not None:
@@ -130,6 +136,39 @@ def _keypoint_figures(records: Sequence[FrameRecord], camera_names: Sequence[str
         },
         "triangulation_px": _per_camera(T, camera_names, "median", per="median"),
         "keypoint_px": _per_camera(K, camera_names, "mean", "median", "max"),
+    }
+
+
+def _view_figures(
+    records: Sequence[FrameRecord], camera_names: Sequence[str], figures: dict[str, Any]
+) -> dict[str, Any]:
+    """The frames in which each camera's silhouette was someone else's (it sat them out), and
+    the cameras whose run figures (``figures``' per-camera IoU and triangulation) are far from
+    the other cameras': IoU under ``SOMEONE_ELSE_RATIO`` times theirs, or a triangulation
+    ``FAR_TRIANGULATION_RATIO`` times worse."""
+    C = len(camera_names)
+    flags = np.array([someone_else(np.full(C, np.nan) if r.subject_iou is None
+                                   else r.subject_iou) for r in records]).reshape(-1, C)  # fmt: skip
+    far: dict[str, str] = {}
+    iou = figures["iou"]["per_camera_mean"]
+    tri = (figures.get("triangulation_px") or {}).get("per_camera_median") or {}
+    for c in camera_names:
+        others = [v for o, v in iou.items() if o != c and v is not None]
+        if iou[c] is not None and len(others) >= MIN_OTHERS:
+            if iou[c] < SOMEONE_ELSE_RATIO * float(np.median(others)):
+                far[c] = f"IoU {iou[c]:.2f}, the other cameras {float(np.median(others)):.2f}"
+        others = [v for o, v in tri.items() if o != c and v is not None]
+        if tri.get(c) is not None and len(others) >= MIN_OTHERS:
+            if tri[c] > FAR_TRIANGULATION_RATIO * float(np.median(others)):
+                why = f"triangulation {tri[c]:.1f} px, the other cameras {np.median(others):.1f}"
+                far[c] = f"{far[c]}; {why}" if c in far else why
+    return {
+        "views_not_the_subject": {
+            c: [int(records[i].frame) for i in np.flatnonzero(flags[:, j])]
+            for j, c in enumerate(camera_names)
+            if flags[:, j].any()
+        },
+        "cameras_far_from_the_others": far,
     }
 
 

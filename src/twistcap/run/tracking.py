@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +41,7 @@ from twistcap.keypoints.triangulate import triangulate
 from twistcap.provenance import versions
 from twistcap.run.ahead import FramesAhead, Loaded
 from twistcap.run.folder import RUN_FORMAT, RunFolder
+from twistcap.run.limb_state import declared_runs, last_good
 from twistcap.run.opensim_step import check_opensim, write_opensim
 from twistcap.run.options import RunOptions
 from twistcap.run.overlays import write_figures
@@ -51,7 +52,7 @@ from twistcap.run.summary import (
     reference_count,
     summarise,
 )
-from twistcap.silhouette.views import CameraView
+from twistcap.silhouette.views import CameraView, CroppedMask
 from twistcap.sources.base import FrameSource, source_keypoints
 from twistcap.sources.truth import (
     GroundTruth,
@@ -69,8 +70,9 @@ from twistcap.track.icp import (
     SilhouetteFitter,
 )
 from twistcap.track.limb_check import LimbCheck, check_limbs
-from twistcap.track.limbs import LIMB_ROOTS, Limb, limbs_of
+from twistcap.track.limbs import LIMB_ROOTS, limbs_of
 from twistcap.track.recovery import recover_limbs
+from twistcap.track.subject_views import subject_ious, without_someone_else
 
 Array = NDArray[np.float64]
 Image = NDArray[np.uint8]
@@ -218,32 +220,6 @@ def _fitter(
         return SilhouetteFitter(model, rig, icp), None
 
 
-def _last_good(records: Sequence[FrameRecord], limbs: Sequence[Limb]) -> dict[str, Pose]:
-    """Each limb's pose in the last of ``records`` where it was not declared lost."""
-    out: dict[str, Pose] = {}
-    for rec in reversed(records):
-        lost = rec.lost_limbs.split()
-        out.update({limb.name: rec.pose for limb in limbs
-                    if limb.name not in lost and limb.name not in out})  # fmt: skip
-        if len(out) == len(limbs):
-            break
-    return out
-
-
-def _declared_runs(records: Sequence[FrameRecord], limbs: Sequence[Limb]) -> dict[str, int]:
-    """Each limb's run of frames declared lost at the end of ``records`` (0: not declared in
-    the last one), from which a resumed run knows when the restarts are due."""
-    out = {}
-    for limb in limbs:
-        n = 0
-        for rec in reversed(records):
-            if limb.name not in rec.lost_limbs.split():
-                break
-            n += 1
-        out[limb.name] = n
-    return out
-
-
 class _Session:
     """One session of a run: tracks the frames not done yet, keeps what each one gave."""
 
@@ -261,8 +237,9 @@ class _Session:
         self.reference = reference_count(folder.records)
         self.numbers = list(getattr(source, "frames", range(len(source))))  # input frame numbers
         self.recoveries: dict[str, Any] = {}  # this session's limb recoveries, by frame number
-        self.last_good = _last_good(folder.records, self.limbs)  # for the limb restarts
-        self.declared = _declared_runs(folder.records, self.limbs)  # and when they are due
+        self.last_good = last_good(folder.records, self.limbs)  # for the limb restarts
+        self.declared = declared_runs(folder.records, self.limbs)  # and when they are due
+        self.predicted: tuple[CroppedMask, ...] | None = None  # the body, last frame's pose
         self.t_other = 0.0
         self.wall = 0.0
 
@@ -318,20 +295,24 @@ class _Session:
         """Fit frame ``k`` from ``pose`` and write it to the run folder."""
         t0 = time.perf_counter()
         rig = self.rig
+        if self.predicted is None:  # the session's first frame: the body at the start pose
+            self.predicted = check_limbs(self.model, rig, pose, views, self.limbs).model_px
+        subject = subject_ious(self.predicted, views)
+        views, used = without_someone_else(views, detections, subject)
         notes = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
         try:
-            fit = self.fitter.fit([v.contour for v in views], pose, detections)
+            fit = self.fitter.fit([v.contour for v in views], pose, used)
         except NoCorrespondences as e:  # no camera gave a match: keep the pose, say why
             fit = FrameFit(pose, 0, 0, np.nan, np.zeros(len(rig), np.int64), np.nan)
             notes["fit"] = str(e)
         check = None  # the kept fit's limb check, when the recovery made it
         if self.icp.recover_limbs and fit.rounds > 0:
-            fit, check = self._recovered(k, views, fit, detections)
+            fit, check = self._recovered(k, views, fit, used)
         seconds = time.perf_counter() - t0
         t1 = time.perf_counter()
         if self.reference is None and fit.correspondences.sum() > 0:
             self.reference = int(fit.correspondences.sum())
-        m = self._measures(fit, views, detections, k, check)
+        m = self._measures(fit, views, (detections, used), k, check)
         self.folder.write(
             FrameRecord(
                 int(self.numbers[k]), fit.pose, m["joints"], fit.rounds, fit.iterations,
@@ -340,8 +321,10 @@ class _Session:
                 index=k, notes=json.dumps(notes) if notes else "", angle_sigma=m["sigma"],
                 angle_error=m["angle_error"], limb_outside=m["check"].outside_share,
                 unexplained=m["check"].unexplained_share, lost_limbs=" ".join(m["check"].lost),
+                subject_iou=subject,
             )
         )  # fmt: skip
+        self.predicted = m["check"].model_px
         lost = m["check"].lost
         self.last_good.update({limb.name: fit.pose for limb in self.limbs if limb.name not in lost})
         self.declared = {n: self.declared[n] + 1 if n in lost else 0 for n in self.declared}
@@ -365,13 +348,15 @@ class _Session:
         self,
         fit: FrameFit,
         views: list[CameraView],
-        detections: Array | None,
+        keypoints: tuple[Array | None, Array | None],
         k: int,
         check: LimbCheck | None = None,
     ) -> dict[str, Any]:
         """What frame ``k``'s record holds besides the fit: the exported joints, the silhouette
-        IoU per camera (from ``check``, the fit's limb check, when given), the keypoint figures,
-        and the errors against the ground truth."""
+        IoU per camera (from ``check``, the fit's limb check, when given), the keypoint figures
+        (``keypoints``: the frame's detections and those the fit used; the triangulation checks
+        them all, the model's distance those it used), and the errors against the truth."""
+        detections, used = keypoints
         model, rig, exported = self.model, self.rig, self.exported
         kin_tracked = model.kinematics(fit.pose)
         exports_itself = exported.model is model
@@ -391,7 +376,7 @@ class _Session:
             kpp = self.fitter.keypoint_points
             if kpp is not None:
                 _, d, out["swapped"] = resolve_sides(
-                    rig, kpp, self.fitter.keypoint_set, kin_tracked, detections,
+                    rig, kpp, self.fitter.keypoint_set, kin_tracked, used,
                     KEYPOINT_MIN_CONFIDENCE, KEYPOINT_SWAP_CAP_PX, MIRROR_RATIO,
                 )  # fmt: skip
                 out["keypoint_px"] = _row_stat(d, np.nanmean)

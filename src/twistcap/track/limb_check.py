@@ -51,12 +51,15 @@ _OPENING = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * OPENING_PX + 1, 2 *
 class LimbCheck:
     """One frame's check: ``iou`` ``(C,)`` per camera (NaN without a silhouette),
     ``outside_share`` ``(L,)`` per limb, ``unexplained_share`` ``(C,)`` per camera (NaN without
-    a silhouette), and the limbs declared ``lost``."""
+    a silhouette), the limbs declared ``lost``, and ``model_px`` the body's rendered mask in
+    every camera (those that sat the frame out too: the next frame's view check compares
+    with it)."""
 
     iou: Array
     outside_share: Array
     unexplained_share: Array
     lost: tuple[str, ...]
+    model_px: tuple[CroppedMask, ...]
 
 
 def _uncovered(mask: CroppedMask, model_px: CroppedMask) -> tuple[float, Array | None]:
@@ -98,12 +101,15 @@ def check_limbs(model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[Ca
     C, L = len(rig), len(limbs)
     ious, unexplained = np.full(C, np.nan), np.full(C, np.nan)
     outside, total, votes = np.zeros(L), np.zeros(L), np.zeros(L, np.int64)
+    rendered = []
     for c, (cam, view) in enumerate(zip(rig, views, strict=True)):
         mask = view.mask
+        size = (cam.width, cam.height) if mask is None else mask.image_size
+        r = rasterize(cam, verts, faces, crop=True)
+        model_px = CroppedMask(r.face >= 0, r.origin, size)
+        rendered.append(model_px)
         if view.contour is None or mask is None:
             continue
-        r = rasterize(cam, verts, faces, crop=True)
-        model_px = CroppedMask(r.face >= 0, r.origin, mask.image_size)
         ious[c] = iou(model_px, mask)
         seg = face_segment[r.face[model_px.bits]]
         off = ~mask.region(r.origin, r.face.shape)[model_px.bits]
@@ -117,4 +123,4 @@ def check_limbs(model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[Ca
     share = np.divide(outside, total, out=np.zeros_like(outside), where=total > 0)
     lost = tuple(limb.name for i, limb in enumerate(limbs)
                  if share[i] > OUTSIDE_SHARE or votes[i] >= MIN_CAMERAS)  # fmt: skip
-    return LimbCheck(ious, share, unexplained, lost)
+    return LimbCheck(ious, share, unexplained, lost, tuple(rendered))
