@@ -270,13 +270,13 @@ def test_the_cache_is_discarded_when_a_setting_changes(detections, tmp_path):
     SegmentedVideoSource(rig, videos, d, end=FRAMES).close()  # same settings: kept
     assert (d / "cam01" / "000003.png").exists()
     assert not (d / "cam01" / "000002.tmp.npy").exists()
-    SegmentedVideoSource(rig, videos, d, end=FRAMES, model_complexity=0).close()
+    SegmentedVideoSource(rig, videos, d, end=FRAMES, stride=2).close()
     assert (
         not (d / "cam01" / "000003.png").exists() and not (d / "cam04" / "000000.kp.npy").exists()
     )
     assert mine.read_bytes() == b"user data"
     meta = json.loads((d / "cam02" / "meta.json").read_text())
-    assert meta["model_complexity"] == 0 and meta["first"] == 0 and meta["stride"] == 1
+    assert meta["stride"] == 2 and meta["first"] == 0 and meta["model_complexity"] == 1
 
 
 def test_a_resumed_run_keeps_the_fitted_body(detections, tmp_path):

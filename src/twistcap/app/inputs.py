@@ -74,7 +74,7 @@ def open_source(
 
             source = SegmentedVideoSource(rig, {c: v.video for c, v in cams.items()},
                                           inp.cache or out / "detections", inp.first, end,
-                                          inp.stride, inp.lengths, inp.model_complexity)  # fmt: skip
+                                          inp.stride, inp.lengths)  # fmt: skip
     except ValueError as e:  # no files, different counts, a bad size: say which config
         raise ConfigError(f"{where}: [input]: {e}") from None
     if any(v.keypoints for v in cams.values()):

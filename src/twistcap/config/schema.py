@@ -8,7 +8,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from twistcap.keypoints.mediapipe_pose import MODEL_COMPLEXITIES
 from twistcap.options import Checked, OptionError, option
 from twistcap.prepare.options import PrepareOptions
 from twistcap.run.options import RunOptions
@@ -134,11 +133,6 @@ class Input(Checked):
         "the person",
         why="your scene's contrast and lighting",
     )
-    model_complexity: int = option(
-        1,
-        doc="input kind 'segment': MediaPipe's model, 0 lite, 1 full, 2 heavy",
-        why="segmentation speed against accuracy",
-    )
     cache: str = option(
         "",
         doc="input kind 'segment': where masks and landmarks are cached ('' = <out>/detections): "
@@ -167,9 +161,7 @@ class Input(Checked):
         checks = (("fps", self.fps > 0, "must be > 0"), ("first", self.first >= 0, "must be >= 0"),
                   ("end", self.end == 0 or self.end > self.first, "must be 0 or after first"),
                   ("stride", self.stride >= 1, "must be >= 1"),
-                  ("threshold", self.threshold >= 0, "must be >= 0"),
-                  ("model_complexity", self.model_complexity in MODEL_COMPLEXITIES,
-                   "must be 0, 1 or 2"))  # fmt: skip
+                  ("threshold", self.threshold >= 0, "must be >= 0"))  # fmt: skip
         for key, ok, detail in checks:
             if not ok:
                 raise OptionError(key, f"{detail}, got {getattr(self, key)!r}")

@@ -60,13 +60,15 @@ def _import_pose_solution() -> Any:
 MASK_THRESHOLD = 0.5
 SMOOTH = True
 MIN_DETECTION_CONFIDENCE = 0.5
-MODEL_COMPLEXITIES = (0, 1, 2)  # MediaPipe's lite, full and heavy models
+# MediaPipe's full model, the one its wheel carries: the lite (0) and heavy (2) ones are
+# downloaded at their first use, and twistcap downloads nothing at run time
+MODEL_COMPLEXITY = 1
 
 
-def detector_key(model_complexity: int) -> dict[str, Any]:
+def detector_key() -> dict[str, Any]:
     """The detector's settings, as the cache of its detections records them (a change
     recomputes)."""
-    return {"detector": "mediapipe_pose", "model_complexity": model_complexity,
+    return {"detector": "mediapipe_pose", "model_complexity": MODEL_COMPLEXITY,
             "mask_threshold": MASK_THRESHOLD, "smooth": SMOOTH,
             "min_detection_confidence": MIN_DETECTION_CONFIDENCE}  # fmt: skip
 
@@ -74,10 +76,7 @@ def detector_key(model_complexity: int) -> dict[str, Any]:
 class MediaPipePose:
     """Mask and landmarks of the person in one camera's frames."""
 
-    def __init__(self, model_complexity: int = 1) -> None:
-        if model_complexity not in MODEL_COMPLEXITIES:
-            raise ValueError(f"model_complexity must be 0, 1 or 2, got {model_complexity}")
-        self.model_complexity = model_complexity
+    def __init__(self) -> None:
         self._pose_module = _import_pose_solution()
         self._pose: Any = None
         self._quiet = contextlib.ExitStack()
@@ -94,7 +93,7 @@ class MediaPipePose:
         try:
             self._pose = self._pose_module.Pose(
                 static_image_mode=not SMOOTH,
-                model_complexity=self.model_complexity,
+                model_complexity=MODEL_COMPLEXITY,
                 enable_segmentation=True,
                 smooth_segmentation=SMOOTH,
                 min_detection_confidence=MIN_DETECTION_CONFIDENCE,

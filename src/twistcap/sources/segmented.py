@@ -100,9 +100,7 @@ _OWN = re.compile(r"\d{6}\.(png|kp\.npy)")
 _TMP = re.compile(r"\d{6}\.tmp\.(png|npy)")
 
 
-def _cache_key(
-    path: str, n_video: int, first: int, stride: int, model_complexity: int
-) -> dict[str, object]:
+def _cache_key(path: str, n_video: int, first: int, stride: int) -> dict[str, object]:
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -119,7 +117,7 @@ def _cache_key(
         "frames": n_video,
         "first": first,
         "stride": stride,
-        **detector_key(model_complexity),
+        **detector_key(),
     }
 
 
@@ -139,7 +137,6 @@ class SegmentedVideoSource:
         end: int | None = None,
         stride: int = 1,
         lengths: str = "error",
-        model_complexity: int = 1,
     ) -> None:
         from twistcap.keypoints.mediapipe_pose import INSTALL_HINT, mediapipe_available
 
@@ -148,13 +145,10 @@ class SegmentedVideoSource:
         self.rig = rig
         self.video = VideoFrames(rig, videos, first, end, stride, lengths)
         self.frames = self.video.frames
-        self.model_complexity = model_complexity
         self.caches = {
             c: DetectionCache(
                 Path(cache_dir) / c,
-                _cache_key(
-                    self.video.paths[c], self.video.n_video, first, stride, model_complexity
-                ),
+                _cache_key(self.video.paths[c], self.video.n_video, first, stride),
                 (rig[c].width, rig[c].height),
             )
             for c in rig.names
@@ -178,7 +172,7 @@ class SegmentedVideoSource:
             if img is None:  # the detector skips it, as it did in any earlier run
                 return None, no_detection(len(self.keypoint_set)), f"unreadable video frame {frame}"
             if c not in self._detectors:
-                self._detectors[c] = MediaPipePose(self.model_complexity)
+                self._detectors[c] = MediaPipePose()
             try:
                 if self._last.get(c) != (self.frames[k - 1] if k else None):
                     self._detectors[c].reset()  # it tracks from frame to frame: replay the
