@@ -54,9 +54,11 @@ def test_the_rule_is_relative_to_the_other_cameras():
     assert not someone_else(np.array([0.40, 0.45, 0.42, 0.38])).any()
     # two of four on someone else: each good camera's others have a median of a bad one
     assert someone_else(np.array([0.9, 0.1, 0.85, 0.12])).tolist() == [False, True, False, True]
-    # one other camera judged is not enough to tell which of two is wrong
-    assert not someone_else(np.array([0.9, 0.1, nan, nan])).any()
-    assert someone_else(np.array([0.9, 0.1, 0.88, nan])).tolist() == [False, True, False, False]
+    # most views on someone else: the best other camera is still the subject's
+    assert someone_else(np.array([0.9, 0.1, 0.05, 0.0])).tolist() == [False, True, True, True]
+    # cameras not judged are left out; one other camera is enough to compare with
+    assert someone_else(np.array([0.9, 0.1, nan, nan])).tolist() == [False, True, False, False]
+    assert not someone_else(np.array([0.9, nan, nan, nan])).any()
 
 
 def test_subject_ious_are_the_full_image_ious_and_the_camera_sits_out(human):
@@ -72,7 +74,7 @@ def test_subject_ious_are_the_full_image_ious_and_the_camera_sits_out(human):
         body = rasterize(cam, verts, human.mesh.faces).mask
         seen = view.mask.full()
         assert ious[c] == pytest.approx((body & seen).sum() / (body | seen).sum(), abs=1e-12)
-    assert ious[OTHER_CAMERA] < 0.5 * np.median(np.delete(ious, OTHER_CAMERA))
+    assert ious[OTHER_CAMERA] < 0.5 * np.max(np.delete(ious, OTHER_CAMERA))
     kp = np.ones((len(RIG), 5, 3))
     kept, kept_kp = without_someone_else(views, kp, ious)
     assert [v.contour is None for v in kept] == [c == OTHER_CAMERA for c in range(len(RIG))]

@@ -10,7 +10,7 @@ import numpy as np
 from twistcap.body.angle_sigma import SIGMA_CAP_DEG
 from twistcap.run.record import FrameRecord
 from twistcap.track.icp import FrameFit
-from twistcap.track.subject_views import MIN_OTHERS, SOMEONE_ELSE_RATIO, someone_else
+from twistcap.track.subject_views import SOMEONE_ELSE_RATIO, someone_else
 
 # A frame is lost when its mean match distance exceeds this share of the largest camera's image
 # diagonal, or it has fewer than LOST_FRACTION of the first frame's correspondences.
@@ -20,6 +20,7 @@ LOST_FRACTION = 0.25
 # reprojection over the run) is named: the lab recording's four cameras lie within 1.2 times of
 # each other, a camera on someone else or badly calibrated far beyond.
 FAR_TRIANGULATION_RATIO = 3.0
+FAR_MIN_OTHERS = 2  # cameras to take the median of
 
 
 def reference_count(records: Sequence[FrameRecord]) -> int | None:
@@ -154,11 +155,11 @@ def _view_figures(
     tri = (figures.get("triangulation_px") or {}).get("per_camera_median") or {}
     for c in camera_names:
         others = [v for o, v in iou.items() if o != c and v is not None]
-        if iou[c] is not None and len(others) >= MIN_OTHERS:
+        if iou[c] is not None and len(others) >= FAR_MIN_OTHERS:
             if iou[c] < SOMEONE_ELSE_RATIO * float(np.median(others)):
                 far[c] = f"IoU {iou[c]:.2f}, the other cameras {float(np.median(others)):.2f}"
         others = [v for o, v in tri.items() if o != c and v is not None]
-        if tri.get(c) is not None and len(others) >= MIN_OTHERS:
+        if tri.get(c) is not None and len(others) >= FAR_MIN_OTHERS:
             if tri[c] > FAR_TRIANGULATION_RATIO * float(np.median(others)):
                 why = f"triangulation {tri[c]:.1f} px, the other cameras {np.median(others):.1f}"
                 far[c] = f"{far[c]}; {why}" if c in far else why

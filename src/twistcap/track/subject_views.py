@@ -6,16 +6,16 @@ view, an experimenter passing in front of the subject or a second participant. F
 silhouette pulls the body towards someone else. So before a frame is fitted, each camera's
 silhouette is compared with the body as the last frame left it, rendered in that camera (the IoU
 of the two, ``subject_iou``). Between two frames the subject moves little, and every camera sees
-that motion alike; a camera whose IoU falls below :data:`SOMEONE_ELSE_RATIO` times the median of
+that motion alike; a camera whose IoU falls below :data:`SOMEONE_ELSE_RATIO` times the best of
 the other cameras' holds someone else, or no one where the subject is. It sits the frame out,
 its silhouette and its keypoints (which come from the same detection), and its note says why.
 
-The rule is relative, so a fast motion that lowers every camera's IoU declares nothing, and it
-needs :data:`MIN_OTHERS` other cameras to compare with: with fewer, nothing tells which view is
-wrong. The ratio was chosen before measuring anything: the subject's own silhouette overlaps
-last frame's body about as well in every view (0.8-0.95 on the lab recording and in the
-studio), so half the others' overlap means most of the silhouette lies where the subject is
-not.
+The rule is relative, so a fast motion that lowers every camera's IoU declares nothing. It
+compares with the best other camera, not with their median: a person who walks close past the
+subject can be the more prominent one in most of the views at once, and then the median is
+hers. The ratio was chosen before measuring anything: the subject's own silhouette overlaps
+last frame's body about as well in every view, so half the best overlap means most of the
+silhouette lies where the subject is not.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from twistcap.silhouette.views import CameraView, CroppedMask, iou
 Array = NDArray[np.float64]
 
 SOMEONE_ELSE_RATIO = 0.5
-MIN_OTHERS = 2
+MIN_OTHERS = 1  # a camera is judged against at least this many others
 # Below this many pixels of the body in a camera, a one-frame-old rendering's IoU is mostly
 # its edge (the subject at the border of the view or far away): the camera is not judged.
 MIN_JUDGED_PX = 1000
@@ -50,13 +50,13 @@ def subject_ious(predicted: Sequence[CroppedMask], views: Sequence[CameraView]) 
 
 def someone_else(ious: Array) -> NDArray[np.bool_]:
     """``(C,)`` the cameras whose ``ious`` (:func:`subject_ious`) fall below
-    :data:`SOMEONE_ELSE_RATIO` times the median of the other judged cameras'."""
+    :data:`SOMEONE_ELSE_RATIO` times the best of the other judged cameras'."""
     judged = np.isfinite(ious)
     out = np.zeros(ious.shape, dtype=bool)
     for c in np.flatnonzero(judged):
         others = ious[judged & (np.arange(ious.size) != c)]
         if others.size >= MIN_OTHERS:
-            out[c] = ious[c] < SOMEONE_ELSE_RATIO * float(np.median(others))
+            out[c] = ious[c] < SOMEONE_ELSE_RATIO * float(others.max())
     return out
 
 
@@ -71,9 +71,9 @@ def without_someone_else(
         return out, keypoints
     kp = None if keypoints is None else np.array(keypoints, dtype=np.float64)
     for c in np.flatnonzero(flags):
-        others = float(np.median(ious[np.isfinite(ious) & (np.arange(ious.size) != c)]))
+        best = float(np.max(ious[np.isfinite(ious) & (np.arange(ious.size) != c)]))
         note = (f"not the subject: its silhouette overlaps the body at the last frame's pose by "
-                f"IoU {ious[c]:.2f}, the other cameras' by {others:.2f} (median)")  # fmt: skip
+                f"IoU {ious[c]:.2f}, the best other camera's by {best:.2f}")  # fmt: skip
         out[c] = CameraView(views[c].mask, None, note)
         if kp is not None:
             kp[c, :, 2] = 0.0
