@@ -2,7 +2,7 @@
 subject's figures alone, with the second person seen by a one-person segmentation, and the
 same without the test of each view (``track.subject_views``; its ratio set to 0, which
 judges no camera someone else's), and how many of the second person's views the fit used.
-Silhouettes only, the exact-model studio, plain ICP from the true first pose. Writes
+Silhouettes only, the exact-model studio, the default tracking from the true first pose. Writes
 ``docs/two-people-results.md`` (with the commit it measured) and prints it.
 
     .venv/bin/python tools/two_people_table.py [--frames 300] [--cameras 8,4]
@@ -74,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         "passing it at the middle frame. Each "
         "camera's silhouette is that of the person with more pixels in its view, as a "
         "one-person segmentation gives (`sources/two_people.py`). Silhouettes only, the "
-        "exact-model studio, ICP from the true first pose; the errors are the subject's. "
+        "exact-model studio, the default tracking (lost-limb restarts on) from the true first "
+        "pose; the errors are the subject's. "
         "*No view test*: the test of each view (`track/subject_views.py`) judges no camera "
         "someone else's. A view of the second person is *used* when its camera did not sit "
         "the frame out.", "", *rows, "",
