@@ -226,7 +226,15 @@ def test_resume_gives_the_uninterrupted_result(human, motion, tmp_path):
         np.load(tmp_path / "whole" / "poses.npz") as a,
         np.load(tmp_path / "part" / "poses.npz") as b,
     ):
-        for key in ("frame", "root", "rotations", "angles", "params", "joint_error_mm"):
+        for key in (
+            "frame",
+            "root",
+            "rotations",
+            "angles",
+            "params",
+            "joint_error_mm",
+            "subject_iou",
+        ):
             np.testing.assert_array_equal(a[key], b[key])
     for name in ("joints.csv", "joints.trc", "motion.bvh"):
         assert (tmp_path / "whole" / name).read_text() == (tmp_path / "part" / name).read_text()

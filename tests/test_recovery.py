@@ -104,6 +104,9 @@ def _assert_same_check(carried, fresh):
     for name in ("iou", "outside_share", "unexplained_share"):
         np.testing.assert_array_equal(getattr(carried, name), getattr(fresh, name))
     assert carried.lost == fresh.lost
+    for a, b in zip(carried.model_px, fresh.model_px, strict=True):
+        np.testing.assert_array_equal(a.bits, b.bits)
+        assert a.origin == b.origin and a.image_size == b.image_size
 
 
 def test_the_three_revolute_variant_recovers_too(human):

@@ -14,7 +14,7 @@ from twistcap.track import subject_views
 from twistcap.track.icp import IcpOptions
 from twistcap.track.limb_check import check_limbs
 from twistcap.track.limbs import limbs_of
-from twistcap.track.subject_views import someone_else, subject_ious, without_someone_else
+from twistcap.track.subject_views import confirmed, someone_else, subject_ious, without_cameras
 
 RIG = studio_ring(4)
 OTHER_CAMERA, OTHER_FRAMES = 2, (3, 4, 5)
@@ -52,13 +52,16 @@ def test_the_rule_is_relative_to_the_other_cameras():
     assert someone_else(np.array([0.85, 0.9, 0.1, 0.88])).tolist() == [False, False, True, False]
     # a fast motion lowers every camera's overlap alike: nobody is someone else
     assert not someone_else(np.array([0.40, 0.45, 0.42, 0.38])).any()
-    # two of four on someone else: each good camera's others have a median of a bad one
+    # two of four on someone else
     assert someone_else(np.array([0.9, 0.1, 0.85, 0.12])).tolist() == [False, True, False, True]
     # most views on someone else: the best other camera is still the subject's
     assert someone_else(np.array([0.9, 0.1, 0.05, 0.0])).tolist() == [False, True, True, True]
-    # cameras not judged are left out; one other camera is enough to compare with
-    assert someone_else(np.array([0.9, 0.1, nan, nan])).tolist() == [False, True, False, False]
-    assert not someone_else(np.array([0.9, nan, nan, nan])).any()
+    # cameras not judged are left out, and one other camera does not tell which is wrong
+    assert someone_else(np.array([0.9, 0.1, 0.8, nan])).tolist() == [False, True, False, False]
+    assert not someone_else(np.array([0.9, 0.1, nan, nan])).any()
+    # a suspect that overlaps the body fitted without it is the subject after all
+    flags = np.array([False, True, True, False])
+    assert confirmed(flags, np.array([0.9, 0.8, 0.1, 0.9])).tolist() == [False, False, True, False]
 
 
 def test_subject_ious_are_the_full_image_ious_and_the_camera_sits_out(human):
@@ -76,7 +79,7 @@ def test_subject_ious_are_the_full_image_ious_and_the_camera_sits_out(human):
         assert ious[c] == pytest.approx((body & seen).sum() / (body | seen).sum(), abs=1e-12)
     assert ious[OTHER_CAMERA] < 0.5 * np.max(np.delete(ious, OTHER_CAMERA))
     kp = np.ones((len(RIG), 5, 3))
-    kept, kept_kp = without_someone_else(views, kp, ious)
+    kept, kept_kp = without_cameras(views, kp, someone_else(ious), ious)
     assert [v.contour is None for v in kept] == [c == OTHER_CAMERA for c in range(len(RIG))]
     assert "not the subject" in kept[OTHER_CAMERA].note
     assert kept_kp[OTHER_CAMERA, :, 2].tolist() == [0.0] * 5
@@ -85,11 +88,15 @@ def test_subject_ious_are_the_full_image_ious_and_the_camera_sits_out(human):
 
 
 def _track(human, source, truth_source, folder):
+    return _track_from(human, source, truth_source.poses[0], folder, truth_source)
+
+
+def _track_from(human, source, start, folder, truth_source=None):
     from twistcap.run.tracking import Display, RunOptions, run_tracking
 
     return run_tracking(
-        human, RIG, source, truth_source.poses[0], folder, 60.0, IcpOptions(threads=1),
-        RunOptions(overlay_video=False), truth=truth_source.truth(),
+        human, RIG, source, start, folder, 60.0, IcpOptions(threads=1),
+        RunOptions(overlay_video=False), truth=(truth_source or source).truth(),
         display=Display(progress=False),
     )  # fmt: skip
 
@@ -134,3 +141,19 @@ def test_a_camera_far_from_the_others_over_the_run_is_named():
     figures["iou"]["per_camera_mean"]["c"] = 0.79
     figures["triangulation_px"]["per_camera_median"]["c"] = 9.2
     assert _view_figures([], names, figures)["cameras_far_from_the_others"] == {}
+
+
+def test_a_subject_moving_sideways_keeps_every_view(human, tmp_path):
+    """8 cm a frame along x: the cameras across the motion lose overlap with the last frame's
+    body, those along it keep it, so the first test names suspects; fitted without them, the
+    body overlaps their silhouettes again and no camera sits out. The first frame, from a
+    start pose 10 cm off, is not judged."""
+    poses = [_moved(walk_pose(human), 0.08 * k) for k in range(6)]
+    subject = StudioSource(human, RIG, poses)
+    s = _track_from(human, subject, _moved(poses[0], 0.1), tmp_path / "walk")
+    assert s["views_not_the_subject"] == {} and s["cameras_sat_out"] == {}
+    with np.load(tmp_path / "walk" / "poses.npz") as z:
+        ious = z["subject_iou"]
+    assert np.isnan(ious[0]).all()  # not judged
+    assert any(someone_else(row).any() for row in ious[1:])  # suspects, cleared by the refit
+    assert s["max_joint_error_mm"] < 10.0

@@ -39,10 +39,12 @@ def _rows(frames: int, cameras: int, folder: Path) -> list[str]:
     for name, source, r in (("alone", alone, ratio), ("two people", two, ratio),
                             ("two people, no view test", two, 0.0)):  # fmt: skip
         subject_views.SOMEONE_ELSE_RATIO = r
-        s = run_tracking(human, rig, source, poses[0], folder / f"{cameras}-{name}", 60.0,
-                         IcpOptions(), RunOptions(overlay_video=False), truth=alone.truth(),
-                         display=Display(progress=False))  # fmt: skip
-        subject_views.SOMEONE_ELSE_RATIO = ratio
+        try:
+            s = run_tracking(human, rig, source, poses[0], folder / f"{cameras}-{name}", 60.0,
+                             IcpOptions(), RunOptions(overlay_video=False), truth=alone.truth(),
+                             display=Display(progress=False))  # fmt: skip
+        finally:
+            subject_views.SOMEONE_ELSE_RATIO = ratio
         used, wrong = (
             view_counts(shown, s["cameras_sat_out"], rig.names) if source is two else ("", "")
         )
@@ -78,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         "pose; the errors are the subject's. "
         "*No view test*: the test of each view (`track/subject_views.py`) judges no camera "
         "someone else's. A view of the second person is *used* when its camera did not sit "
-        "the frame out.", "", *rows, "",
+        "the frame out (the first frame of a run is not judged).", "", *rows, "",
     ])  # fmt: skip
     PAGE.write_text(text)
     print(f"wrote {PAGE}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from typing import Any
 
@@ -9,8 +10,8 @@ import numpy as np
 
 from twistcap.body.angle_sigma import SIGMA_CAP_DEG
 from twistcap.run.record import FrameRecord
+from twistcap.track import subject_views
 from twistcap.track.icp import FrameFit
-from twistcap.track.subject_views import SOMEONE_ELSE_RATIO, someone_else
 
 # A frame is lost when its mean match distance exceeds this share of the largest camera's image
 # diagonal, or it has fewer than LOST_FRACTION of the first frame's correspondences.
@@ -143,20 +144,20 @@ def _keypoint_figures(records: Sequence[FrameRecord], camera_names: Sequence[str
 def _view_figures(
     records: Sequence[FrameRecord], camera_names: Sequence[str], figures: dict[str, Any]
 ) -> dict[str, Any]:
-    """The frames in which each camera's silhouette was someone else's (it sat them out), and
-    the cameras whose run figures (``figures``' per-camera IoU and triangulation) are far from
-    the other cameras': IoU under ``SOMEONE_ELSE_RATIO`` times theirs, or a triangulation
-    ``FAR_TRIANGULATION_RATIO`` times worse."""
-    C = len(camera_names)
-    flags = np.array([someone_else(np.full(C, np.nan) if r.subject_iou is None
-                                   else r.subject_iou) for r in records]).reshape(-1, C)  # fmt: skip
+    """The frames in which each camera's silhouette was someone else's (it sat them out, its
+    note says so), and the cameras whose run figures (``figures``' per-camera IoU and
+    triangulation) are far from the other cameras': IoU under ``SOMEONE_ELSE_RATIO`` times
+    their median, or a triangulation ``FAR_TRIANGULATION_RATIO`` times worse."""
+    out_of = {c: [r.frame for r in records if json.loads(r.notes or "{}").get(c, "")
+                  .startswith(subject_views.NOT_THE_SUBJECT)] for c in camera_names}  # fmt: skip
+    ratio = subject_views.SOMEONE_ELSE_RATIO
     far: dict[str, str] = {}
     iou = figures["iou"]["per_camera_mean"]
     tri = (figures.get("triangulation_px") or {}).get("per_camera_median") or {}
     for c in camera_names:
         others = [v for o, v in iou.items() if o != c and v is not None]
         if iou[c] is not None and len(others) >= FAR_MIN_OTHERS:
-            if iou[c] < SOMEONE_ELSE_RATIO * float(np.median(others)):
+            if iou[c] < ratio * float(np.median(others)):
                 far[c] = f"IoU {iou[c]:.2f}, the other cameras {float(np.median(others)):.2f}"
         others = [v for o, v in tri.items() if o != c and v is not None]
         if tri.get(c) is not None and len(others) >= FAR_MIN_OTHERS:
@@ -164,11 +165,7 @@ def _view_figures(
                 why = f"triangulation {tri[c]:.1f} px, the other cameras {np.median(others):.1f}"
                 far[c] = f"{far[c]}; {why}" if c in far else why
     return {
-        "views_not_the_subject": {
-            c: [int(records[i].frame) for i in np.flatnonzero(flags[:, j])]
-            for j, c in enumerate(camera_names)
-            if flags[:, j].any()
-        },
+        "views_not_the_subject": {c: frames for c, frames in out_of.items() if frames},
         "cameras_far_from_the_others": far,
     }
 

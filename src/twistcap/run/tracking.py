@@ -72,7 +72,12 @@ from twistcap.track.icp import (
 from twistcap.track.limb_check import LimbCheck, check_limbs
 from twistcap.track.limbs import LIMB_ROOTS, limbs_of
 from twistcap.track.recovery import recover_limbs
-from twistcap.track.subject_views import subject_ious, without_someone_else
+from twistcap.track.subject_views import (
+    confirmed,
+    someone_else,
+    subject_ious,
+    without_cameras,
+)
 
 Array = NDArray[np.float64]
 Image = NDArray[np.uint8]
@@ -295,10 +300,7 @@ class _Session:
         """Fit frame ``k`` from ``pose`` and write it to the run folder."""
         t0 = time.perf_counter()
         rig = self.rig
-        if self.predicted is None:  # the session's first frame: the body at the start pose
-            self.predicted = check_limbs(self.model, rig, pose, views, self.limbs).model_px
-        subject = subject_ious(self.predicted, views)
-        views, used = without_someone_else(views, detections, subject)
+        views, used, subject = self._subject_views(pose, views, detections)
         notes = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
         try:
             fit = self.fitter.fit([v.contour for v in views], pose, used)
@@ -330,6 +332,29 @@ class _Session:
         self.declared = {n: self.declared[n] + 1 if n in lost else 0 for n in self.declared}
         self.t_other += time.perf_counter() - t1
         return fit
+
+    def _subject_views(
+        self, pose: Pose, views: list[CameraView], detections: Array | None
+    ) -> tuple[list[CameraView], Array | None, Array]:
+        """The views and keypoints to fit, without the cameras whose silhouette is someone
+        else's (``track.subject_views``), and each camera's ``subject_iou``."""
+        if self.predicted is None:
+            if self.folder.frames_done == 0:  # a run's first frame: nothing fitted to compare
+                return views, detections, np.full(len(views), np.nan)
+            self.predicted = check_limbs(self.model, self.rig, pose, views, self.limbs).model_px
+        subject = subject_ious(self.predicted, views)
+        flags = someone_else(subject)
+        if flags.any():  # judged again against the body fitted without them
+            probe_views, probe_kp = without_cameras(views, detections, flags, subject)
+            mirrored = self.fitter.last_mirrored.copy()  # the probe leaves no trace
+            try:
+                probe = self.fitter.fit([v.contour for v in probe_views], pose, probe_kp)
+                after = check_limbs(self.model, self.rig, probe.pose, views, self.limbs)
+                flags = confirmed(flags, subject_ious(after.model_px, views))
+            except NoCorrespondences:  # nothing to fit without them: they stay out
+                pass
+            self.fitter.last_mirrored = mirrored
+        return (*without_cameras(views, detections, flags, subject), subject)
 
     def _recovered(
         self, k: int, views: list[CameraView], fit: FrameFit, detections: Array | None
