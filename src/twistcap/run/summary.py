@@ -148,8 +148,9 @@ def _view_figures(
     note says so), and the cameras whose run figures (``figures``' per-camera IoU and
     triangulation) are far from the other cameras': IoU under ``SOMEONE_ELSE_RATIO`` times
     their median, or a triangulation ``FAR_TRIANGULATION_RATIO`` times worse."""
-    out_of = {c: [r.frame for r in records if json.loads(r.notes or "{}").get(c, "")
-                  .startswith(subject_views.NOT_THE_SUBJECT)] for c in camera_names}  # fmt: skip
+    notes = [(r.frame, json.loads(r.notes)) for r in records if r.notes]  # parsed once
+    out_of = {c: [f for f, n in notes if n.get(c, "").startswith(subject_views.NOT_THE_SUBJECT)]
+              for c in camera_names}  # fmt: skip
     ratio = subject_views.SOMEONE_ELSE_RATIO
     far: dict[str, str] = {}
     iou = figures["iou"]["per_camera_mean"]

@@ -300,10 +300,10 @@ class _Session:
         """Fit frame ``k`` from ``pose`` and write it to the run folder."""
         t0 = time.perf_counter()
         rig = self.rig
-        views, used, subject = self._subject_views(pose, views, detections)
+        views, used, subject, probe = self._subject_views(pose, views, detections)
         notes = {rig[c].name: v.note for c, v in enumerate(views) if v.contour is None}
         try:
-            fit = self.fitter.fit([v.contour for v in views], pose, used)
+            fit = probe or self.fitter.fit([v.contour for v in views], pose, used)
         except NoCorrespondences as e:  # no camera gave a match: keep the pose, say why
             fit = FrameFit(pose, 0, 0, np.nan, np.zeros(len(rig), np.int64), np.nan)
             notes["fit"] = str(e)
@@ -335,26 +335,32 @@ class _Session:
 
     def _subject_views(
         self, pose: Pose, views: list[CameraView], detections: Array | None
-    ) -> tuple[list[CameraView], Array | None, Array]:
+    ) -> tuple[list[CameraView], Array | None, Array, FrameFit | None]:
         """The views and keypoints to fit, without the cameras whose silhouette is someone
-        else's (``track.subject_views``), and each camera's ``subject_iou``."""
+        else's (``track.subject_views``), each camera's ``subject_iou``, and the frame's fit
+        when the second judgement already made it from exactly those views (else ``None``)."""
         if self.predicted is None:
             if self.folder.frames_done == 0:  # a run's first frame: nothing fitted to compare
-                return views, detections, np.full(len(views), np.nan)
+                return views, detections, np.full(len(views), np.nan), None
             self.predicted = check_limbs(self.model, self.rig, pose, views, self.limbs).model_px
         subject = subject_ious(self.predicted, views)
         flags = someone_else(subject)
-        if flags.any():  # judged again against the body fitted without them
-            probe_views, probe_kp = without_cameras(views, detections, flags, subject)
-            mirrored = self.fitter.last_mirrored.copy()  # the probe leaves no trace
-            try:
-                probe = self.fitter.fit([v.contour for v in probe_views], pose, probe_kp)
-                after = check_limbs(self.model, self.rig, probe.pose, views, self.limbs)
-                flags = confirmed(flags, subject_ious(after.model_px, views))
-            except NoCorrespondences:  # nothing to fit without them: they stay out
-                pass
+        if not flags.any():
+            return views, detections, subject, None
+        # judged again against the body fitted without them
+        probe_views, probe_kp = without_cameras(views, detections, flags, subject)
+        mirrored = self.fitter.last_mirrored.copy()
+        try:
+            probe = self.fitter.fit([v.contour for v in probe_views], pose, probe_kp)
+        except NoCorrespondences:  # nothing to fit without them: they stay out
             self.fitter.last_mirrored = mirrored
-        return (*without_cameras(views, detections, flags, subject), subject)
+            return probe_views, probe_kp, subject, None
+        after = check_limbs(self.model, self.rig, probe.pose, views, self.limbs)
+        kept = confirmed(flags, subject_ious(after.model_px, views))
+        if (kept == flags).all():  # the frame's fit is the probe's: the same views and start
+            return probe_views, probe_kp, subject, probe
+        self.fitter.last_mirrored = mirrored  # a fit from other views: the probe leaves no trace
+        return (*without_cameras(views, detections, kept, subject), subject, None)
 
     def _recovered(
         self, k: int, views: list[CameraView], fit: FrameFit, detections: Array | None
