@@ -134,7 +134,7 @@ def test_opensim_scales_and_solves_with_small_marker_errors(demo, model, motion)
     opensim = need_opensim()
     folder = demo / model / motion
     summary = json.loads((folder / "summary.json").read_text())
-    assert "opensim_skipped" not in summary
+    assert "opensim_skipped" not in summary, summary.get("opensim_skipped")  # say why
     osdir = folder / "opensim"
     # the marker errors OpenSim reports, read with OpenSim
     errors = opensim.Storage(str(osdir / "ik_marker_errors.sto"))
