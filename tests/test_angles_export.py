@@ -239,3 +239,29 @@ def test_asking_for_opensim_without_it_says_what_to_install(monkeypatch):
     with pytest.raises(OptionError, match=r"twistcap\[opensim\]"):
         RunOptions(opensim=True)
     assert RunOptions(opensim=False).opensim is False
+
+
+def test_the_marker_placer_holds_the_pose_and_has_a_task_for_every_marker(tmp_path):
+    """The placer's setup as OpenSim reads it: each coordinate held at its value, each marker a
+    task of weight 1 (the placer names its worst marker by an index into its marker tasks; with
+    none it read past them, an intermittent bad_alloc or crash)."""
+    opensim = need_opensim()
+    from twistcap.export.opensim_ik import SCALING_SETUP, _held_at
+
+    names = marker_names(MARKER_SET)
+    pose = {"knee_angle_r": -0.5, "pelvis_tx": 0.25}
+    setup = tmp_path / SCALING_SETUP.name
+    setup.write_text(_held_at(SCALING_SETUP.read_text(), pose, names))
+    tool = opensim.ScaleTool(str(setup))  # alive while its task set is read
+    tasks = tool.getMarkerPlacer().getIKTaskSet()
+    markers, held = [], {}
+    for i in range(tasks.getSize()):
+        marker = opensim.IKMarkerTask.safeDownCast(tasks.get(i))
+        if marker is not None:
+            markers.append((marker.getName(), marker.getApply(), marker.getWeight()))
+        coordinate = opensim.IKCoordinateTask.safeDownCast(tasks.get(i))
+        if coordinate is not None:
+            assert coordinate.getValueType() == opensim.IKCoordinateTask.ManualValue
+            held[coordinate.getName()] = coordinate.getValue()
+    assert markers == [(n, True, 1.0) for n in names]
+    assert held == pose

@@ -114,12 +114,17 @@ def _setup(out: Path, setup: Path, text: str | None = None) -> str:
     return str(out / setup.name)
 
 
-def _held_to_file(setup: str, coordinates: tuple[str, ...]) -> str:
-    """The scaling setup with its marker placer's tasks replaced: every coordinate held to the
-    placer's coordinate file (Pose2Sim's placer, off there, has a few coordinate tasks only)."""
+def _held_at(setup: str, pose: dict[str, float], markers: list[str]) -> str:
+    """The scaling setup with its marker placer's tasks replaced: every coordinate held to its
+    value in ``pose`` (OpenSim's units: radians, metres), every marker at weight 1 (the weight
+    OpenSim gives a marker without a task). The marker tasks are written out because the placer
+    reports its worst marker by an index into them: with none, it reads the name of marker -1
+    (a bad_alloc, a length_error or a crash, now and then, on the same files)."""
     tasks = "".join(f'<IKCoordinateTask name="{n}"><apply>true</apply><weight>1</weight>'
-                    "<value_type>from_file</value_type></IKCoordinateTask>"
-                    for n in coordinates)  # fmt: skip
+                    f"<value_type>manual_value</value_type><value>{v!r}</value>"
+                    "</IKCoordinateTask>" for n, v in pose.items())  # fmt: skip
+    tasks += "".join(f'<IKMarkerTask name="{n}"><apply>true</apply><weight>1</weight>'
+                     "</IKMarkerTask>" for n in markers)  # fmt: skip
     head, rest = setup.split("<MarkerPlacer>", 1)
     rest = re.sub(r"<IKTaskSet>.*?</IKTaskSet>",
                   f"<IKTaskSet><objects>{tasks}</objects><groups /></IKTaskSet>", rest,
@@ -128,28 +133,14 @@ def _held_to_file(setup: str, coordinates: tuple[str, ...]) -> str:
 
 
 def _scale(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: float,
-           place_at: tuple[float, float] | None = None, pose_file: str = "",
-           coordinates: tuple[str, ...] = ()) -> None:  # fmt: skip
-    """:func:`_scale_once`, made again once when OpenSim's ScaleTool throws the C++ library's
-    ``basic_string::_M_create``: an intermittent failure of the same inputs that pass on
-    another try (seen in one test of a `make test` run of over a thousand, not understood)."""
-    args = (osim, out, model_file, times, mass_kg, place_at, pose_file, coordinates)
-    try:
-        _scale_once(*args)
-    except RuntimeError as e:
-        if "_M_create" not in str(e):
-            raise
-        _scale_once(*args)
-
-
-def _scale_once(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: float,
-                place_at: tuple[float, float] | None = None, pose_file: str = "",
-                coordinates: tuple[str, ...] = ()) -> None:  # fmt: skip
+           place_at: tuple[float, float] | None = None,
+           pose: dict[str, float] | None = None) -> None:  # fmt: skip
     """OpenSim's ScaleTool into ``model_scaled.osim``: the segments scaled by marker-pair
     distances over ``times``; with ``place_at`` (a time range), every marker moved to its
-    experimental position there, the model posed as ``pose_file`` has its ``coordinates``."""
+    experimental position there, the model held at ``pose`` (:func:`_held_at`)."""
     text = SCALING_SETUP.read_text()
-    tool = osim.ScaleTool(_setup(out, SCALING_SETUP, _held_to_file(text, coordinates)))
+    held = _held_at(text, pose or {}, marker_names(out / "markerset.xml"))
+    tool = osim.ScaleTool(_setup(out, SCALING_SETUP, held))
     tool.setSubjectMass(mass_kg)
     maker = tool.getGenericModelMaker()
     maker.setModelFileName(str(model_file.resolve()))
@@ -164,9 +155,6 @@ def _scale_once(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: f
     placer.setMarkerFileName("markers.trc")
     if place_at is not None:
         placer.setTimeRange(_range(osim, *place_at))
-        # the static pose is the file's (every coordinate held to it); the markers are then
-        # moved to the experimental ones: placed for a pose OpenSim found, not one it guesses
-        placer.setCoordinateFileName(pose_file)
     placer.setOutputModelFileName("model_scaled.osim")
     placer.setOutputMotionFileName("")
     placer.setOutputMarkerFileName("")
@@ -176,17 +164,29 @@ def _scale_once(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: f
         raise OpenSimError(f"OpenSim's scaling failed on {out / 'markers.trc'}")
 
 
-def _starting_model(osim: Any, out: Path, pose: dict[str, float]) -> Path:
-    """A copy of the scaled model whose default pose is ``pose`` (OpenSim's coordinates in
-    degrees and metres, as its motion files have them): where its IK starts the first frame."""
-    model = osim.Model(str(out / "model_scaled.osim"))
+def _in_model_units(osim: Any, model_file: Path, pose: dict[str, float]) -> dict[str, float]:
+    """``pose`` (OpenSim's coordinates in degrees and metres, as its motion files have them) in
+    the model's units (radians, metres), within each coordinate's range; names the model has
+    not are left out."""
+    model = osim.Model(str(model_file))  # alive while its coordinate set is read
     coordinates = model.getCoordinateSet()
+    held = {}
     for name, value in pose.items():
         if coordinates.contains(name):
             c = coordinates.get(name)
             rotational = c.getMotionType() == osim.Coordinate.Rotational
             v = float(np.radians(value) if rotational else value)
-            c.setDefaultValue(float(np.clip(v, c.getRangeMin(), c.getRangeMax())))
+            held[name] = float(np.clip(v, c.getRangeMin(), c.getRangeMax()))
+    return held
+
+
+def _starting_model(osim: Any, out: Path, pose: dict[str, float]) -> Path:
+    """A copy of the scaled model whose default pose is ``pose`` (degrees and metres): where
+    its IK starts the first frame."""
+    model = osim.Model(str(out / "model_scaled.osim"))
+    coordinates = model.getCoordinateSet()
+    for name, value in _in_model_units(osim, out / "model_scaled.osim", pose).items():
+        coordinates.get(name).setDefaultValue(value)
     path = out / "model_ik_start.osim"
     model.printToXML(str(path))
     return path
@@ -277,8 +277,9 @@ def _passes(
     err_labels, err = read_sto(out / "ik_first_ik_marker_errors.sto")
     k = min(int(np.argmin(err[:, err_labels.index("marker_error_RMS")])), times.size - 2)
     labels, rows = read_sto(first)
-    _scale(osim, out, model_file, times, mass_kg, (float(times[k]), float(times[k + 1])),
-           first.name, tuple(labels[1:]))  # fmt: skip
+    found = dict(zip(labels[1:], rows[k, 1:], strict=True))
+    held = _in_model_units(osim, out / "model_scaled.osim", found)
+    _scale(osim, out, model_file, times, mass_kg, (float(times[k]), float(times[k + 1])), held)
     _inverse_kinematics(osim, out, times, "ik", dict(zip(labels[1:], rows[0, 1:], strict=True)))
 
 
