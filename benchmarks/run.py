@@ -567,12 +567,13 @@ def main() -> int:
     ap.add_argument("--only", default="",
                     help="comma-separated benchmarks to run (lie, model_load, body, solver, "
                     "raster, nearest, icp_round, tracking, recording, grid, viewer, batch, "
-                    "calibration); "
+                    "calibration, people); "
                     "default: all")  # fmt: skip
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))
     from batch import bench_batch
     from calibration import bench_calibration
+    from people import bench_people
     from viewer import bench_viewer
 
     print(
@@ -588,6 +589,7 @@ def main() -> int:
         "viewer": lambda: bench_viewer(report, measure),
         "batch": lambda: bench_batch(report),
         "calibration": lambda: bench_calibration(report, measure),
+        "people": lambda: bench_people(report, measure),
     }  # fmt: skip
     only = [b for b in args.only.split(",") if b] or list(benches)
     unknown = sorted(set(only) - set(benches))

@@ -11,6 +11,7 @@ from twistcap.cli.calibration import add_calibration_commands
 from twistcap.cli.config import add_config_commands
 from twistcap.cli.experiment import add_experiment_commands
 from twistcap.cli.model import add_model_commands
+from twistcap.cli.people import add_people_command
 from twistcap.cli.run import add_run_commands
 
 
@@ -25,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     add_model_commands(sub)
     add_run_commands(sub)
+    add_people_command(sub)
     add_config_commands(sub)
     add_calibration_commands(sub)
     add_experiment_commands(sub)

@@ -74,9 +74,12 @@ def detector_key() -> dict[str, Any]:
 
 
 class MediaPipePose:
-    """Mask and landmarks of the person in one camera's frames."""
+    """Mask and landmarks of the person in one camera's frames; ``still``: each image on its
+    own (MediaPipe's static image mode, no tracking), for images that are not a video's frames
+    in order."""
 
-    def __init__(self) -> None:
+    def __init__(self, still: bool = False) -> None:
+        self._still = still
         self._pose_module = _import_pose_solution()
         self._pose: Any = None
         self._quiet = contextlib.ExitStack()
@@ -92,10 +95,10 @@ class MediaPipePose:
         self._quiet.enter_context(native_output_silenced(2))
         try:
             self._pose = self._pose_module.Pose(
-                static_image_mode=not SMOOTH,
+                static_image_mode=self._still or not SMOOTH,
                 model_complexity=MODEL_COMPLEXITY,
                 enable_segmentation=True,
-                smooth_segmentation=SMOOTH,
+                smooth_segmentation=SMOOTH and not self._still,
                 min_detection_confidence=MIN_DETECTION_CONFIDENCE,
             )
         except BaseException:

@@ -1,0 +1,158 @@
+"""``twistcap people``: a first pass over a recording that lists the people it finds, with a
+picture of each, and the likely subject: the person in the most views through the most frames,
+the nearest to the capture volume's centre among equals. The tracking does not read the
+listing: it follows the person MediaPipe's segmentation holds in each view, and a view that
+holds someone else sits out (:mod:`twistcap.track.subject_views`).
+
+Every ``every``-th frame of each camera's video is searched for every person
+(:mod:`twistcap.keypoints.people_detect`); the detections are grouped across views and linked
+across frames (:mod:`twistcap.keypoints.people`). Written into ``out``: ``people.json`` (format
+:data:`PEOPLE_FORMAT`) and ``person_<id>.png``, the person in the view and frame where their
+mask is largest, outlined.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from twistcap.app.inputs import open_calibration
+from twistcap.camera import CameraRig
+from twistcap.config import ConfigError, load_config
+from twistcap.keypoints.people import Person, associate, capture_centre, default_subject, link
+from twistcap.keypoints.people_detect import Detection, PeopleDetector
+
+PEOPLE_FORMAT = 1
+PICTURE_HEIGHT_PX = 360
+
+
+@dataclass
+class _Best:
+    """A person's largest detection so far, and its picture."""
+
+    pixels: int
+    camera: str
+    frame: int
+    picture: np.ndarray
+
+
+def _picture(image: np.ndarray, d: Detection) -> np.ndarray:
+    """The detection's box (a tenth wider each side) with its mask outlined."""
+    H, W = image.shape[:2]
+    x0, y0, x1, y1 = d.box
+    pad_x, pad_y = (x1 - x0) // 10 + 1, (y1 - y0) // 10 + 1
+    x0, y0, x1, y1 = max(0, x0 - pad_x), max(0, y0 - pad_y), min(W, x1 + pad_x), min(H, y1 + pad_y)
+    crop = image[y0:y1, x0:x1].copy()
+    outline = d.full_mask(H, W)[y0:y1, x0:x1].astype(np.uint8)
+    contours, _ = cv2.findContours(outline, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(crop, contours, -1, (0, 200, 255), 2)
+    scale = PICTURE_HEIGHT_PX / crop.shape[0]
+    return cv2.resize(crop, (max(1, round(crop.shape[1] * scale)), PICTURE_HEIGHT_PX))
+
+
+def _frames(cfg: Any, videos: dict[str, cv2.VideoCapture], every: int) -> list[int]:
+    """The input frames looked at: every ``every``-th from ``[input] first`` to its end."""
+    count = min(int(v.get(cv2.CAP_PROP_FRAME_COUNT)) for v in videos.values())
+    end = min(cfg.input.end, count) if cfg.input.end else count
+    return list(range(cfg.input.first, end, every))
+
+
+def _read(videos: dict[str, cv2.VideoCapture], at: int, where: str) -> dict[str, np.ndarray]:
+    """Every camera's frame ``at`` (the videos read on from where they are)."""
+    out = {}
+    for cam, video in videos.items():
+        while int(video.get(cv2.CAP_PROP_POS_FRAMES)) < at:
+            video.grab()
+        ok, image = video.read()
+        if not ok:
+            raise ConfigError(f"{where}: camera {cam}'s video has no frame {at}")
+        out[cam] = image
+    return out
+
+
+def _search(rig: CameraRig, videos: dict[str, cv2.VideoCapture], frames: list[int], fps: float,
+            where: str) -> tuple[list[Person], dict[int, _Best], float]:  # fmt: skip
+    """People, their best pictures, and the seconds per camera frame of the detection."""
+    detector = PeopleDetector()
+    people: list[Person] = []
+    best: dict[int, _Best] = {}
+    seconds = 0.0
+    try:
+        for frame in frames:
+            images = _read(videos, frame, where)
+            t0 = time.perf_counter()
+            found = [detector.detect(images[cam]) for cam in rig.names]
+            seconds += time.perf_counter() - t0
+            groups = associate(rig, [[d.keypoints for d in dets] for dets in found])
+            for pid, group in zip(link(people, frame, groups, fps), groups, strict=True):
+                for c, i in group.members.items():
+                    d = found[c][i]
+                    if pid not in best or d.pixels > best[pid].pixels:
+                        image = images[rig.names[c]]
+                        best[pid] = _Best(d.pixels, rig.names[c], frame, _picture(image, d))
+    finally:
+        detector.close()
+    return people, best, seconds / max(1, len(frames) * len(rig))
+
+
+def _entry(rig: CameraRig, person: Person, best: _Best, centre: np.ndarray) -> dict[str, Any]:
+    frames = sorted(person.groups)
+    views = {cam: sum(c in g.members for g in person.groups.values())
+             for c, cam in enumerate(rig.names)}  # fmt: skip
+    first = person.groups[frames[0]].centre
+    heights = [g.height_m for g in person.groups.values()]
+    mean = np.nanmean([g.centre for g in person.groups.values()], axis=0)
+    return {
+        "id": person.id,
+        "picture": f"person_{person.id}.png",
+        "picture_camera": best.camera,
+        "picture_frame": best.frame,
+        "frames_found": len(frames),
+        "first_frame": frames[0],
+        "last_frame": frames[-1],
+        "frames_per_camera": views,
+        "floor_xy_m_first_frame": [round(float(v), 3) for v in first[:2]],
+        "height_m": round(float(np.nanmedian(heights)), 3) if np.isfinite(heights).any()
+        else None,
+        "distance_to_capture_centre_m": round(float(np.linalg.norm(mean[:2] - centre[:2])), 3),
+    }  # fmt: skip
+
+
+def list_people(config: Path, out: Path, every: int = 10) -> dict[str, Any]:
+    """The listing of ``config``'s recording (also written to ``out/people.json``)."""
+    if every < 1:
+        raise ConfigError(f"--every must be at least 1, got {every}")
+    cfg = load_config(config)
+    where = str(config)
+    if cfg.input.kind == "masks":
+        raise ConfigError(f"{where}: [input] kind 'masks' has no images to find people in")
+    rig, _ = open_calibration(cfg, where)
+    videos = {c: cv2.VideoCapture(cfg.input.cameras[c].video) for c in rig.names}
+    try:
+        frames = _frames(cfg, videos, every)
+        people, best, seconds = _search(rig, videos, frames, cfg.input.fps, where)
+    finally:
+        for v in videos.values():
+            v.release()
+    out.mkdir(parents=True, exist_ok=True)
+    centre = capture_centre(rig)
+    subject = default_subject(people, centre) if people else None
+    for pid, b in best.items():
+        cv2.imwrite(str(out / f"person_{pid}.png"), b.picture)
+    listing = {
+        "people_format": PEOPLE_FORMAT,
+        "config": str(config),
+        "frames_searched": frames,
+        "likely_subject": subject,
+        "capture_centre_m": [round(float(v), 3) for v in centre],
+        "detection_s_per_camera_frame": round(seconds, 4),
+        "people": [_entry(rig, p, best[p.id], centre) for p in people],
+    }
+    (out / "people.json").write_text(json.dumps(listing, indent=2) + "\n")
+    return listing

@@ -1,0 +1,200 @@
+"""People across views and time: each view's detections grouped into people by the
+consistency of their triangulations, the groups of successive frames linked into identities,
+and the likely subject among them.
+
+* **Across views.** Two detections in two cameras are the same person when the landmarks they
+  share (``MIN_SHARED`` at least, both confident), triangulated from those two views, reproject
+  within ``SAME_PERSON_PX`` (median) of both, the second detection's sides as they are or
+  swapped (all, legs or arms: detectors confuse them). Groups grow from the most consistent
+  pair on; two groups merge when they share no camera and every pair across them is
+  consistent (complete linkage), so one wrong pair cannot chain two people together. A
+  detection consistent with no other view is nobody that can be placed, and is left out.
+* **Across time.** A person's group at the next frame is the one whose body centre (the hips'
+  midpoint) is nearest to where it was, within ``LINK_M`` plus ``MAX_SPEED_M_S`` times the time
+  between the frames; nearest pairs first, one group per person.
+* **The likely subject**: the person seen in the most views through the most frames, and of
+  those the nearest to the capture volume's centre (the point nearest to every camera's
+  optical axis).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twistcap.calibration.person import NOSE_TO_STATURE, SOLE_KEYPOINTS
+from twistcap.camera import CameraRig
+from twistcap.keypoints.sets import MEDIAPIPE_POSE, SWAP_PARTS
+from twistcap.keypoints.triangulate import triangulate
+
+Array = NDArray[np.float64]
+
+MIN_CONFIDENCE = 0.5  # a landmark counts in a pair when both views see it this confidently
+MIN_SHARED = 6  # landmarks two detections must share to be compared
+SAME_PERSON_PX = 40.0  # median two-view reprojection error of one person (triangulate's outliers)
+LINK_M = 0.3  # a person's centre moves at most this far between frames...
+MAX_SPEED_M_S = 3.0  # ...plus this speed times the time between them
+_NAMES = MEDIAPIPE_POSE.names
+_HIPS = [_NAMES.index("left_hip"), _NAMES.index("right_hip")]
+_NOSE = _NAMES.index("nose")
+_SOLES = [_NAMES.index(n) for n in SOLE_KEYPOINTS if n in _NAMES]
+
+
+@dataclass(frozen=True)
+class Group:
+    """One person at one frame: which detection of which camera, and the landmarks
+    triangulated from them (``points (33, 3)``, world metres, NaN where too few views)."""
+
+    members: dict[int, int]
+    points: Array
+
+    @property
+    def centre(self) -> Array:
+        """The hips' midpoint (NaN when a hip was not triangulated)."""
+        return np.asarray(self.points[_HIPS].mean(axis=0))
+
+    @property
+    def height_m(self) -> float:
+        """Stature from the nose's height above the lowest sole landmark (z up), NaN when
+        either is missing."""
+        soles = self.points[_SOLES, 2]
+        if np.isnan(self.points[_NOSE, 2]) or np.all(np.isnan(soles)):
+            return float("nan")
+        return float((self.points[_NOSE, 2] - np.nanmin(soles)) / NOSE_TO_STATURE)
+
+
+def pair_px(rig: CameraRig, a: int, kp_a: Array, b: int, kp_b: Array) -> float:
+    """Median reprojection error (px) of the landmarks that detections ``kp_a (K, 3)`` of camera
+    ``a`` and ``kp_b`` of camera ``b`` share, triangulated from those two views; the smallest
+    over ``kp_b`` as it is and with its sides swapped (all, the arms', the legs': detectors
+    confuse them in a person seen from behind or the side); inf when they share fewer than
+    ``MIN_SHARED``."""
+    return min(_two_view_px(rig, a, kp_a, b, v) for v in _sides(kp_b))
+
+
+def _sides(kp: Array) -> list[Array]:
+    """A detection as it is, then with its sides swapped (all, legs, arms)."""
+    return [kp, *(kp[MEDIAPIPE_POSE.mirrored_part(part)] for part in SWAP_PARTS)]
+
+
+def _unswapped(rig: CameraRig, detections: dict[int, Array]) -> Array:
+    """``(C, K, 3)`` a group's detections, each with its sides as the group's most confident
+    one has them (zero confidence in the cameras not in it)."""
+    ref = max(detections, key=lambda c: float(detections[c][:, 2].sum()))
+    kp = np.zeros((len(rig), len(_NAMES), 3))
+    for c, det in detections.items():
+        kp[c] = (
+            det
+            if c == ref
+            else min(_sides(det), key=lambda v: _two_view_px(rig, ref, detections[ref], c, v))
+        )
+    return kp
+
+
+def _two_view_px(rig: CameraRig, a: int, kp_a: Array, b: int, kp_b: Array) -> float:
+    shared = (kp_a[:, 2] >= MIN_CONFIDENCE) & (kp_b[:, 2] >= MIN_CONFIDENCE)
+    if shared.sum() < MIN_SHARED:
+        return float("inf")
+    kp = np.zeros((len(rig), kp_a.shape[0], 3))
+    kp[a, shared], kp[b, shared] = kp_a[shared], kp_b[shared]
+    err = triangulate(rig, kp, MIN_CONFIDENCE, outlier_px=None).reprojection_px
+    both = err[[a, b]][:, shared]
+    return float(np.median(both)) if np.isfinite(both).all() else float("inf")
+
+
+def associate(rig: CameraRig, detections: list[list[Array]]) -> list[Group]:
+    """The people of one frame from ``detections[c]``, camera ``c``'s detections' landmarks
+    ``(K, 3)``: each group has two cameras at least."""
+    nodes = [(c, i) for c, dets in enumerate(detections) for i in range(len(dets))]
+    error: dict[tuple[int, int], float] = {}
+    for u, (a, i) in enumerate(nodes):
+        for v, (b, j) in enumerate(nodes[u + 1 :], start=u + 1):
+            if a != b:
+                error[u, v] = error[v, u] = pair_px(rig, a, detections[a][i], b, detections[b][j])
+    groups: list[set[int]] = [{u} for u in range(len(nodes))]
+    for (u, v), e in sorted(error.items(), key=lambda item: item[1]):
+        if u > v or e > SAME_PERSON_PX:
+            continue
+        gu = next(g for g in groups if u in g)
+        gv = next(g for g in groups if v in g)
+        cameras_u, cameras_v = {nodes[x][0] for x in gu}, {nodes[x][0] for x in gv}
+        if gu is gv or cameras_u & cameras_v:
+            continue
+        if all(error[x, y] <= SAME_PERSON_PX for x in gu for y in gv):
+            groups.remove(gv)
+            gu |= gv
+    out = []
+    for g in groups:
+        if len(g) < 2:
+            continue
+        members = dict(sorted(nodes[x] for x in g))
+        kp = _unswapped(rig, {c: detections[c][i] for c, i in members.items()})
+        out.append(Group(members, triangulate(rig, kp, MIN_CONFIDENCE).points))
+    return out
+
+
+@dataclass
+class Person:
+    """One identity over the frames: its groups by frame."""
+
+    id: int
+    groups: dict[int, Group] = field(default_factory=dict)
+
+    @property
+    def view_frames(self) -> int:
+        """Views summed over the frames it was found in."""
+        return sum(len(g.members) for g in self.groups.values())
+
+    def last(self) -> tuple[int, Group]:
+        frame = max(self.groups)
+        return frame, self.groups[frame]
+
+
+def link(people: list[Person], frame: int, groups: list[Group], fps: float) -> list[int]:
+    """Add one frame's ``groups`` to ``people`` (new people for those linked to nobody) and
+    return the person id of each group."""
+    pairs = []
+    for p, person in enumerate(people):
+        last_frame, last = person.last()
+        reach = LINK_M + MAX_SPEED_M_S * (frame - last_frame) / fps
+        for g, group in enumerate(groups):
+            d = float(np.linalg.norm(group.centre - last.centre))
+            if d <= reach:  # NaN centres never link
+                pairs.append((d, p, g))
+    ids = [-1] * len(groups)
+    taken: set[int] = set()
+    for _, p, g in sorted(pairs):
+        if ids[g] < 0 and p not in taken:
+            ids[g] = people[p].id
+            taken.add(p)
+            people[p].groups[frame] = groups[g]
+    for g, group in enumerate(groups):
+        if ids[g] < 0:
+            people.append(Person(len(people) + 1, {frame: group}))
+            ids[g] = people[-1].id
+    return ids
+
+
+def capture_centre(rig: CameraRig) -> Array:
+    """The point nearest to every camera's optical axis (the ray through its principal
+    point): the middle of the volume the cameras look at."""
+    kp = np.zeros((len(rig), 1, 3))
+    for c, cam in enumerate(rig):
+        kp[c, 0] = (cam.K[0, 2], cam.K[1, 2], 1.0)
+    return np.asarray(triangulate(rig, kp, outlier_px=None).points[0])
+
+
+def default_subject(people: list[Person], centre: Array) -> int:
+    """The id of the person in the most views through the most frames, nearest ``centre``
+    (its mean body centre's distance) among equals."""
+
+    def distance(p: Person) -> float:
+        c = np.array([g.centre for g in p.groups.values()])
+        d = float(np.linalg.norm(np.nanmean(c, axis=0) - centre)) if np.isfinite(c).any() else 0
+        return d if np.isfinite(d) else float("inf")
+
+    if not people:
+        raise ValueError("nobody was found in two views at once")
+    return min(people, key=lambda p: (-p.view_frames, distance(p))).id
