@@ -175,8 +175,8 @@ def test_the_listing_of_the_example_recording_finds_the_subject_and_the_person_b
     rig, kps, names, _ = recording_keypoints(EXAMPLE / "track.toml", frames=1)
     hips = [names.index("left_hip"), names.index("right_hip")]
     tracked = triangulate(rig, kps[0]).points[hips].mean(axis=0)
-    assert np.linalg.norm(np.array(subject["floor_xy_m_first_frame"]) - tracked[:2]) < 0.1
-    assert np.linalg.norm(np.subtract(other["floor_xy_m_first_frame"], tracked[:2])) > 2.0
+    assert np.linalg.norm(np.array(subject["floor_xy_m_first_placed"]) - tracked[:2]) < 0.1
+    assert np.linalg.norm(np.subtract(other["floor_xy_m_first_placed"], tracked[:2])) > 2.0
     for p in people.values():
         picture = cv2.imread(str(out / p["picture"]))
         assert picture is not None and picture.shape[0] == 360

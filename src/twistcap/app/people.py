@@ -101,13 +101,19 @@ def _search(rig: CameraRig, videos: dict[str, cv2.VideoCapture], frames: list[in
     return people, best, seconds / max(1, len(frames) * len(rig))
 
 
+def _metres(values: np.ndarray) -> list[float] | None:
+    """Rounded to the millimetre; None where not every value is known (JSON has no NaN)."""
+    return [round(float(v), 3) for v in values] if np.isfinite(values).all() else None
+
+
 def _entry(rig: CameraRig, person: Person, best: _Best, centre: np.ndarray) -> dict[str, Any]:
     frames = sorted(person.groups)
-    views = {cam: sum(c in g.members for g in person.groups.values())
-             for c, cam in enumerate(rig.names)}  # fmt: skip
-    first = person.groups[frames[0]].centre
-    heights = [g.height_m for g in person.groups.values()]
-    mean = np.nanmean([g.centre for g in person.groups.values()], axis=0)
+    groups = [person.groups[f] for f in frames]
+    views = {cam: sum(c in g.members for g in groups) for c, cam in enumerate(rig.names)}
+    centres = np.array([g.centre for g in groups])
+    known = centres[np.isfinite(centres).all(axis=1)]
+    heights = np.array([g.height_m for g in groups])
+    distance = np.linalg.norm(known.mean(axis=0)[:2] - centre[:2]) if len(known) else np.nan
     return {
         "id": person.id,
         "picture": f"person_{person.id}.png",
@@ -117,10 +123,10 @@ def _entry(rig: CameraRig, person: Person, best: _Best, centre: np.ndarray) -> d
         "first_frame": frames[0],
         "last_frame": frames[-1],
         "frames_per_camera": views,
-        "floor_xy_m_first_frame": [round(float(v), 3) for v in first[:2]],
-        "height_m": round(float(np.nanmedian(heights)), 3) if np.isfinite(heights).any()
-        else None,
-        "distance_to_capture_centre_m": round(float(np.linalg.norm(mean[:2] - centre[:2])), 3),
+        "floor_xy_m_first_placed": _metres(known[0, :2]) if len(known) else None,
+        "height_m": (_metres(np.nanmedian(heights, keepdims=True)) or [None])[0]
+        if np.isfinite(heights).any() else None,
+        "distance_to_capture_centre_m": (_metres(np.array([distance])) or [None])[0],
     }  # fmt: skip
 
 

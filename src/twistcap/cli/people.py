@@ -20,12 +20,12 @@ def cmd_people(args: argparse.Namespace) -> int:
     for p in listing["people"]:
         views = ", ".join(f"{c} {n}" for c, n in p["frames_per_camera"].items() if n)
         height = f"{p['height_m']:.2f} m" if p["height_m"] is not None else "height unknown"
-        x, y = p["floor_xy_m_first_frame"]
+        xy, far = p["floor_xy_m_first_placed"], p["distance_to_capture_centre_m"]
+        where = (f"at ({xy[0]:.2f}, {xy[1]:.2f}) m, {far:.2f} m from the capture centre"
+                 if xy is not None else "not placed (no hips triangulated)")  # fmt: skip
         chosen = "  <- the likely subject" if p["id"] == listing["likely_subject"] else ""
         print(f"  person {p['id']}: {p['frames_found']} frames (views: {views}), {height}, "
-              f"at ({x:.2f}, {y:.2f}) m in frame {p['first_frame']}, "
-              f"{p['distance_to_capture_centre_m']:.2f} m from the capture centre, "
-              f"{out / p['picture']}{chosen}")  # fmt: skip
+              f"{where}, {out / p['picture']}{chosen}")  # fmt: skip
     print(f"wrote {out / 'people.json'}")
     return 0
 
