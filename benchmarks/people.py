@@ -53,5 +53,5 @@ def bench_people(report: Callable[..., None], measure: Callable[..., tuple[float
     per_frame = [[found[c * len(FRAMES) + k] for c in range(len(rig))] for k in range(len(FRAMES))]
     kps = [[[d.keypoints for d in dets] for dets in frame] for frame in per_frame]
     best, med = measure(lambda: [associate(rig, k) for k in kps], repeat=5)
-    report("people grouped across the 4 views, per frame", best / len(FRAMES),
+    report(f"people grouped across the {len(rig)} views, per frame", best / len(FRAMES),
            med / len(FRAMES))  # fmt: skip

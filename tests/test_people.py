@@ -14,6 +14,7 @@ import pytest
 from twistcap.calibration.person import NOSE_TO_STATURE
 from twistcap.camera import studio_ring
 from twistcap.keypoints.people import (
+    Group,
     Person,
     associate,
     capture_centre,
@@ -28,8 +29,8 @@ RIG = studio_ring(6)
 
 
 def _body(rng, at_xy, height=1.7):
-    """33 landmarks in a box standing at ``at_xy``: nose at 0.94 of ``height``, soles on the
-    floor."""
+    """33 landmarks in a box standing at ``at_xy``: nose at ``NOSE_TO_STATURE`` of ``height``,
+    soles on the floor."""
     X = np.column_stack([rng.uniform(-0.25, 0.25, 33), rng.uniform(-0.15, 0.15, 33),
                          rng.uniform(0.1, 0.9 * height, 33)])  # fmt: skip
     X[:, :2] += at_xy
@@ -74,11 +75,19 @@ def test_detections_are_grouped_into_the_people_that_made_them(rng):
     assert heights == pytest.approx([1.5, 1.7], abs=0.01)
 
 
-def test_two_views_of_different_people_are_not_one_person(rng):
-    """Each camera sees one person, not the same one: nothing is consistent, nobody placed."""
-    A, B = _body(rng, (0.0, 0.0)), _body(rng, (1.0, 1.0))
-    detections = [[_seen(A, RIG[0], rng)], [_seen(B, RIG[3], rng)]] + [[] for _ in RIG[2:]]
-    assert associate(RIG, detections) == []
+def test_two_people_in_the_same_two_views_are_paired_with_themselves(rng):
+    """Only two cameras, both seeing both people, over many draws: each group is one person's
+    two detections (the consistent pairs come first), never one of each."""
+    wrong = 0
+    for _ in range(100):
+        A, B = _body(rng, (0.0, 0.0)), _body(rng, rng.uniform(-1.5, 1.5, 2))
+        detections = [[_seen(A, cam, rng), _seen(B, cam, rng)][:: 1 - 2 * (c % 2)]
+                      for c, cam in enumerate(RIG[:2])] + [[] for _ in RIG[2:]]  # fmt: skip
+        groups = associate(RIG, detections)
+        assert len(groups) == 2
+        # camera 0 lists A first, camera 1 lists B first: A is (0, 0)-(1, 1), B (0, 1)-(1, 0)
+        wrong += sum(g.members not in ({0: 0, 1: 1}, {0: 1, 1: 0}) for g in groups)
+    assert wrong == 0
 
 
 def test_people_keep_their_identity_across_frames_and_a_newcomer_gets_a_new_one(rng):
@@ -107,6 +116,19 @@ def test_people_keep_their_identity_across_frames_and_a_newcomer_gets_a_new_one(
     assert by_name["late"] == {3}
 
 
+def test_a_frame_without_the_hips_links_on_the_other_landmarks(rng):
+    fps, people = 30.0, []
+    hips = [NAMES.index("left_hip"), NAMES.index("right_hip")]
+    for frame in (0, 10, 20):
+        body = _body(rng, (0.1 * frame / 10, 0.0))
+        detections = [[_seen(body, cam, rng)] for cam in RIG]
+        if frame == 10:  # no view sees the hips confidently
+            for dets in detections:
+                dets[0][hips, 2] = 0.1
+        assert link(people, frame, associate(RIG, detections), fps) == [1]
+    assert len(people) == 1 and len(people[0].groups) == 3
+
+
 def test_the_default_subject_is_seen_most_then_nearest_the_centre(rng):
     centre = capture_centre(RIG)
     np.testing.assert_allclose(centre, (0.0, 0.0, 0.9), atol=1e-6)  # studio_ring's target
@@ -122,6 +144,10 @@ def test_the_default_subject_is_seen_most_then_nearest_the_centre(rng):
     assert default_subject([far, near], centre) == 1
     often_far = person(3, (2.0, 1.0), 4, 4)
     assert default_subject([near, often_far], centre) == 3  # frames before distance
+    nowhere = Person(4, {0: Group({0: 0, 1: 0}, np.full((33, 3), np.nan))})
+    nowhere_twice = Person(5, {f: nowhere.groups[0] for f in range(6)})  # 12 view-frames
+    assert nowhere_twice.view_frames == near.view_frames
+    assert default_subject([nowhere_twice, near], centre) == 1  # placed before never placed
 
 
 def test_tiles_cover_the_image_and_overlap():
@@ -156,6 +182,7 @@ def test_the_listing_of_the_example_recording_finds_the_subject_and_the_person_b
 ):
     pytest.importorskip("mediapipe")
     from twistcap.app.calibrate import recording_keypoints
+    from twistcap.app.people import PICTURE_HEIGHT_PX
     from twistcap.cli import main
     from twistcap.keypoints.triangulate import triangulate
 
@@ -179,6 +206,6 @@ def test_the_listing_of_the_example_recording_finds_the_subject_and_the_person_b
     assert np.linalg.norm(np.subtract(other["floor_xy_m_first_placed"], tracked[:2])) > 2.0
     for p in people.values():
         picture = cv2.imread(str(out / p["picture"]))
-        assert picture is not None and picture.shape[0] == 360
+        assert picture is not None and picture.shape[0] == PICTURE_HEIGHT_PX
         assert f"person {p['id']}:" in printed
     assert "<- the likely subject" in printed

@@ -67,9 +67,11 @@ def _read(videos: dict[str, cv2.VideoCapture], at: int, where: str) -> dict[str,
     """Every camera's frame ``at`` (the videos read on from where they are)."""
     out = {}
     for cam, video in videos.items():
-        while int(video.get(cv2.CAP_PROP_POS_FRAMES)) < at:
-            video.grab()
-        ok, image = video.read()
+        ok = True
+        while ok and int(video.get(cv2.CAP_PROP_POS_FRAMES)) < at:
+            ok = video.grab()
+        if ok:
+            ok, image = video.read()
         if not ok:
             raise ConfigError(f"{where}: camera {cam}'s video has no frame {at}")
         out[cam] = image
@@ -106,14 +108,16 @@ def _metres(values: np.ndarray) -> list[float] | None:
     return [round(float(v), 3) for v in values] if np.isfinite(values).all() else None
 
 
+def _metre(value: float) -> float | None:
+    return round(float(value), 3) if np.isfinite(value) else None
+
+
 def _entry(rig: CameraRig, person: Person, best: _Best, centre: np.ndarray) -> dict[str, Any]:
     frames = sorted(person.groups)
     groups = [person.groups[f] for f in frames]
     views = {cam: sum(c in g.members for g in groups) for c, cam in enumerate(rig.names)}
-    centres = np.array([g.centre for g in groups])
-    known = centres[np.isfinite(centres).all(axis=1)]
+    first = next((g.centre for g in groups if np.isfinite(g.centre).all()), None)
     heights = np.array([g.height_m for g in groups])
-    distance = np.linalg.norm(known.mean(axis=0)[:2] - centre[:2]) if len(known) else np.nan
     return {
         "id": person.id,
         "picture": f"person_{person.id}.png",
@@ -123,10 +127,9 @@ def _entry(rig: CameraRig, person: Person, best: _Best, centre: np.ndarray) -> d
         "first_frame": frames[0],
         "last_frame": frames[-1],
         "frames_per_camera": views,
-        "floor_xy_m_first_placed": _metres(known[0, :2]) if len(known) else None,
-        "height_m": (_metres(np.nanmedian(heights, keepdims=True)) or [None])[0]
-        if np.isfinite(heights).any() else None,
-        "distance_to_capture_centre_m": (_metres(np.array([distance])) or [None])[0],
+        "floor_xy_m_first_placed": None if first is None else _metres(first[:2]),
+        "height_m": _metre(np.nanmedian(heights)) if np.isfinite(heights).any() else None,
+        "distance_to_capture_centre_m": _metre(person.floor_distance_m(centre)),
     }  # fmt: skip
 
 
@@ -138,7 +141,7 @@ def list_people(config: Path, out: Path, every: int = 10) -> dict[str, Any]:
     where = str(config)
     if cfg.input.kind == "masks":
         raise ConfigError(f"{where}: [input] kind 'masks' has no images to find people in")
-    rig, _ = open_calibration(cfg, where)
+    rig, findings = open_calibration(cfg, where)
     videos = {c: cv2.VideoCapture(cfg.input.cameras[c].video) for c in rig.names}
     try:
         frames = _frames(cfg, videos, every)
@@ -156,9 +159,10 @@ def list_people(config: Path, out: Path, every: int = 10) -> dict[str, Any]:
         "config": str(config),
         "frames_searched": frames,
         "likely_subject": subject,
-        "capture_centre_m": [round(float(v), 3) for v in centre],
+        "capture_centre_m": _metres(centre),
+        "calibration_findings": findings,
         "detection_s_per_camera_frame": round(seconds, 4),
         "people": [_entry(rig, p, best[p.id], centre) for p in people],
     }
-    (out / "people.json").write_text(json.dumps(listing, indent=2) + "\n")
+    (out / "people.json").write_text(json.dumps(listing, indent=2, allow_nan=False) + "\n")
     return listing

@@ -14,9 +14,11 @@ def cmd_people(args: argparse.Namespace) -> int:
     out = Path(args.out)
     listing = list_people(Path(args.config), out, args.every)
     frames = listing["frames_searched"]
+    for finding in listing["calibration_findings"]:
+        print(f"calibration: {finding}")
     print(f"{len(listing['people'])} people in {len(frames)} frames searched "
-          f"(every {args.every}-th, {listing['detection_s_per_camera_frame']:.2f} s per camera "
-          "frame):")  # fmt: skip
+          f"(every {args.every} frames, {listing['detection_s_per_camera_frame']:.2f} s per "
+          "camera frame):")  # fmt: skip
     for p in listing["people"]:
         views = ", ".join(f"{c} {n}" for c, n in p["frames_per_camera"].items() if n)
         height = f"{p['height_m']:.2f} m" if p["height_m"] is not None else "height unknown"

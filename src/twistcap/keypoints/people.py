@@ -9,9 +9,13 @@ and the likely subject among them.
   pair on; two groups merge when they share no camera and every pair across them is
   consistent (complete linkage), so one wrong pair cannot chain two people together. A
   detection consistent with no other view is nobody that can be placed, and is left out.
+  A group whose stature comes out under ``MIN_STATURE_M`` or over ``MAX_STATURE_M`` is not a
+  person. Two views check only the epipolar geometry: two cameras that each see a different
+  person, and no one else, can agree by chance.
 * **Across time.** A person's group at the next frame is the one whose body centre (the hips'
-  midpoint) is nearest to where it was, within ``LINK_M`` plus ``MAX_SPEED_M_S`` times the time
-  between the frames; nearest pairs first, one group per person.
+  midpoint) is nearest to where it was last placed, within ``LINK_M`` plus ``MAX_SPEED_M_S``
+  times the time since; nearest pairs first, one group per person. Someone unseen for more
+  than ``MAX_GAP_S`` gets a new identity.
 * **The likely subject**: the person seen in the most views through the most frames, and of
   those the nearest to the capture volume's centre (the point nearest to every camera's
   optical axis).
@@ -35,7 +39,9 @@ MIN_CONFIDENCE = 0.5  # a landmark counts in a pair when both views see it this 
 MIN_SHARED = 6  # landmarks two detections must share to be compared
 SAME_PERSON_PX = 40.0  # median two-view reprojection error of one person (triangulate's outliers)
 LINK_M = 0.3  # a person's centre moves at most this far between frames...
-MAX_SPEED_M_S = 3.0  # ...plus this speed times the time between them
+MAX_SPEED_M_S = 3.0  # ...plus this speed times the time since it was last placed
+MAX_GAP_S = 2.0  # a person unseen for longer is someone new when found again
+MIN_STATURE_M, MAX_STATURE_M = 0.5, 2.5  # a group of another height is not a person
 _NAMES = MEDIAPIPE_POSE.names
 _HIPS = [_NAMES.index("left_hip"), _NAMES.index("right_hip")]
 _NOSE = _NAMES.index("nose")
@@ -52,8 +58,13 @@ class Group:
 
     @property
     def centre(self) -> Array:
-        """The hips' midpoint (NaN when a hip was not triangulated)."""
-        return np.asarray(self.points[_HIPS].mean(axis=0))
+        """The hips' midpoint; the mean of the triangulated landmarks when a hip was not
+        triangulated; NaN when none was."""
+        hips = self.points[_HIPS].mean(axis=0)
+        if np.isfinite(hips).all():
+            return np.asarray(hips)
+        known = self.points[np.isfinite(self.points).all(axis=1)]
+        return np.asarray(known.mean(axis=0)) if len(known) else np.full(3, np.nan)
 
     @property
     def height_m(self) -> float:
@@ -131,7 +142,10 @@ def associate(rig: CameraRig, detections: list[list[Array]]) -> list[Group]:
             continue
         members = dict(sorted(nodes[x] for x in g))
         kp = _unswapped(rig, {c: detections[c][i] for c, i in members.items()})
-        out.append(Group(members, triangulate(rig, kp, MIN_CONFIDENCE).points))
+        group = Group(members, triangulate(rig, kp, MIN_CONFIDENCE).points)
+        if not MIN_STATURE_M <= group.height_m <= MAX_STATURE_M and np.isfinite(group.height_m):
+            continue
+        out.append(group)
     return out
 
 
@@ -147,9 +161,19 @@ class Person:
         """Views summed over the frames it was found in."""
         return sum(len(g.members) for g in self.groups.values())
 
-    def last(self) -> tuple[int, Group]:
-        frame = max(self.groups)
-        return frame, self.groups[frame]
+    def last_placed(self) -> tuple[int, Array] | None:
+        """The last frame the person's centre was triangulated in, and the centre there."""
+        for frame in sorted(self.groups, reverse=True):
+            if np.isfinite(self.groups[frame].centre).all():
+                return frame, self.groups[frame].centre
+        return None
+
+    def floor_distance_m(self, point: Array) -> float:
+        """The distance on the floor (x, y) from the mean centre to ``point``; inf when the
+        person was never placed."""
+        c = np.array([g.centre for g in self.groups.values()])
+        c = c[np.isfinite(c).all(axis=1)]
+        return float(np.linalg.norm(c.mean(axis=0)[:2] - point[:2])) if len(c) else float("inf")
 
 
 def link(people: list[Person], frame: int, groups: list[Group], fps: float) -> list[int]:
@@ -157,11 +181,13 @@ def link(people: list[Person], frame: int, groups: list[Group], fps: float) -> l
     return the person id of each group."""
     pairs = []
     for p, person in enumerate(people):
-        last_frame, last = person.last()
-        reach = LINK_M + MAX_SPEED_M_S * (frame - last_frame) / fps
+        last = person.last_placed()
+        if last is None or (frame - last[0]) / fps > MAX_GAP_S:
+            continue
+        reach = LINK_M + MAX_SPEED_M_S * (frame - last[0]) / fps
         for g, group in enumerate(groups):
-            d = float(np.linalg.norm(group.centre - last.centre))
-            if d <= reach:  # NaN centres never link
+            d = float(np.linalg.norm(group.centre - last[1]))
+            if d <= reach:  # a group without a centre links to nobody
                 pairs.append((d, p, g))
     ids = [-1] * len(groups)
     taken: set[int] = set()
@@ -187,14 +213,8 @@ def capture_centre(rig: CameraRig) -> Array:
 
 
 def default_subject(people: list[Person], centre: Array) -> int:
-    """The id of the person in the most views through the most frames, nearest ``centre``
-    (its mean body centre's distance) among equals."""
-
-    def distance(p: Person) -> float:
-        c = np.array([g.centre for g in p.groups.values()])
-        d = float(np.linalg.norm(np.nanmean(c, axis=0) - centre)) if np.isfinite(c).any() else 0
-        return d if np.isfinite(d) else float("inf")
-
+    """The id of the person in the most views through the most frames, nearest ``centre`` on
+    the floor among equals."""
     if not people:
         raise ValueError("nobody was found in two views at once")
-    return min(people, key=lambda p: (-p.view_frames, distance(p))).id
+    return min(people, key=lambda p: (-p.view_frames, p.floor_distance_m(centre))).id

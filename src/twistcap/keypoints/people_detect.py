@@ -4,9 +4,9 @@ That solution finds one person per image, and only one that fills enough of it: 
 the background of a portrait camera is too small in the whole image for its detector. So:
 
 1. the whole image gives the most prominent person;
-2. the people found so far are painted over with the image's median colour (painted black,
-   their outline is found again as a person), and the image is cut into overlapping tiles of
-   ``TILE_PX``: each tile is an image of its own, in which a distant person is large enough.
+2. that person is painted over with the image's median colour (painted black, the outline is
+   found again as a person), and the image is cut into overlapping tiles of ``TILE_PX``: each
+   tile is an image of its own, in which a distant person is large enough.
 
 A tile's detection is kept when its landmarks are confident on average (``MIN_VISIBILITY``),
 its mask has ``MIN_PERSON_PX`` pixels, and little of it lies on the painted area (a remainder of
