@@ -209,3 +209,15 @@ def test_the_listing_of_the_example_recording_finds_the_subject_and_the_person_b
         assert picture is not None and picture.shape[0] == PICTURE_HEIGHT_PX
         assert f"person {p['id']}:" in printed
     assert "<- the likely subject" in printed
+
+
+def test_a_recording_of_silhouettes_has_no_people_to_list(tmp_path, capsys):
+    from twistcap.cli import main
+
+    config = Path(__file__).parents[1] / "examples" / "studio" / "track.toml"
+    assert main(["people", str(config), "--out", str(tmp_path / "people")]) == 2
+    err = capsys.readouterr().err
+    assert "track.toml" in err and "'masks'" in err
+    assert main(["people", str(config), "--every", "0"]) == 2
+    assert "--every must be at least 1" in capsys.readouterr().err
+    assert not (tmp_path / "people").exists()
