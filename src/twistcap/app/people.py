@@ -79,14 +79,16 @@ def _read(videos: dict[str, cv2.VideoCapture], at: int, where: str) -> dict[str,
 
 
 def _search(rig: CameraRig, videos: dict[str, cv2.VideoCapture], frames: list[int], fps: float,
-            where: str) -> tuple[list[Person], dict[int, _Best], float]:  # fmt: skip
+            where: str, progress: bool) -> tuple[list[Person], dict[int, _Best], float]:  # fmt: skip
     """People, their best pictures, and the seconds per camera frame of the detection."""
+    from tqdm import tqdm
+
     detector = PeopleDetector()
     people: list[Person] = []
     best: dict[int, _Best] = {}
     seconds = 0.0
     try:
-        for frame in frames:
+        for frame in tqdm(frames, desc="people", unit="frame", disable=not progress):
             images = _read(videos, frame, where)
             t0 = time.perf_counter()
             found = [detector.detect(images[cam]) for cam in rig.names]
@@ -133,7 +135,8 @@ def _entry(rig: CameraRig, person: Person, best: _Best, centre: np.ndarray) -> d
     }  # fmt: skip
 
 
-def list_people(config: Path, out: Path, every: int = 10) -> dict[str, Any]:
+def list_people(config: Path, out: Path, every: int = 10, progress: bool = False
+                ) -> dict[str, Any]:  # fmt: skip
     """The listing of ``config``'s recording (also written to ``out/people.json``)."""
     if every < 1:
         raise ConfigError(f"--every must be at least 1, got {every}")
@@ -145,7 +148,7 @@ def list_people(config: Path, out: Path, every: int = 10) -> dict[str, Any]:
     videos = {c: cv2.VideoCapture(cfg.input.cameras[c].video) for c in rig.names}
     try:
         frames = _frames(cfg, videos, every)
-        people, best, seconds = _search(rig, videos, frames, cfg.input.fps, where)
+        people, best, seconds = _search(rig, videos, frames, cfg.input.fps, where, progress)
     finally:
         for v in videos.values():
             v.release()

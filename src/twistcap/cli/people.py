@@ -12,7 +12,7 @@ def cmd_people(args: argparse.Namespace) -> int:
     from twistcap.app.people import list_people
 
     out = Path(args.out)
-    listing = list_people(Path(args.config), out, args.every)
+    listing = list_people(Path(args.config), out, args.every, progress=not args.quiet)
     frames = listing["frames_searched"]
     for finding in listing["calibration_findings"]:
         print(f"calibration: {finding}")
@@ -48,4 +48,5 @@ def add_people_command(sub: Any) -> None:
                         help="the folder to write (default: %(default)s)")  # fmt: skip
     people.add_argument("--every", type=int, default=10, metavar="N",
                         help="search every N-th frame of the input (default: %(default)s)")  # fmt: skip
+    people.add_argument("--quiet", action="store_true", help="no progress bar")
     people.set_defaults(func=cmd_people)
