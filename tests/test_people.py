@@ -204,10 +204,14 @@ def test_the_listing_of_the_example_recording_finds_the_subject_and_the_person_b
     tracked = triangulate(rig, kps[0]).points[hips].mean(axis=0)
     assert np.linalg.norm(np.array(subject["floor_xy_m_first_placed"]) - tracked[:2]) < 0.1
     assert np.linalg.norm(np.subtract(other["floor_xy_m_first_placed"], tracked[:2])) > 2.0
+    widths = 0
     for p in people.values():
         picture = cv2.imread(str(out / p["picture"]))
         assert picture is not None and picture.shape[0] == PICTURE_HEIGHT_PX
         assert f"person {p['id']}:" in printed
+        widths += picture.shape[1]
+    sheet = cv2.imread(str(out / "people.png"))  # the pictures side by side, labelled above
+    assert sheet.shape[0] > PICTURE_HEIGHT_PX and sheet.shape[1] > widths
     assert "<- the likely subject" in printed
 
 

@@ -7,8 +7,8 @@ holds someone else sits out (:mod:`twistcap.track.subject_views`).
 Every ``every``-th frame of each camera's video is searched for every person
 (:mod:`twistcap.keypoints.people_detect`); the detections are grouped across views and linked
 across frames (:mod:`twistcap.keypoints.people`). Written into ``out``: ``people.json`` (format
-:data:`PEOPLE_FORMAT`) and ``person_<id>.png``, the person in the view and frame where their
-mask is largest, outlined.
+:data:`PEOPLE_FORMAT`), ``person_<id>.png``, the person in the view and frame where their mask
+is largest, outlined, and ``people.png``, those pictures side by side with their ids.
 """
 
 from __future__ import annotations
@@ -54,6 +54,24 @@ def _picture(image: np.ndarray, d: Detection) -> np.ndarray:
     cv2.drawContours(crop, contours, -1, (0, 200, 255), 2)
     scale = PICTURE_HEIGHT_PX / crop.shape[0]
     return cv2.resize(crop, (max(1, round(crop.shape[1] * scale)), PICTURE_HEIGHT_PX))
+
+
+def _sheet(best: dict[int, _Best], subject: int | None) -> np.ndarray:
+    """The people's pictures side by side, each under its id (and the likely subject's so
+    marked), each widened to its label."""
+    font, scale, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.6, 2
+    tiles = []
+    for pid in sorted(best):
+        lines = [f"person {pid}"] + (["likely subject"] if pid == subject else [])
+        width = max(cv2.getTextSize(t, font, scale, thick)[0][0] for t in lines) + 8
+        picture = best[pid].picture
+        right = max(8, width - picture.shape[1])
+        tile = cv2.copyMakeBorder(picture, 52, 0, 0, right, cv2.BORDER_CONSTANT,
+                                  value=(255, 255, 255))  # fmt: skip
+        for k, text in enumerate(lines):
+            cv2.putText(tile, text, (4, 22 + 24 * k), font, scale, (0, 0, 0), thick)
+        tiles.append(tile)
+    return np.hstack(tiles)
 
 
 def _frames(cfg: Any, videos: dict[str, cv2.VideoCapture], every: int) -> list[int]:
@@ -157,6 +175,8 @@ def list_people(config: Path, out: Path, every: int = 10, progress: bool = False
     subject = default_subject(people, centre) if people else None
     for pid, b in best.items():
         cv2.imwrite(str(out / f"person_{pid}.png"), b.picture)
+    if best:
+        cv2.imwrite(str(out / "people.png"), _sheet(best, subject))
     listing = {
         "people_format": PEOPLE_FORMAT,
         "config": str(config),

@@ -39,7 +39,7 @@ def add_people_command(sub: Any) -> None:
         description="A first pass over the videos of a TOML configuration (input kinds "
         "'segment' and 'video'): every person in every N-th frame of each view, grouped "
         "across views by the consistency of their triangulations and followed across frames. "
-        "Writes OUT/people.json and OUT/person_<id>.png, and names the likely subject: the "
+        "Writes OUT/people.json, OUT/person_<id>.png and OUT/people.png, and names the likely subject: the "
         "person in the most views through the most frames, the nearest to the capture "
         "volume's centre among equals.",
     )
