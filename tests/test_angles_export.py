@@ -265,3 +265,17 @@ def test_the_marker_placer_holds_the_pose_and_has_a_task_for_every_marker(tmp_pa
             held[coordinate.getName()] = coordinate.getValue()
     assert markers == [(n, True, 1.0) for n in names]
     assert held == pose
+
+
+def test_the_pose_held_is_the_first_passs_in_radians_and_beyond_the_ranges_where_it_is():
+    """The fast arm rotations take the arms past their (unclamped) ranges; the placer must
+    hold them there, not at the range's end, or the markers are placed on another pose."""
+    opensim = need_opensim()
+    from twistcap.export.opensim_ik import MODEL, _in_model_units
+
+    pose = {"arm_flex_l": 120.0, "knee_angle_r": 30.0, "pelvis_tx": 0.5, "no_such": 1.0}
+    held = _in_model_units(opensim, MODEL, pose)
+    assert held == pytest.approx({"arm_flex_l": np.radians(120.0),
+                                  "knee_angle_r": np.radians(30.0), "pelvis_tx": 0.5})  # fmt: skip
+    model = opensim.Model(str(MODEL))
+    assert held["arm_flex_l"] > model.getCoordinateSet().get("arm_flex_l").getRangeMax()

@@ -166,27 +166,26 @@ def _scale(osim: Any, out: Path, model_file: Path, times: Array, mass_kg: float,
 
 def _in_model_units(osim: Any, model_file: Path, pose: dict[str, float]) -> dict[str, float]:
     """``pose`` (OpenSim's coordinates in degrees and metres, as its motion files have them) in
-    the model's units (radians, metres), within each coordinate's range; names the model has
-    not are left out."""
+    the model's units (radians, metres); names the model has not are left out. Not clipped to
+    the coordinates' ranges: the IK leaves the unclamped ones (the arms') beyond them."""
     model = osim.Model(str(model_file))  # alive while its coordinate set is read
     coordinates = model.getCoordinateSet()
     held = {}
     for name, value in pose.items():
         if coordinates.contains(name):
-            c = coordinates.get(name)
-            rotational = c.getMotionType() == osim.Coordinate.Rotational
-            v = float(np.radians(value) if rotational else value)
-            held[name] = float(np.clip(v, c.getRangeMin(), c.getRangeMax()))
+            rotational = coordinates.get(name).getMotionType() == osim.Coordinate.Rotational
+            held[name] = float(np.radians(value) if rotational else value)
     return held
 
 
 def _starting_model(osim: Any, out: Path, pose: dict[str, float]) -> Path:
-    """A copy of the scaled model whose default pose is ``pose`` (degrees and metres): where
-    its IK starts the first frame."""
+    """A copy of the scaled model whose default pose is ``pose`` (degrees and metres, each
+    within its coordinate's range): where its IK starts the first frame."""
     model = osim.Model(str(out / "model_scaled.osim"))
     coordinates = model.getCoordinateSet()
     for name, value in _in_model_units(osim, out / "model_scaled.osim", pose).items():
-        coordinates.get(name).setDefaultValue(value)
+        c = coordinates.get(name)
+        c.setDefaultValue(float(np.clip(value, c.getRangeMin(), c.getRangeMax())))
     path = out / "model_ik_start.osim"
     model.printToXML(str(path))
     return path
