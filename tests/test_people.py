@@ -225,3 +225,18 @@ def test_a_recording_of_silhouettes_has_no_people_to_list(tmp_path, capsys):
     assert main(["people", str(config), "--every", "0"]) == 2
     assert "--every must be at least 1" in capsys.readouterr().err
     assert not (tmp_path / "people").exists()
+
+
+def test_a_video_that_cannot_be_read_is_named(tmp_path, capsys):
+    from twistcap.cli import main
+
+    broken = tmp_path / "cam03.mp4"
+    broken.write_bytes(b"not a video")
+    text = (EXAMPLE / "track.toml").read_text()
+    text = text.replace('file = "Calib.qca.txt"', f'file = "{EXAMPLE / "Calib.qca.txt"}"')
+    for cam in ("cam01", "cam02", "cam04"):
+        text = text.replace(f'video = "{cam}.mp4"', f'video = "{EXAMPLE / cam}.mp4"')
+    config = tmp_path / "track.toml"
+    config.write_text(text)
+    assert main(["people", str(config), "--out", str(tmp_path / "people"), "--quiet"]) == 2
+    assert f"camera cam03's video {broken} cannot be read" in capsys.readouterr().err

@@ -165,6 +165,10 @@ def list_people(config: Path, out: Path, every: int = 10, progress: bool = False
     rig, findings = open_calibration(cfg, where)
     videos = {c: cv2.VideoCapture(cfg.input.cameras[c].video) for c in rig.names}
     try:
+        for c, v in videos.items():
+            if not v.isOpened() or int(v.get(cv2.CAP_PROP_FRAME_COUNT)) < 1:
+                raise ConfigError(f"{where}: camera {c}'s video {cfg.input.cameras[c].video} "
+                                  "cannot be read or has no frames")  # fmt: skip
         frames = _frames(cfg, videos, every)
         people, best, seconds = _search(rig, videos, frames, cfg.input.fps, where, progress)
     finally:
