@@ -11,13 +11,13 @@ import cv2
 import numpy as np
 import pytest
 
+from twistcap.calibration.check import common_point
 from twistcap.calibration.person import NOSE_TO_STATURE
 from twistcap.camera import studio_ring
 from twistcap.keypoints.people import (
     Group,
     Person,
     associate,
-    capture_centre,
     default_subject,
     link,
 )
@@ -130,7 +130,7 @@ def test_a_frame_without_the_hips_links_on_the_other_landmarks(rng):
 
 
 def test_the_default_subject_is_seen_most_then_nearest_the_centre(rng):
-    centre = capture_centre(RIG)
+    centre = common_point(RIG)
     np.testing.assert_allclose(centre, (0.0, 0.0, 0.9), atol=1e-6)  # studio_ring's target
 
     def person(pid, xy, views, frames):

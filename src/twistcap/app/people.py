@@ -23,9 +23,10 @@ import cv2
 import numpy as np
 
 from twistcap.app.inputs import open_calibration
+from twistcap.calibration.check import common_point
 from twistcap.camera import CameraRig
 from twistcap.config import ConfigError, load_config
-from twistcap.keypoints.people import Person, associate, capture_centre, default_subject, link
+from twistcap.keypoints.people import Person, associate, default_subject, link
 from twistcap.keypoints.people_detect import Detection, PeopleDetector
 
 PEOPLE_FORMAT = 1
@@ -175,7 +176,7 @@ def list_people(config: Path, out: Path, every: int = 10, progress: bool = False
         for v in videos.values():
             v.release()
     out.mkdir(parents=True, exist_ok=True)
-    centre = capture_centre(rig)
+    centre = common_point(rig)  # the capture volume's centre
     subject = default_subject(people, centre) if people else None
     for pid, b in best.items():
         cv2.imwrite(str(out / f"person_{pid}.png"), b.picture)

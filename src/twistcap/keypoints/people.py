@@ -203,15 +203,6 @@ def link(people: list[Person], frame: int, groups: list[Group], fps: float) -> l
     return ids
 
 
-def capture_centre(rig: CameraRig) -> Array:
-    """The point nearest to every camera's optical axis (the ray through its principal
-    point): the middle of the volume the cameras look at."""
-    kp = np.zeros((len(rig), 1, 3))
-    for c, cam in enumerate(rig):
-        kp[c, 0] = (cam.K[0, 2], cam.K[1, 2], 1.0)
-    return np.asarray(triangulate(rig, kp, outlier_px=None).points[0])
-
-
 def default_subject(people: list[Person], centre: Array) -> int:
     """The id of the person in the most views through the most frames, nearest ``centre`` on
     the floor among equals."""
