@@ -187,15 +187,16 @@ def test_the_listing_of_the_example_recording_finds_the_subject_and_the_person_b
     from twistcap.keypoints.triangulate import triangulate
 
     out = tmp_path / "people"
-    assert main(["people", str(EXAMPLE / "track.toml"), "--out", str(out), "--every", "30"]) == 0
+    assert main(["people", str(EXAMPLE / "track.toml"), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     listing = json.loads((out / "people.json").read_text())
-    assert listing["frames_searched"] == [0, 30, 60, 90]
+    assert listing["frames_searched"] == [*range(0, 100, 10), 99]  # a run's, of 100 frames
     people = {p["id"]: p for p in listing["people"]}
     assert len(people) == 2, listing
     subject = people[listing["likely_subject"]]
     other = next(p for p in people.values() if p["id"] != listing["likely_subject"])
-    assert all(n == 4 for n in subject["frames_per_camera"].values()), subject
+    searched = len(listing["frames_searched"])
+    assert all(n == searched for n in subject["frames_per_camera"].values()), subject
     seen = {c for c, n in other["frames_per_camera"].items() if n}
     assert seen == {"cam01", "cam02"}, other  # the README's person in the background
     # the subject is where the run's own landmarks (MediaPipe in video mode) triangulate
@@ -222,8 +223,6 @@ def test_a_recording_of_silhouettes_has_no_people_to_list(tmp_path, capsys):
     assert main(["people", str(config), "--out", str(tmp_path / "people")]) == 2
     err = capsys.readouterr().err
     assert "track.toml" in err and "'masks'" in err
-    assert main(["people", str(config), "--every", "0"]) == 2
-    assert "--every must be at least 1" in capsys.readouterr().err
     assert not (tmp_path / "people").exists()
 
 

@@ -133,6 +133,10 @@ def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
     if cues != "keypoints":  # a few dozen landmarks per view are too few to turn a camera
         assert all(t > 0.0 for t in turns.values())
     assert (out / "prepared" / "cameras.json").exists()
+    # the likely subject, with the person behind painted over, and the listing in the folder
+    assert (s["subject"], s["subject_rule"], s["people_found"]) == (1, "likely", 2)
+    listing = json.loads((out / "people" / "people.json").read_text())
+    assert listing["subject"] == 1 and (out / "people" / "person_2.png").exists()
     if cues == "both":
         # the body is fitted again through the refined cameras: the measured lengths are those
         # of the landmarks triangulated through them, not through the file's
@@ -145,9 +149,14 @@ def test_track_the_recording_with_each_cue(detections, tmp_path, cues):
         assert subject["through"] == "refined cameras"
         human = load_default_human("decimated")
 
+        from twistcap.app.subject import choose_in_recording
+
+        cfg = example_config(cache)  # the run's segmentation: the person behind painted over
+        others = choose_in_recording(cfg, rig, tmp_path / "choice", "example", KEYPOINT_FRAMES)
+
         def measured(rig):
             src = SegmentedVideoSource(rig, {c: str(EXAMPLE / f"{c}.mp4") for c in rig.names},
-                                       cache, end=KEYPOINT_FRAMES)  # fmt: skip
+                                       cache, end=KEYPOINT_FRAMES, others=others.others)  # fmt: skip
             points = np.stack([triangulate(rig, src.keypoints(k)).points
                                for k in range(KEYPOINT_FRAMES)])  # fmt: skip
             src.close()
@@ -262,11 +271,14 @@ def test_the_cache_is_discarded_when_a_setting_changes(detections, tmp_path):
     rig, cache, _, _ = detections
     d = tmp_path / "cache"
     shutil.copytree(cache, d)
+    videos = {c: str(EXAMPLE / f"{c}.mp4") for c in rig.names}
+    plain = SegmentedVideoSource(rig, videos, d, end=FRAMES)  # as with subject 'alone'
+    for k in range(FRAMES):  # (runs with the person behind painted over keyed cam01's anew)
+        plain.views(k)
+    plain.close()
     mine = d / "cam01" / "notes.png"  # not a file of the cache: kept
     mine.write_bytes(b"user data")
     (d / "cam01" / "000002.tmp.npy").write_bytes(b"half")  # an interrupted write: removed
-
-    videos = {c: str(EXAMPLE / f"{c}.mp4") for c in rig.names}
     SegmentedVideoSource(rig, videos, d, end=FRAMES).close()  # same settings: kept
     assert (d / "cam01" / "000003.png").exists()
     assert not (d / "cam01" / "000002.tmp.npy").exists()

@@ -59,3 +59,26 @@ def test_the_views_of_the_second_person_sit_out(human, scene, tmp_path, monkeypa
     monkeypatch.setattr(subject_views, "SOMEONE_ELSE_RATIO", 0.0)
     pulled = _track(human, two, alone, tmp_path / "pulled")
     assert pulled["mpjpe_mm"] > mixed["mpjpe_mm"]
+
+
+def test_with_the_subject_chosen_every_view_keeps_the_subject(human, scene, tmp_path):
+    poses, other, walk, _ = scene
+    alone = StudioSource(human, RIG, poses)
+    chosen = TwoPeopleStudio(human, RIG, poses, other, walk, chosen=True)
+    assert not chosen.shows_other().any()
+    hid = [sum(h is not None and h.area > 0 for h in chosen.hidden(k)) for k in range(FRAMES)]
+    assert sum(hid) > 0  # she hides part of the subject in some views
+    run = _track(human, chosen, alone, tmp_path / "chosen")
+    assert run["cameras_sat_out"] == {}
+    by_herself = _track(human, alone, alone, tmp_path / "alone")
+    # within a millimetre of the subject alone: what she hides is not matched, not lost
+    assert run["mpjpe_mm"] < by_herself["mpjpe_mm"] + 1.0
+
+    # without the hidden regions, the view test takes the cut silhouettes for someone else's
+    class Unhidden(TwoPeopleStudio):
+        def hidden(self, k):
+            return [None] * len(self.rig)
+
+    cut = _track(human, Unhidden(human, RIG, poses, other, walk, chosen=True), alone,
+                 tmp_path / "cut")  # fmt: skip
+    assert len(cut["cameras_sat_out"]) > 0

@@ -1,7 +1,8 @@
 """The studio's two-person scene (:func:`twistcap.sources.two_people.passer_by_scene`): the
 subject's figures alone, with the second person seen by a one-person segmentation, and the
 same without the test of each view (``track.subject_views``; its ratio set to 0, which
-judges no camera someone else's), and how many of the second person's views the fit used.
+judges no camera someone else's), with the subject chosen (her pixels hidden), and how many of
+the second person's views the fit used.
 Silhouettes only, the exact-model studio, the default tracking from the true first pose. Writes
 ``docs/two-people-results.md`` (with the commit it measured) and prints it.
 
@@ -33,11 +34,13 @@ def _rows(frames: int, cameras: int, folder: Path) -> list[str]:
     poses, other, walk = passer_by_scene(human, frames)
     alone = StudioSource(human, rig, poses)
     two = TwoPeopleStudio(human, rig, poses, other, walk)
+    chosen = TwoPeopleStudio(human, rig, poses, other, walk, chosen=True)
     shown = two.shows_other()
     ratio = subject_views.SOMEONE_ELSE_RATIO
     rows = []
     for name, source, r in (("alone", alone, ratio), ("two people", two, ratio),
-                            ("two people, no view test", two, 0.0)):  # fmt: skip
+                            ("two people, no view test", two, 0.0),
+                            ("two people, subject chosen", chosen, ratio)):  # fmt: skip
         subject_views.SOMEONE_ELSE_RATIO = r
         try:
             s = run_tracking(human, rig, source, poses[0], folder / f"{cameras}-{name}", 60.0,
@@ -45,12 +48,12 @@ def _rows(frames: int, cameras: int, folder: Path) -> list[str]:
                              display=Display(progress=False))  # fmt: skip
         finally:
             subject_views.SOMEONE_ELSE_RATIO = ratio
-        used, wrong = (
-            view_counts(shown, s["cameras_sat_out"], rig.names) if source is two else ("", "")
-        )
+        mixed = source is not alone
+        seen = source.shows_other() if mixed else shown
+        used, wrong = view_counts(seen, s["cameras_sat_out"], rig.names) if mixed else ("", "")
         rows.append(f"| {cameras} | {name} | {s['mpjpe_mm']:.2f} | {s['p99_joint_error_mm']:.1f} | "
                     f"{s['max_joint_error_mm']:.1f} | {len(s['frames_over_100mm'])} | "
-                    f"{int(shown.sum()) if source is two else ''} | {used} | {wrong} |")  # fmt: skip
+                    f"{int(seen.sum()) if mixed else ''} | {used} | {wrong} |")  # fmt: skip
         print(rows[-1], flush=True)
     return rows
 
@@ -75,7 +78,9 @@ def main(argv: list[str] | None = None) -> int:
         "1.4 m/s across the studio 1.3 m in front of the subject on the first camera's side, "
         "passing it at the middle frame. Each "
         "camera's silhouette is that of the person with more pixels in its view, as a "
-        "one-person segmentation gives (`sources/two_people.py`). Silhouettes only, the "
+        "one-person segmentation gives (`sources/two_people.py`); with the *subject chosen*, "
+        "every camera's silhouette is the subject's visible part and her pixels are hidden, "
+        "as a run that paints the other people over gives. Silhouettes only, the "
         "exact-model studio, the default tracking (lost-limb restarts on) from the true first "
         "pose; the errors are the subject's. "
         "*No view test*: the test of each view (`track/subject_views.py`) judges no camera "

@@ -47,14 +47,23 @@ def _video_size(video: str) -> tuple[int, int] | None:
     return (frame.shape[1], frame.shape[0]) if ok else None
 
 
+def source_end(cfg: TrackConfig, at_least: int = 1) -> int | None:
+    """The input frame after the last a source opened with ``at_least`` frames holds (``None``:
+    to the recording's end)."""
+    inp = cfg.input
+    return max(inp.end, inp.first + at_least * inp.stride) if inp.end else None
+
+
 def open_source(
-    cfg: TrackConfig, rig: CameraRig, out: Path, where: str, at_least: int = 1
-) -> FrameSource:
+    cfg: TrackConfig, rig: CameraRig, out: Path, where: str, at_least: int = 1,
+    others: Any = None,
+) -> FrameSource:  # fmt: skip
     """The frame source the ``[input]`` section describes, for the cameras of ``rig``, with at
     least ``at_least`` frames from the first where the recording has them (past ``end``: the
-    preparation's frames)."""
+    preparation's frames); ``others``: the other people's regions for input kind 'segment'
+    (:class:`twistcap.keypoints.others.OtherPeople`)."""
     inp = cfg.input
-    end = max(inp.end, inp.first + at_least * inp.stride) if inp.end else None
+    end = source_end(cfg, at_least)
     cams = {c: inp.cameras[c] for c in rig.names}
     source: Any
     try:
@@ -74,7 +83,7 @@ def open_source(
 
             source = SegmentedVideoSource(rig, {c: v.video for c, v in cams.items()},
                                           inp.cache or out / "detections", inp.first, end,
-                                          inp.stride, inp.lengths)  # fmt: skip
+                                          inp.stride, inp.lengths, others)  # fmt: skip
     except ValueError as e:  # no files, different counts, a bad size: say which config
         raise ConfigError(f"{where}: [input]: {e}") from None
     if any(v.keypoints for v in cams.values()):

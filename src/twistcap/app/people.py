@@ -1,20 +1,17 @@
 """``twistcap people``: a first pass over a recording that lists the people it finds, with a
 picture of each, and the likely subject: the person in the most views through the most frames,
-the nearest to the capture volume's centre among equals. The tracking does not read the
-listing: it follows the person MediaPipe's segmentation holds in each view, and a view that
-holds someone else sits out (:mod:`twistcap.track.subject_views`).
+the nearest to the capture volume's centre among equals. It searches the frames a run of the
+configuration's whole range searches (:mod:`twistcap.app.people_search`), so its ids are the
+ones ``[input] subject`` takes; a run writes the same listing into its folder.
 
-Every ``every``-th frame of each camera's video is searched for every person
-(:mod:`twistcap.keypoints.people_detect`); the detections are grouped across views and linked
-across frames (:mod:`twistcap.keypoints.people`). Written into ``out``: ``people.json`` (format
-:data:`PEOPLE_FORMAT`), ``person_<id>.png``, the person in the view and frame where their mask
-is largest, outlined, and ``people.png``, those pictures side by side with their ids.
+Written into ``out``: ``people.json`` (format :data:`PEOPLE_FORMAT`), ``person_<id>.png``, the
+person in the view and frame where their mask is largest, outlined, and ``people.png``, those
+pictures side by side with their ids.
 """
 
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,11 +20,12 @@ import cv2
 import numpy as np
 
 from twistcap.app.inputs import open_calibration
+from twistcap.app.people_search import Search, open_videos, search, search_frames
 from twistcap.calibration.check import common_point
 from twistcap.camera import CameraRig
 from twistcap.config import ConfigError, load_config
-from twistcap.keypoints.people import Person, associate, default_subject, link
-from twistcap.keypoints.people_detect import Detection, PeopleDetector
+from twistcap.keypoints.people import Person, default_subject
+from twistcap.keypoints.people_detect import Detection
 
 PEOPLE_FORMAT = 1
 PICTURE_HEIGHT_PX = 360
@@ -75,53 +73,22 @@ def _sheet(best: dict[int, _Best], subject: int | None) -> np.ndarray:
     return np.hstack(tiles)
 
 
-def _frames(cfg: Any, videos: dict[str, cv2.VideoCapture], every: int) -> list[int]:
-    """The input frames looked at: every ``every``-th from ``[input] first`` to its end."""
-    count = min(int(v.get(cv2.CAP_PROP_FRAME_COUNT)) for v in videos.values())
-    end = min(cfg.input.end, count) if cfg.input.end else count
-    return list(range(cfg.input.first, end, every))
+def pictures(rig: CameraRig, paths: dict[str, str], found: Search, where: str
+             ) -> dict[int, _Best]:  # fmt: skip
+    """Each person's picture: their largest detection, outlined in its view."""
+    from twistcap.app.people_search import open_videos, read_frame
 
-
-def _read(videos: dict[str, cv2.VideoCapture], at: int, where: str) -> dict[str, np.ndarray]:
-    """Every camera's frame ``at`` (the videos read on from where they are)."""
-    out = {}
-    for cam, video in videos.items():
-        ok = True
-        while ok and int(video.get(cv2.CAP_PROP_POS_FRAMES)) < at:
-            ok = video.grab()
-        if ok:
-            ok, image = video.read()
-        if not ok:
-            raise ConfigError(f"{where}: camera {cam}'s video has no frame {at}")
-        out[cam] = image
-    return out
-
-
-def _search(rig: CameraRig, videos: dict[str, cv2.VideoCapture], frames: list[int], fps: float,
-            where: str, progress: bool) -> tuple[list[Person], dict[int, _Best], float]:  # fmt: skip
-    """People, their best pictures, and the seconds per camera frame of the detection."""
-    from tqdm import tqdm
-
-    detector = PeopleDetector()
-    people: list[Person] = []
-    best: dict[int, _Best] = {}
-    seconds = 0.0
+    best = {}
+    videos = open_videos(rig, paths, where)
     try:
-        for frame in tqdm(frames, desc="people", unit="frame", disable=not progress):
-            images = _read(videos, frame, where)
-            t0 = time.perf_counter()
-            found = [detector.detect(images[cam]) for cam in rig.names]
-            seconds += time.perf_counter() - t0
-            groups = associate(rig, [[d.keypoints for d in dets] for dets in found])
-            for pid, group in zip(link(people, frame, groups, fps), groups, strict=True):
-                for c, i in group.members.items():
-                    d = found[c][i]
-                    if pid not in best or d.pixels > best[pid].pixels:
-                        image = images[rig.names[c]]
-                        best[pid] = _Best(d.pixels, rig.names[c], frame, _picture(image, d))
+        for pid, (frame, c, i) in sorted(found.largest().items(), key=lambda e: e[1]):
+            image = read_frame({rig.names[c]: videos[rig.names[c]]}, frame, where)[rig.names[c]]
+            d = found.found[frame][c][i]
+            best[pid] = _Best(d.pixels, rig.names[c], frame, _picture(image, d))
     finally:
-        detector.close()
-    return people, best, seconds / max(1, len(frames) * len(rig))
+        for v in videos.values():
+            v.release()
+    return best
 
 
 def _metres(values: np.ndarray) -> list[float] | None:
@@ -154,43 +121,48 @@ def _entry(rig: CameraRig, person: Person, best: _Best, centre: np.ndarray) -> d
     }  # fmt: skip
 
 
-def list_people(config: Path, out: Path, every: int = 10, progress: bool = False
-                ) -> dict[str, Any]:  # fmt: skip
-    """The listing of ``config``'s recording (also written to ``out/people.json``)."""
-    if every < 1:
-        raise ConfigError(f"--every must be at least 1, got {every}")
-    cfg = load_config(config)
-    where = str(config)
-    if cfg.input.kind == "masks":
-        raise ConfigError(f"{where}: [input] kind 'masks' has no images to find people in")
-    rig, findings = open_calibration(cfg, where)
-    videos = {c: cv2.VideoCapture(cfg.input.cameras[c].video) for c in rig.names}
-    try:
-        for c, v in videos.items():
-            if not v.isOpened() or int(v.get(cv2.CAP_PROP_FRAME_COUNT)) < 1:
-                raise ConfigError(f"{where}: camera {c}'s video {cfg.input.cameras[c].video} "
-                                  "cannot be read or has no frames")  # fmt: skip
-        frames = _frames(cfg, videos, every)
-        people, best, seconds = _search(rig, videos, frames, cfg.input.fps, where, progress)
-    finally:
-        for v in videos.values():
-            v.release()
+def write_listing(out: Path, rig: CameraRig, paths: dict[str, str], found: Search,
+                  subject: int | None, head: dict[str, Any], where: str) -> dict[str, Any]:  # fmt: skip
+    """``people.json``, ``person_<id>.png`` and ``people.png`` in ``out``; returns the
+    listing (``head``'s entries first)."""
     out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("person_*.png"):  # an earlier listing's
+        old.unlink()
     centre = common_point(rig)  # the capture volume's centre
-    subject = default_subject(people, centre) if people else None
+    best = pictures(rig, paths, found, where)
     for pid, b in best.items():
         cv2.imwrite(str(out / f"person_{pid}.png"), b.picture)
     if best:
         cv2.imwrite(str(out / "people.png"), _sheet(best, subject))
     listing = {
         "people_format": PEOPLE_FORMAT,
-        "config": str(config),
-        "frames_searched": frames,
-        "likely_subject": subject,
+        **head,
+        "frames_searched": found.frames,
         "capture_centre_m": _metres(centre),
-        "calibration_findings": findings,
-        "detection_s_per_camera_frame": round(seconds, 4),
-        "people": [_entry(rig, p, best[p.id], centre) for p in people],
+        "detection_s_per_camera_frame": round(found.seconds_per_camera_frame, 4),
+        "people": [_entry(rig, p, best[p.id], centre) for p in found.people],
     }
     (out / "people.json").write_text(json.dumps(listing, indent=2, allow_nan=False) + "\n")
     return listing
+
+
+def list_people(config: Path, out: Path, progress: bool = False) -> dict[str, Any]:
+    """The listing of ``config``'s recording (also written to ``out/people.json``): the frames a
+    run of its whole range searches."""
+    cfg = load_config(config)
+    where = str(config)
+    if cfg.input.kind == "masks":
+        raise ConfigError(f"{where}: [input] kind 'masks' has no images to find people in")
+    rig, findings = open_calibration(cfg, where)
+    paths = {c: cfg.input.cameras[c].video for c in rig.names}
+    videos = open_videos(rig, paths, where)
+    n_video = min(int(v.get(cv2.CAP_PROP_FRAME_COUNT)) for v in videos.values())
+    for v in videos.values():
+        v.release()
+    end = min(cfg.input.end, n_video) if cfg.input.end else n_video
+    frames = search_frames(cfg.input.first, end - 1, n_video)
+    cache = Path(cfg.input.cache) if cfg.input.cache else None
+    found = search(rig, paths, frames, cfg.input.fps, where, cache, progress)
+    subject = default_subject(found.people, common_point(rig)) if found.people else None
+    head = {"config": str(config), "likely_subject": subject, "calibration_findings": findings}
+    return write_listing(out, rig, paths, found, subject, head, where)

@@ -17,6 +17,7 @@ from twistcap.app.inputs import (
     start_pose,
 )
 from twistcap.app.session import PREPARED, begin, say_on_stderr, track_prepared
+from twistcap.app.subject import choose_in_recording
 from twistcap.config import ConfigError, TrackConfig
 from twistcap.prepare import PreparationError, prepare
 from twistcap.prepare.options import frames_needed
@@ -51,7 +52,8 @@ def run_track(
     body = open_body(cfg)  # before begin(), which may clear an earlier run's preparation
     resuming = begin(out, cfg, resume, [out])
     need = frames_needed(cfg.preparation, cfg.input.has_keypoints, cfg.initial_pose.pose == "auto")
-    source = open_source(cfg, rig, out, where, at_least=need)
+    choice = choose_in_recording(cfg, rig, out, where, need, progress)
+    source = open_source(cfg, rig, out, where, need, choice and choice.others)
     try:  # the videos and the detectors are closed however the run ends
         try:
             prepared = prepare(body, rig, source, start_pose(cfg, body), cfg.preparation,
@@ -60,7 +62,8 @@ def run_track(
             raise ConfigError(f"{where}: [preparation] {e}") from None
         tracked = _tracked_frames(cfg, source)
         described = {"source": where, "calibration_findings": findings,
-                     "frame_range": [cfg.input.first, cfg.input.end or None]}  # fmt: skip
+                     "frame_range": [cfg.input.first, cfg.input.end or None],
+                     **(choice.described if choice else {})}  # fmt: skip
         summary = track_prepared(
             cfg.model.kind, prepared, tracked, out, cfg.input.fps / cfg.input.stride,
             cfg.tracking, cfg.run, truth=ground_truth(cfg, prepared.body, tracked),

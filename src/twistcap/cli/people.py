@@ -12,12 +12,12 @@ def cmd_people(args: argparse.Namespace) -> int:
     from twistcap.app.people import list_people
 
     out = Path(args.out)
-    listing = list_people(Path(args.config), out, args.every, progress=not args.quiet)
+    listing = list_people(Path(args.config), out, progress=not args.quiet)
     frames = listing["frames_searched"]
     for finding in listing["calibration_findings"]:
         print(f"calibration: {finding}")
     print(f"{len(listing['people'])} people in {len(frames)} frames searched "
-          f"(every {args.every} frames, {listing['detection_s_per_camera_frame']:.2f} s per "
+          f"({listing['detection_s_per_camera_frame']:.2f} s per "
           "camera frame):")  # fmt: skip
     for p in listing["people"]:
         views = ", ".join(f"{c} {n}" for c, n in p["frames_per_camera"].items() if n)
@@ -33,20 +33,20 @@ def cmd_people(args: argparse.Namespace) -> int:
 
 
 def add_people_command(sub: Any) -> None:
+    from twistcap.keypoints.people import SEARCH_EVERY
+
     people = sub.add_parser(
         "people",
         help="list the people a recording shows, with a picture of each (a TOML config)",
         description="A first pass over the videos of a TOML configuration (input kinds "
-        "'segment' and 'video'): every person in every N-th frame of each view, grouped "
-        "across views by the consistency of their triangulations and followed across frames. "
-        "Writes OUT/people.json, OUT/person_<id>.png and OUT/people.png, and names the likely subject: the "
-        "person in the most views through the most frames, the nearest to the capture "
-        "volume's centre among equals.",
+        f"'segment' and 'video'): every person in every {SEARCH_EVERY}th frame of each view, "
+        "grouped across views by the consistency of their triangulations and followed across "
+        "frames. Writes OUT/people.json, OUT/person_<id>.png and OUT/people.png, and names the "
+        "likely subject: the person in the most views through the most frames, the nearest to "
+        "the capture volume's centre among equals. The ids are those [input] subject takes.",
     )
     people.add_argument("config", help="the TOML configuration")
     people.add_argument("--out", default="twistcap-out/people",
                         help="the folder to write (default: %(default)s)")  # fmt: skip
-    people.add_argument("--every", type=int, default=10, metavar="N",
-                        help="search every N-th frame of the input (default: %(default)s)")  # fmt: skip
     people.add_argument("--quiet", action="store_true", help="no progress bar")
     people.set_defaults(func=cmd_people)

@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from twistcap.keypoints.people import SEARCH_EVERY
 from twistcap.options import Checked, OptionError, option
 from twistcap.prepare.options import PrepareOptions
 from twistcap.run.options import RunOptions
@@ -142,10 +143,29 @@ class Input(Checked):
         resume_may_change=True,
     )
 
+    subject: Literal["likely", "largest", "centre", "alone"] | int | tuple[float, ...] = option(
+        "likely",
+        doc="input kind 'segment': who the subject is among the people found in every "
+        f"{SEARCH_EVERY}th frame, the others painted over and not matched: 'likely' (the "
+        "person in the most views through the most frames, nearest the capture centre), "
+        "'largest' (the largest in the images), 'centre' or [x, y] (the person nearest to the "
+        "capture centre or to that floor point in metres, when first found), an id of "
+        "`twistcap people`'s listing, or 'alone' (no search: the segmentation holds the most "
+        "prominent person)",
+        why="a recording with other people in it, or one without (faster)",
+    )
+
     def __post_init__(self) -> None:
         super().__post_init__()
         if not self.cameras:
             raise OptionError("cameras", "needs a table [input.cameras.<name>] per camera")
+        s = self.subject
+        if isinstance(s, tuple) and len(s) != 2:
+            raise OptionError("subject", f"a floor point is [x, y] in metres, got {list(s)}")
+        if isinstance(s, int) and s < 1:
+            raise OptionError("subject", f"a person's id is 1 or more, got {s}")
+        if self.kind != "segment" and s != "likely":
+            raise OptionError("subject", f"is chosen for input kind 'segment', not {self.kind!r}")
         need = {"masks": "masks"}.get(self.kind, "video")
         for name, cam in self.cameras.items():
             if not getattr(cam, need):

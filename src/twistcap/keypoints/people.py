@@ -42,6 +42,7 @@ LINK_M = 0.3  # a person's centre moves at most this far between frames...
 MAX_SPEED_M_S = 3.0  # ...plus this speed times the time since it was last placed
 MAX_GAP_S = 2.0  # a person unseen for longer is someone new when found again
 MIN_STATURE_M, MAX_STATURE_M = 0.5, 2.5  # a group of another height is not a person
+SEARCH_EVERY = 10  # input frames from one search for people to the next (and the last frame)
 _NAMES = MEDIAPIPE_POSE.names
 _HIPS = [_NAMES.index("left_hip"), _NAMES.index("right_hip")]
 _NOSE = _NAMES.index("nose")
@@ -209,3 +210,41 @@ def default_subject(people: list[Person], centre: Array) -> int:
     if not people:
         raise ValueError("nobody was found in two views at once")
     return min(people, key=lambda p: (-p.view_frames, p.floor_distance_m(centre))).id
+
+
+def first_placed(person: Person) -> tuple[int, Array] | None:
+    """The first frame the person's centre was triangulated in, and the centre there."""
+    for frame in sorted(person.groups):
+        if np.isfinite(person.groups[frame].centre).all():
+            return frame, person.groups[frame].centre
+    return None
+
+
+def choose_subject(
+    people: list[Person], rule: str | int | tuple[float, float], centre: Array,
+    mask_px: dict[int, float],
+) -> int:  # fmt: skip
+    """The subject's id by ``rule``: ``"likely"`` (:func:`default_subject`), ``"largest"``
+    (the largest mean mask in ``mask_px``, pixels per detection), ``"centre"`` or a floor
+    point ``(x, y)`` (m): the person nearest to it (the capture ``centre`` for ``"centre"``)
+    at the first frame anyone was placed, or an id. ``ValueError`` names what is missing."""
+    if not people:
+        raise ValueError("nobody was found in two views at once")
+    ids = [p.id for p in people]
+    if isinstance(rule, int):
+        if rule not in ids:
+            raise ValueError(f"person {rule} is not among the people found: {ids}")
+        return rule
+    if rule == "likely":
+        return default_subject(people, centre)
+    if rule == "largest":
+        return max(people, key=lambda p: (mask_px.get(p.id, 0.0), -p.id)).id
+    point = np.asarray(centre if rule == "centre" else rule, dtype=np.float64)
+    placed = {p.id: first_placed(p) for p in people}
+    starts = [fp[0] for fp in placed.values() if fp is not None]
+    if not starts:
+        raise ValueError("nobody was placed on the floor (no hips triangulated)")
+    at_start = [
+        (pid, fp[1]) for pid, fp in placed.items() if fp is not None and fp[0] == min(starts)
+    ]
+    return min(at_start, key=lambda e: (float(np.linalg.norm(e[1][:2] - point[:2])), e[0]))[0]

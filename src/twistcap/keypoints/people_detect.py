@@ -109,6 +109,14 @@ def distinct(detections: list[Detection]) -> list[Detection]:
     return kept
 
 
+def painted_over(image_bgr: Image, mask: Mask) -> Image:
+    """A copy of ``image_bgr`` with ``mask``'s pixels in the image's median colour (in black,
+    the painted shape's outline is found as a person), taken over every 4th row and column."""
+    out = image_bgr.copy()
+    out[mask] = np.median(image_bgr[::4, ::4].reshape(-1, 3), axis=0).astype(np.uint8)
+    return out
+
+
 class PeopleDetector:
     """Every person in single images (see the module's notes)."""
 
@@ -128,8 +136,7 @@ class PeopleDetector:
         if first is not None:
             size = 2 * ERASE_MARGIN_PX + 1
             painted = cv2.dilate(mask.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
-        image = frame_bgr.copy()
-        image[painted] = np.median(frame_bgr.reshape(-1, 3), axis=0).astype(np.uint8)
+        image = painted_over(frame_bgr, painted)
         for x0, y0 in tile_origins(H, W):
             tile = np.ascontiguousarray(image[y0 : y0 + TILE_PX, x0 : x0 + TILE_PX])
             d = _detection(*self._pose.process(tile), x0, y0)

@@ -9,7 +9,9 @@ and so are pairs whose two silhouettes face apart (the model outline's and the i
 inward normals 90 degrees or more apart: such a pair joins two different edges, e.g. a limb's
 inner side to the contour of its outer side where the gap to the body has closed, or a limb to
 the edge of a false blob beside it, the usual compatibility test of ICP); the rest get a Huber
-weight, ``1`` within ``HUBER_PX`` and ``HUBER_PX / d`` beyond. The thresholds were chosen, not
+weight, ``1`` within ``HUBER_PX`` and ``HUBER_PX / d`` beyond. Where another person hides the
+subject (the contour's ``hidden`` region), the subject's outline is not seen: outline vertices
+that project there are not matched. The thresholds were chosen, not
 tuned; docs/tracking.md gives the reasons.
 """
 
@@ -35,6 +37,25 @@ NORMAL_CHECK = True  # drop pairs whose silhouettes face apart (a constant; test
 
 
 @dataclass(frozen=True)
+class Hidden:
+    """Pixels of an image where the subject cannot be seen: ``bits`` ``(h, w)`` at ``origin``
+    ``(u0, v0)``."""
+
+    bits: NDArray[np.bool_]
+    origin: tuple[int, int]
+
+    def covers(self, pixels: Array) -> NDArray[np.bool_]:
+        """``(N,)`` whether each of ``pixels`` ``(N, 2)`` (continuous, pixel centres at whole
+        numbers) lies on a hidden pixel."""
+        uv = np.rint(np.asarray(pixels, dtype=np.float64)).astype(np.int64) - self.origin
+        h, w = self.bits.shape
+        ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        out = np.zeros(len(uv), dtype=bool)
+        out[ok] = self.bits[uv[ok, 1], uv[ok, 0]]
+        return out
+
+
+@dataclass(frozen=True)
 class ContourIndex:
     """An image contour with its nearest-point search grid (built once per frame and camera)
     and, if known, its unit tangents (zero rows where unknown), oriented as
@@ -45,9 +66,12 @@ class ContourIndex:
     pixels: Array  # (N, 2)
     grid: PointGrid
     tangents: Array | None = None  # (N, 2)
+    hidden: Hidden | None = None  # where someone else hides the subject: nothing is matched
 
     @classmethod
-    def build(cls, contour_pixels: NDArray, tangents: NDArray | None = None) -> ContourIndex:
+    def build(
+        cls, contour_pixels: NDArray, tangents: NDArray | None = None, hidden: Hidden | None = None
+    ) -> ContourIndex:
         px = np.asarray(contour_pixels, dtype=np.float64).reshape(-1, 2)
         if px.shape[0] == 0:
             raise ValueError("an image contour has no points (empty silhouette?)")
@@ -62,7 +86,7 @@ class ContourIndex:
             if not np.all(np.isfinite(t)):
                 bad = int(np.flatnonzero(~np.all(np.isfinite(t), axis=1))[0])
                 raise ValueError(f"an image contour's tangent {bad} is NaN or infinite: {t[bad]}")
-        return cls(px, PointGrid.build(px), t)
+        return cls(px, PointGrid.build(px), t, hidden)
 
     def moved_inward(self, offset_px: float) -> ContourIndex:
         """The contour with every pixel that has a tangent moved ``offset_px`` along its inward
@@ -76,7 +100,7 @@ class ContourIndex:
             return self
         t = self.tangents
         px = self.pixels + o * np.stack([t[:, 1], -t[:, 0]], axis=1)  # zero rows stay
-        return ContourIndex(px, PointGrid.build(px), t)
+        return ContourIndex(px, PointGrid.build(px), t, self.hidden)
 
     def tangents_or_zeros(self) -> Array:
         """``(N, 2)``: the tangents, or zero rows for a contour without them."""
@@ -162,6 +186,9 @@ def match_outline(
     ids, px, normals = model_outline_normals(
         camera, vertices_world, faces, raster, raster_camera, pixels, raster_pixels
     )
+    if contour.hidden is not None and ids.size:
+        seen = ~contour.hidden.covers(px)
+        ids, px, normals = ids[seen], px[seen], normals[seen]
     if ids.size == 0:
         z = np.zeros((0, 2))
         return Matches(np.zeros(0, np.int64), z, np.zeros(0), np.zeros(0), z, np.zeros(0, np.int64))

@@ -5,7 +5,10 @@ A camera sits a frame out (``CameraView.contour is None``) when its mask is miss
 empty (the person left the view), covers nearly the whole image (a failed background model), or
 leaves fewer than ``MIN_CONTOUR_PX`` contour pixels inside the image;
 the tracker then solves from the other cameras. Contour pixels on the image border are dropped:
-there the silhouette is cut by the image, not by the person's outline.
+there the silhouette is cut by the image, not by the person's outline. So are those within
+``HIDDEN_MARGIN_PX`` of where another person hides the subject (a view's ``hidden`` region, the
+other people's masks): there the silhouette is cut by someone in front, and the subject's outline
+behind is not matched either (:mod:`twistcap.silhouette.correspondences`).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from twistcap.silhouette.correspondences import ContourIndex
+from twistcap.silhouette.correspondences import ContourIndex, Hidden
 from twistcap.silhouette.outline import TANGENT_SIGMA_PX, boundary_pixels, boundary_tangents
 
 Mask = NDArray[np.bool_]
@@ -24,6 +27,7 @@ Mask = NDArray[np.bool_]
 FULL_FRACTION = 0.9  # a mask covering more of the image than this is not a person
 MIN_CONTOUR_PX = 20  # fewer contour pixels than this: too little to match against
 TANGENT_BORDER_PX = math.ceil(3 * TANGENT_SIGMA_PX) + 1  # no contour tangents this near a border
+HIDDEN_MARGIN_PX = 3  # the hidden region grown by this: two masks' edges meet within a few px
 
 
 @dataclass(frozen=True)
@@ -179,29 +183,60 @@ class CameraView:
     mask: CroppedMask | None
     contour: ContourIndex | None
     note: str = ""
+    hidden: CroppedMask | None = None  # where others hide the subject, grown by the margin
+
+    def seen(self, body: CroppedMask) -> CroppedMask:
+        """``body`` (a rendered mask of this camera's image) without the hidden pixels: the
+        part of it the silhouette can confirm or deny."""
+        if self.hidden is None or body.bits.size == 0:
+            return body
+        return CroppedMask(body.bits & ~self.hidden.region(body.origin, body.bits.shape),
+                           body.origin, body.image_size)  # fmt: skip
 
 
-def observe(mask: Mask | CroppedMask | None, note: str = "") -> CameraView:
-    """The view of a camera from its silhouette ``(H, W)`` (see the module docstring)."""
+def observe(
+    mask: Mask | CroppedMask | None, note: str = "", hidden: Mask | CroppedMask | None = None
+) -> CameraView:
+    """The view of a camera from its silhouette ``(H, W)`` and the pixels where other people
+    hide the subject, ``hidden`` (see the module docstring)."""
     if mask is None:
         return CameraView(None, None, note or "no mask")
     m = mask if isinstance(mask, CroppedMask) else CroppedMask.from_full(mask)
+    h = _hidden_region(hidden, m.image_size)
     W, H = m.image_size
     area = m.area
     if area == 0:
-        return CameraView(m, None, "empty mask (the person is not in view)")
+        return CameraView(m, None, "empty mask (the person is not in view)", h)
     if area > FULL_FRACTION * W * H:
-        return CameraView(m, None, f"the mask covers {100 * area / (W * H):.0f}% of the image")
+        msg = f"the mask covers {100 * area / (W * H):.0f}% of the image"
+        return CameraView(m, None, msg, h)
     local = boundary_pixels(m.bits)
     px = local + np.asarray(m.origin)
     inner = (px[:, 0] > 0) & (px[:, 0] < W - 1) & (px[:, 1] > 0) & (px[:, 1] < H - 1)
+    hid = None if h is None else Hidden(h.bits, h.origin)
+    if hid is not None:
+        inner &= ~hid.covers(px)
     px = px[inner]
     if px.shape[0] < MIN_CONTOUR_PX:
-        return CameraView(m, None, f"only {px.shape[0]} contour pixels inside the image")
+        return CameraView(m, None, f"only {px.shape[0]} contour pixels inside the image", h)
     tangents = boundary_tangents(m.bits, local[inner])
     # near a border that cuts the silhouette the smoothing sees background beyond the image:
     # those pixels are matched as rays
     b = TANGENT_BORDER_PX
     near = (px[:, 0] < b) | (px[:, 0] >= W - b) | (px[:, 1] < b) | (px[:, 1] >= H - b)
     tangents[near] = 0.0
-    return CameraView(m, ContourIndex.build(px, tangents))
+    return CameraView(m, ContourIndex.build(px, tangents, hid), "", h)
+
+
+def _hidden_region(
+    hidden: Mask | CroppedMask | None, image_size: tuple[int, int]
+) -> CroppedMask | None:
+    """``hidden`` as a cropped mask grown by :data:`HIDDEN_MARGIN_PX` (``None`` when empty)."""
+    if hidden is None:
+        return None
+    h = hidden if isinstance(hidden, CroppedMask) else CroppedMask.from_full(hidden)
+    if h.image_size != image_size:
+        raise ValueError(f"a hidden region of a {h.image_size} image for a {image_size} mask")
+    if h.area == 0:
+        return None
+    return h.grown(HIDDEN_MARGIN_PX)

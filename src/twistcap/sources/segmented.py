@@ -17,6 +17,12 @@ the detector's time for the frames already done, once.
 
 A frame in which the detector finds nobody makes that camera sit the frame out ("no person
 detected") and gives no keypoints.
+
+With the other people's regions (:class:`twistcap.keypoints.others.OtherPeople`, from a search
+of the recording), each frame has them painted over before the detector sees it, so that it
+holds the subject; they are cut from the mask and are the view's hidden region, where nothing
+is matched. A subject small in a view is segmented in a window around it
+(:meth:`~twistcap.keypoints.others.OtherPeople.window`). The cache records a digest of both.
 """
 
 from __future__ import annotations
@@ -33,8 +39,10 @@ from numpy.typing import NDArray
 
 from twistcap.camera import CameraRig
 from twistcap.keypoints.mediapipe_pose import MediaPipePose, detector_key
+from twistcap.keypoints.others import OtherPeople
+from twistcap.keypoints.people_detect import painted_over
 from twistcap.keypoints.sets import MEDIAPIPE_POSE, KeypointSet, no_detection
-from twistcap.silhouette.views import CameraView, observe
+from twistcap.silhouette.views import CameraView, CroppedMask, observe
 from twistcap.sources.files import VideoFrames
 
 Image = NDArray[np.uint8]
@@ -100,7 +108,9 @@ _OWN = re.compile(r"\d{6}\.(png|kp\.npy)")
 _TMP = re.compile(r"\d{6}\.tmp\.(png|npy)")
 
 
-def _cache_key(path: str, n_video: int, first: int, stride: int) -> dict[str, object]:
+def _cache_key(
+    path: str, n_video: int, first: int, stride: int, others: str = ""
+) -> dict[str, object]:
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -117,6 +127,7 @@ def _cache_key(path: str, n_video: int, first: int, stride: int) -> dict[str, ob
         "frames": n_video,
         "first": first,
         "stride": stride,
+        "others": others,
         **detector_key(),
     }
 
@@ -137,6 +148,7 @@ class SegmentedVideoSource:
         end: int | None = None,
         stride: int = 1,
         lengths: str = "error",
+        others: OtherPeople | None = None,
     ) -> None:
         from twistcap.keypoints.mediapipe_pose import INSTALL_HINT, mediapipe_available
 
@@ -145,14 +157,12 @@ class SegmentedVideoSource:
         self.rig = rig
         self.video = VideoFrames(rig, videos, first, end, stride, lengths)
         self.frames = self.video.frames
-        self.caches = {
-            c: DetectionCache(
-                Path(cache_dir) / c,
-                _cache_key(self.video.paths[c], self.video.n_video, first, stride),
-                (rig[c].width, rig[c].height),
-            )
-            for c in rig.names
-        }
+        self.others = others
+        self.caches = {}
+        for i, c in enumerate(rig.names):
+            digest = "" if others is None else others.key(i)
+            key = _cache_key(self.video.paths[c], self.video.n_video, first, stride, digest)
+            self.caches[c] = DetectionCache(Path(cache_dir) / c, key, (rig[c].width, rig[c].height))
         self._detectors: dict[str, MediaPipePose] = {}
         self._last: dict[str, int] = {}  # the frame each camera's detector saw last
         self._memo: tuple[int, list[CameraView], Array] | None = None
@@ -189,10 +199,31 @@ class SegmentedVideoSource:
             return None, kp, "no person detected"
         return mask, kp, ""
 
+    def _hidden(self, c: str, k: int) -> CroppedMask | None:
+        """Camera ``c``'s region of other people at frame ``k`` (``None``: nobody)."""
+        if self.others is None:
+            return None
+        return self.others.region(self.rig.names.index(c), self.frames[k])
+
     def _run(self, c: str, k: int, img: Image) -> tuple[Mask, Array]:
-        """The detector on frame ``k`` of camera ``c``, whose picture is ``img``."""
+        """The detector on frame ``k`` of camera ``c``, whose picture is ``img``, the other
+        people painted over and cut from the mask."""
+        hidden = self._hidden(c, k)
+        full = None if hidden is None else hidden.full()
+        if full is not None:
+            img = painted_over(img, full)
+        window = None if self.others is None else self.others.window(self.rig.names.index(c))
         t0 = time.perf_counter()
-        mask, kp = self._detectors[c].process(img)
+        if window is None:
+            mask, kp = self._detectors[c].process(img)
+        else:  # a subject small in the image: segmented in a window around it
+            x0, y0, x1, y1 = window
+            part, kp = self._detectors[c].process(np.ascontiguousarray(img[y0:y1, x0:x1]))
+            mask = np.zeros(img.shape[:2], dtype=bool)
+            mask[y0:y1, x0:x1] = part
+            kp[:, :2] += (x0, y0)
+        if full is not None:
+            mask = mask & ~full
         self.seconds_detecting += time.perf_counter() - t0
         self.frames_detected += 1
         self._last[c] = self.frames[k]
@@ -204,7 +235,7 @@ class SegmentedVideoSource:
         views, kps = [], []
         for c in self.rig.names:
             mask, kp, note = self._detect(c, k)
-            views.append(observe(mask, note))
+            views.append(observe(mask, note, self._hidden(c, k) if mask is not None else None))
             kps.append(kp)
         self._memo = (k, views, np.stack(kps))
         return views, self._memo[2]

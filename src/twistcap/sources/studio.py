@@ -81,6 +81,10 @@ class StudioSource:
             out.append(CroppedMask(r.mask, r.origin, (cam.width, cam.height)))
         return out
 
+    def hidden(self, k: int) -> list[CroppedMask | None]:
+        """Frame ``k``'s pixels per camera where someone else hides the subject (none here)."""
+        return [None] * len(self.rig)
+
     def _noisy(self, m: CroppedMask, k: int, c: int) -> CroppedMask:
         n = self.noise
         if n.mask_px == 0 and n.blobs == 0 and n.holes == 0:
@@ -110,7 +114,9 @@ class StudioSource:
             if k in self._views:
                 self._views.move_to_end(k)
                 return self._views[k]
-        views = [observe(self._noisy(m, k, c)) for c, m in enumerate(self.render(k))]
+        hidden = self.hidden(k)
+        views = [observe(self._noisy(m, k, c), hidden=h)
+                 for c, (m, h) in enumerate(zip(self.render(k), hidden, strict=True))]  # fmt: skip
         with self._lock:
             self._views[k] = views
             while len(self._views) > VIEW_CACHE_FRAMES:

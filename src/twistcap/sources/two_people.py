@@ -6,11 +6,16 @@ one of them; here it is the one with more pixels in that view, the most prominen
 such a detector tends to keep. When the second person walks between a camera and the subject,
 that camera's silhouette is hers. ``shows_other`` says, per frame and camera, whose silhouette
 the studio gave: the ground truth of which views are someone else's.
+
+With ``chosen=True`` the segmentation is told who the subject is, as a run that chooses its
+subject and paints the others over before segmenting: every camera's silhouette is the
+subject's visible part, and the second person's pixels are the view's hidden region.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,31 +43,45 @@ class TwoPeopleStudio(StudioSource):
         poses: Sequence[Pose],
         other: BodyModel,
         other_poses: Sequence[Pose],
+        chosen: bool = False,
     ) -> None:
         if len(other_poses) != len(poses):
             raise ValueError(f"{len(other_poses)} poses of the second person for {len(poses)} "
                              "frames of the subject")  # fmt: skip
         super().__init__(model, rig, poses)
         self.other, self.other_poses = other, list(other_poses)
+        self.chosen = chosen
+        self._memo: tuple[int, Any] | None = None
 
-    def _rendered(self, k: int) -> tuple[list[CroppedMask], NDArray[np.bool_]]:
+    def _rendered(
+        self, k: int
+    ) -> tuple[list[CroppedMask], NDArray[np.bool_], list[CroppedMask | None]]:
+        memo = self._memo  # views() asks for the masks and the hidden regions of one frame
+        if memo is not None and memo[0] == k:
+            return memo[1]
         subject_v = self.model.vertices(self.poses[k])
         verts = np.vstack([subject_v, self.other.vertices(self.other_poses[k])])
         faces = np.vstack([self.model.mesh.faces, self.other.mesh.faces + len(subject_v)])
         n_subject = len(self.model.mesh.faces)
-        masks, other_shown = [], []
+        masks, other_shown, hidden = [], [], []
         for cam in self.rig:
             r = rasterize(cam, verts, faces, crop=True)
             subject = (r.face >= 0) & (r.face < n_subject)
             other = r.face >= n_subject
-            pick = bool(other.sum() > subject.sum())
+            pick = bool(other.sum() > subject.sum()) and not self.chosen
             size = (cam.width, cam.height)
             masks.append(CroppedMask(other if pick else subject, r.origin, size).tight())
             other_shown.append(pick)
-        return masks, np.array(other_shown)
+            hidden.append(CroppedMask(other, r.origin, size).tight() if self.chosen else None)
+        out = (masks, np.array(other_shown), hidden)
+        self._memo = (k, out)
+        return out
 
     def render(self, k: int) -> list[CroppedMask]:
         return self._rendered(k)[0]
+
+    def hidden(self, k: int) -> list[CroppedMask | None]:
+        return self._rendered(k)[2]
 
     def shows_other(self) -> NDArray[np.bool_]:
         """``(N, C)`` whether frame k's silhouette in camera c is the second person's."""

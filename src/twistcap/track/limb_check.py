@@ -110,9 +110,11 @@ def check_limbs(model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[Ca
         rendered.append(model_px)
         if view.contour is None or mask is None:
             continue
-        ious[c] = iou(model_px, mask)
-        seg = face_segment[r.face[model_px.bits]]
-        off = ~mask.region(r.origin, r.face.shape)[model_px.bits]
+        seen_px = view.seen(model_px)  # what another person hides, no image can deny
+        ious[c] = iou(seen_px, mask)
+        seen = seen_px.bits[model_px.bits]
+        seg = face_segment[r.face[model_px.bits]][seen]
+        off = ~mask.region(r.origin, r.face.shape)[model_px.bits][seen]
         for i, limb in enumerate(limbs):
             on_limb = limb.segments[seg]
             total[i] += on_limb.sum()

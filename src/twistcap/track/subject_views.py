@@ -49,7 +49,8 @@ def subject_ious(predicted: Sequence[CroppedMask], views: Sequence[CameraView]) 
     for c, (body, view) in enumerate(zip(predicted, views, strict=True)):
         if view.contour is None or view.mask is None or body.area < MIN_JUDGED_PX:
             continue
-        out[c] = iou(CroppedMask(body.bits, body.origin, view.mask.image_size), view.mask)
+        body_c = CroppedMask(body.bits, body.origin, view.mask.image_size)
+        out[c] = iou(view.seen(body_c), view.mask)
     return out
 
 
@@ -85,7 +86,7 @@ def without_cameras(
         best = float(np.max(ious[np.isfinite(ious) & (np.arange(ious.size) != c)]))
         note = (f"{NOT_THE_SUBJECT}: its silhouette overlaps the body at the last frame's pose "
                 f"by IoU {ious[c]:.2f}, the best other camera's by {best:.2f}")  # fmt: skip
-        out[c] = CameraView(views[c].mask, None, note)
+        out[c] = CameraView(views[c].mask, None, note, views[c].hidden)
         if kp is not None:
             kp[c, :, 2] = 0.0
     return out, kp

@@ -1,0 +1,75 @@
+"""The subject of a recording chosen on purpose (``[input] subject``, input kind 'segment'):
+the recording is searched for people (:mod:`twistcap.app.people_search`), the subject picked
+by the rule (:func:`twistcap.keypoints.people.choose_subject`), and the others become the
+regions painted over before segmenting and not matched (:mod:`twistcap.keypoints.others`).
+The listing is written into the run folder as ``twistcap people`` writes it
+(``people/people.json`` and the pictures), with the subject chosen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from twistcap.app.inputs import source_end
+from twistcap.app.people import write_listing
+from twistcap.app.people_search import Search, search, search_frames
+from twistcap.calibration.check import common_point
+from twistcap.camera import CameraRig
+from twistcap.config import ConfigError, TrackConfig
+from twistcap.keypoints.others import OtherPeople
+from twistcap.keypoints.people import choose_subject
+
+PEOPLE_DIR = "people"  # in the run folder
+
+
+@dataclass(frozen=True)
+class SubjectChoice:
+    """The subject's id, the others' regions, what the summary says of them, and the search
+    they came from."""
+
+    subject: int
+    others: OtherPeople
+    described: dict[str, Any]
+    search: Search
+
+
+def choose_in_recording(cfg: TrackConfig, rig: CameraRig, out: Path, where: str,
+                        at_least: int = 1, progress: bool = False) -> SubjectChoice | None:  # fmt: skip
+    """The subject of ``cfg``'s recording (``None`` when ``[input] subject`` is 'alone' or the
+    input kind is not 'segment'); ``at_least`` frames as :func:`~twistcap.app.inputs.open_source`."""
+    inp = cfg.input
+    if inp.kind != "segment" or inp.subject == "alone":
+        return None
+    from twistcap.sources.files import VideoFrames
+
+    paths = {c: inp.cameras[c].video for c in rig.names}
+    end = source_end(cfg, at_least)
+    try:  # the checks of the videos the run makes, before the search reads them
+        video = VideoFrames(rig, paths, inp.first, end, inp.stride, inp.lengths)
+    except ValueError as e:
+        raise ConfigError(f"{where}: [input]: {e}") from None
+    n_video = video.n_video
+    video.close()
+    end = min(end or n_video, n_video)
+    frames = search_frames(inp.first, end - 1, n_video)
+    found = search(rig, paths, frames, inp.fps, where, Path(inp.cache or out / "detections"),
+                   progress)  # fmt: skip
+    rule = list(inp.subject) if isinstance(inp.subject, tuple) else inp.subject
+    head: dict[str, Any] = {"config": where, "subject_rule": rule}
+    try:
+        subject = choose_subject(found.people, inp.subject, common_point(rig), found.mask_px())
+    except ValueError as e:
+        write_listing(out / PEOPLE_DIR, rig, paths, found, None, head, where)
+        pictures = out / PEOPLE_DIR / "people.png"
+        raise ConfigError(f"{where}: [input] subject = {rule!r}: {e}; the people found are "
+                          f"in {pictures}; or set subject = 'alone'") from None  # fmt: skip
+    head["subject"] = subject
+    listing = write_listing(out / PEOPLE_DIR, rig, paths, found, subject, head, where)
+    sizes = [(cam.width, cam.height) for cam in rig]
+    described = {"subject": subject, "subject_rule": rule,
+                 "people_found": len(listing["people"]),
+                 "people_listing": f"{PEOPLE_DIR}/people.json"}  # fmt: skip
+    others = OtherPeople(found.found, found.owner, subject, sizes)
+    return SubjectChoice(subject, others, described, found)
