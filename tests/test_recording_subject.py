@@ -5,6 +5,7 @@ extra (MediaPipe)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 pytest.importorskip(
@@ -24,7 +25,7 @@ def _detection_mask(choice, frame, camera, person):
     owner = choice.search.owner[frame]
     (i,) = [i for (c, i), p in owner.items() if c == camera and p == person]
     d = choice.search.found[frame][camera][i]
-    return CroppedMask(d.mask, d.box[:2], (1080, 1920))
+    return CroppedMask(d.mask, d.box[:2], choice.others.image_sizes[camera])
 
 
 def test_the_person_behind_chosen_is_the_one_segmented(detections, tmp_path):  # noqa: F811
@@ -47,9 +48,67 @@ def test_the_person_behind_chosen_is_the_one_segmented(detections, tmp_path):  #
     hidden = views[cam01].hidden
     assert overlap(hidden, his)[0] > 0.95 * his.area  # he is painted over and hidden
     for cam in ("cam03", "cam04"):  # she is not in these views, and he is painted over there
-        v = views[rig.names.index(cam)]
-        him = _detection_mask(choice, 0, rig.names.index(cam), 1)
+        c = rig.names.index(cam)
+        him = _detection_mask(choice, 0, c, 1)
+        assert overlap(choice.others.region(c, 0), him)[0] > 0.95 * him.area
+        v = views[c]
         assert v.mask is None or overlap(v.mask, him)[0] < 0.05 * him.area
+
+
+def test_a_small_subject_is_segmented_in_its_window(detections, tmp_path, monkeypatch):  # noqa: F811
+    """The detector sees the window only, and its mask and landmarks land back in place."""
+    from twistcap.keypoints import mediapipe_pose
+
+    rig, cache, _, _ = detections
+    choice = choose_in_recording(example_config(cache, input={"subject": 2}), rig,
+                                 tmp_path / "run", "example", FRAMES)  # fmt: skip
+    cam01 = rig.names.index("cam01")
+    x0, y0, x1, y1 = choice.others.window(cam01, 0)
+    seen = []
+
+    def detect(self, image):  # a person in the window's middle, a landmark at its centre
+        seen.append(image.shape[:2])
+        h, w = image.shape[:2]
+        mask = np.zeros((h, w), bool)
+        mask[h // 4 : 3 * h // 4, w // 4 : 3 * w // 4] = True
+        kp = np.full((33, 3), [w / 2, h / 2, 0.9])
+        return mask, kp
+
+    monkeypatch.setattr(mediapipe_pose.MediaPipePose, "process", detect)
+    src = SegmentedVideoSource(rig, {"cam01": str(EXAMPLE / "cam01.mp4"), **{
+        c: str(EXAMPLE / f"{c}.mp4") for c in rig.names if c != "cam01"}},
+        tmp_path / "cache", end=1, others=choice.others)  # fmt: skip
+    view, kp = src.views(0)[cam01], src.keypoints(0)[cam01]
+    src.close()
+    assert (y1 - y0, x1 - x0) in seen
+    h, w = y1 - y0, x1 - x0
+    np.testing.assert_allclose(kp[0, :2], (x0 + w / 2, y0 + h / 2))
+    expected = np.zeros((1920, 1080), bool)
+    expected[y0 + h // 4 : y0 + 3 * h // 4, x0 + w // 4 : x0 + 3 * w // 4] = True
+    expected &= ~choice.others.region(cam01, 0).full()  # he is painted over and cut out
+    np.testing.assert_array_equal(view.mask.full(), expected)
+
+
+def test_a_longer_run_keeps_the_frames_a_shorter_one_segmented(detections, tmp_path):  # noqa: F811
+    rig, cache, _, _ = detections
+    videos = {c: str(EXAMPLE / f"{c}.mp4") for c in rig.names}
+    short = choose_in_recording(example_config(cache, input={"end": 3}), rig, tmp_path / "a",
+                                "example", 3)  # fmt: skip
+    longer = choose_in_recording(example_config(cache, input={"end": 15}), rig, tmp_path / "b",
+                                 "example", 15)  # fmt: skip
+    assert short.search.frames == [0, 10] and longer.search.frames == [0, 10, 20]
+    first = SegmentedVideoSource(rig, videos, tmp_path / "cache", end=3, others=short.others)
+    for k in range(3):
+        first.views(k)
+    first.close()
+    written = {f: f.stat().st_mtime_ns for f in (tmp_path / "cache" / "cam01").glob("0*")}
+    assert any(f.suffix == ".paint" for f in written)  # the person behind was painted over
+    second = SegmentedVideoSource(rig, videos, tmp_path / "cache", end=6, others=longer.others)
+    for k in range(6):
+        second.views(k)
+    second.close()
+    for f, t in written.items():  # read back, not segmented again
+        assert f.stat().st_mtime_ns == t, f
 
 
 def test_a_subject_that_is_not_there_is_named(detections, tmp_path):  # noqa: F811
@@ -63,3 +122,17 @@ def test_a_subject_that_is_not_there_is_named(detections, tmp_path):  # noqa: F8
     assert (tmp_path / "people" / "people.png").exists()
     assert choose_in_recording(example_config(cache, input={"subject": "alone"}), rig,
                                tmp_path, "track.toml") is None  # fmt: skip
+
+
+def test_a_resumed_run_keeps_its_subject(detections, tmp_path):  # noqa: F811
+    import json
+
+    rig, cache, _, _ = detections
+    cfg = example_config(cache)  # 'likely': person 1
+    assert choose_in_recording(cfg, rig, tmp_path, "example", FRAMES).subject == 1
+    listing = tmp_path / "people" / "people.json"
+    earlier = json.loads(listing.read_text())
+    assert earlier["subject"] == 1
+    listing.write_text(json.dumps({**earlier, "subject": 2}))  # as if the run had chosen her
+    assert choose_in_recording(cfg, rig, tmp_path, "example", FRAMES, resume=True).subject == 2
+    assert choose_in_recording(cfg, rig, tmp_path, "example", FRAMES).subject == 1  # a new run

@@ -108,7 +108,13 @@ def test_the_other_peoples_regions_at_and_between_searched_frames():
     # past the last searched frame: the last mask; the subject's own choice paints nobody else
     np.testing.assert_array_equal(others.region(0, 14).full(), others.region(0, 10).full())
     assert OtherPeople(found, {f: {(0, 0): 1} for f in (0, 10)}, 1, [size]).region(0, 5) is None
-    assert others.key(0) != OtherPeople(found, owner, subject=2, image_sizes=[size]).key(0)
+    # a frame's cache digest depends on the searched frames around it, and only on those
+    moved = {0: found[0], 10: [[subject_at[10], _det(310, 60, 50, 150), stray]]}
+    other_run = OtherPeople(moved, owner, subject=1, image_sizes=[size])
+    assert other_run.key(0, 0) == others.key(0, 0) != ""
+    assert other_run.key(0, 5) != others.key(0, 5)
+    longer = OtherPeople({**found, 20: found[10]}, {**owner, 20: owner[10]}, 1, [size])
+    assert [longer.key(0, k) for k in range(11)] == [others.key(0, k) for k in range(11)]
 
 
 def test_no_contour_pixel_lies_next_to_where_someone_else_hides_the_subject():
@@ -182,12 +188,14 @@ def test_a_small_subject_is_segmented_in_a_window_around_it():
     found = {f: [[small[f]]] for f in (0, 10)}
     owner = {f: {(0, 0): 1} for f in (0, 10)}
     m = round(WINDOW_MARGIN * 200)
-    x0, y0, x1, y1 = OtherPeople(found, owner, 1, [size]).window(0)
+    x0, y0, x1, y1 = OtherPeople(found, owner, 1, [size]).window(0, 5)
     assert (x0, y0, x1, y1) == (700 - m, 300 - m, 800 + m, 510 + m)  # both boxes, grown
     assert (x1 - x0) * (y1 - y0) < SMALL_SHARE * size[0] * size[1]
     large = {f: [[_det(200, 200, 500, 1400)]] for f in (0, 10)}
-    assert OtherPeople(large, owner, 1, [size]).window(0) is None  # the whole image
-    assert OtherPeople(found, owner, 2, [size]).window(0) is None  # subject 2 is not in view
+    assert OtherPeople(large, owner, 1, [size]).window(0, 5) is None  # the whole image
+    assert OtherPeople(found, owner, 2, [size]).window(0, 5) is None  # subject 2 is not in view
+    at_0 = OtherPeople(found, owner, 1, [size]).window(0, 0)  # a searched frame: its own box
+    assert at_0 == (700 - m, 300 - m, 760 + m, 500 + m)
 
 
 def test_a_camera_without_anyone_else_shares_the_cache_of_a_run_without_a_search():
@@ -196,4 +204,4 @@ def test_a_camera_without_anyone_else_shares_the_cache_of_a_run_without_a_search
     found = {f: [[him, her], [him]] for f in (0, 10)}
     owner = {f: {(0, 0): 1, (0, 1): 2, (1, 0): 1} for f in (0, 10)}
     others = OtherPeople(found, owner, 1, [size, size])
-    assert others.key(1) == "" and others.key(0) != ""
+    assert others.key(1, 5) == "" and others.key(0, 5) != ""

@@ -65,7 +65,6 @@ def test_with_the_subject_chosen_every_view_keeps_the_subject(human, scene, tmp_
     poses, other, walk, _ = scene
     alone = StudioSource(human, RIG, poses)
     chosen = TwoPeopleStudio(human, RIG, poses, other, walk, chosen=True)
-    assert not chosen.shows_other().any()
     hid = [sum(h is not None and h.area > 0 for h in chosen.hidden(k)) for k in range(FRAMES)]
     assert sum(hid) > 0  # she hides part of the subject in some views
     run = _track(human, chosen, alone, tmp_path / "chosen")

@@ -82,7 +82,9 @@ def pictures(rig: CameraRig, paths: dict[str, str], found: Search, where: str
     videos = open_videos(rig, paths, where)
     try:
         for pid, (frame, c, i) in sorted(found.largest().items(), key=lambda e: e[1]):
-            image = read_frame({rig.names[c]: videos[rig.names[c]]}, frame, where)[rig.names[c]]
+            image = read_frame({rig.names[c]: videos[rig.names[c]]}, frame)[rig.names[c]]
+            if image is None:  # read when it was searched: it is there
+                raise ConfigError(f"{where}: camera {rig.names[c]}'s video has no frame {frame}")
             d = found.found[frame][c][i]
             best[pid] = _Best(d.pixels, rig.names[c], frame, _picture(image, d))
     finally:
@@ -126,8 +128,8 @@ def write_listing(out: Path, rig: CameraRig, paths: dict[str, str], found: Searc
     """``people.json``, ``person_<id>.png`` and ``people.png`` in ``out``; returns the
     listing (``head``'s entries first)."""
     out.mkdir(parents=True, exist_ok=True)
-    for old in out.glob("person_*.png"):  # an earlier listing's
-        old.unlink()
+    for old in [*out.glob("person_*.png"), out / "people.png"]:  # an earlier listing's
+        old.unlink(missing_ok=True)
     centre = common_point(rig)  # the capture volume's centre
     best = pictures(rig, paths, found, where)
     for pid, b in best.items():
@@ -160,6 +162,9 @@ def list_people(config: Path, out: Path, progress: bool = False) -> dict[str, An
     for v in videos.values():
         v.release()
     end = min(cfg.input.end, n_video) if cfg.input.end else n_video
+    if cfg.input.first >= end:
+        raise ConfigError(f"{where}: [input] first = {cfg.input.first} is past the videos' "
+                          f"last frame ({n_video - 1}) or the range's end")  # fmt: skip
     frames = search_frames(cfg.input.first, end - 1, n_video)
     cache = Path(cfg.input.cache) if cfg.input.cache else None
     found = search(rig, paths, frames, cfg.input.fps, where, cache, progress)

@@ -86,20 +86,20 @@ def open_videos(rig: CameraRig, paths: dict[str, str], where: str) -> dict[str, 
     return videos
 
 
-def read_frame(videos: dict[str, cv2.VideoCapture], at: int, where: str) -> dict[str, np.ndarray]:
-    """Every camera's frame ``at`` (the videos read on from where they are, or set back)."""
-    out = {}
+def read_frame(videos: dict[str, cv2.VideoCapture], at: int) -> dict[str, np.ndarray | None]:
+    """Every camera's frame ``at`` (the videos read on from where they are, or set back);
+    ``None`` for a camera that cannot read it (a container that counts a frame too many)."""
+    out: dict[str, np.ndarray | None] = {}
     for cam, video in videos.items():
         if int(video.get(cv2.CAP_PROP_POS_FRAMES)) > at:
             video.set(cv2.CAP_PROP_POS_FRAMES, at)
         ok = True
         while ok and int(video.get(cv2.CAP_PROP_POS_FRAMES)) < at:
             ok = video.grab()
+        image = None
         if ok:
             ok, image = video.read()
-        if not ok:
-            raise ConfigError(f"{where}: camera {cam}'s video has no frame {at}")
-        out[cam] = image
+        out[cam] = image if ok else None
     return out
 
 
@@ -108,7 +108,7 @@ def search(rig: CameraRig, paths: dict[str, str], frames: list[int], fps: float,
     """The people of ``frames`` in the videos ``paths`` (see the module docstring)."""
     from tqdm import tqdm
 
-    store = _Store(cache / SEARCH_DIR, _key(paths)) if cache is not None else None
+    store = _Store(cache / SEARCH_DIR, _key(rig, paths)) if cache is not None else None
     videos = open_videos(rig, paths, where)
     detector: PeopleDetector | None = None
     people: list[Person] = []
@@ -119,10 +119,11 @@ def search(rig: CameraRig, paths: dict[str, str], frames: list[int], fps: float,
         for frame in tqdm(frames, desc="people", unit="frame", disable=not progress):
             dets = store.get(frame, len(rig)) if store is not None else None
             if dets is None:
-                images = read_frame(videos, frame, where)
+                images = read_frame(videos, frame)
                 detector = detector or PeopleDetector()
                 t0 = time.perf_counter()
-                dets = [detector.detect(images[cam]) for cam in rig.names]
+                dets = [[] if (im := images[cam]) is None else detector.detect(im)
+                        for cam in rig.names]  # fmt: skip
                 seconds, searched = seconds + time.perf_counter() - t0, searched + 1
                 if store is not None:
                     store.put(frame, dets)
@@ -140,7 +141,7 @@ def search(rig: CameraRig, paths: dict[str, str], frames: list[int], fps: float,
     return Search(list(frames), found, people, owner, per_frame)
 
 
-def _key(paths: dict[str, str]) -> dict[str, Any]:
+def _key(rig: CameraRig, paths: dict[str, str]) -> dict[str, Any]:
     from importlib.metadata import PackageNotFoundError, version
 
     from twistcap.keypoints import people_detect
@@ -150,10 +151,10 @@ def _key(paths: dict[str, str]) -> dict[str, Any]:
         mp_version = version("mediapipe")
     except PackageNotFoundError:
         mp_version = "not installed"
-    videos = {}
-    for c, p in sorted(paths.items()):
-        st = Path(p).stat()
-        videos[c] = [str(Path(p).resolve()), st.st_size, st.st_mtime_ns]
+    videos = []  # in the rig's order: a frame's detections are stored by camera index
+    for c in rig.names:
+        st = Path(paths[c]).stat()
+        videos.append([c, str(Path(paths[c]).resolve()), st.st_size, st.st_mtime_ns])
     tiles = [people_detect.TILE_PX, people_detect.TILE_STEP, people_detect.ERASE_MARGIN_PX,
              people_detect.MIN_PERSON_PX, people_detect.MIN_VISIBILITY,
              people_detect.MAX_PAINTED_SHARE, people_detect.SAME_PERSON_SHARE]  # fmt: skip

@@ -36,9 +36,12 @@ class SubjectChoice:
 
 
 def choose_in_recording(cfg: TrackConfig, rig: CameraRig, out: Path, where: str,
-                        at_least: int = 1, progress: bool = False) -> SubjectChoice | None:  # fmt: skip
+                        at_least: int = 1, progress: bool = False, resume: bool = False
+                        ) -> SubjectChoice | None:  # fmt: skip
     """The subject of ``cfg``'s recording (``None`` when ``[input] subject`` is 'alone' or the
-    input kind is not 'segment'); ``at_least`` frames as :func:`~twistcap.app.inputs.open_source`."""
+    input kind is not 'segment'); ``at_least`` frames as :func:`~twistcap.app.inputs.open_source`.
+    A resumed run keeps the subject its listing in ``out`` names (a longer search could make
+    another person the likely or the largest one)."""
     inp = cfg.input
     if inp.kind != "segment" or inp.subject == "alone":
         return None
@@ -58,13 +61,17 @@ def choose_in_recording(cfg: TrackConfig, rig: CameraRig, out: Path, where: str,
                    progress)  # fmt: skip
     rule = list(inp.subject) if isinstance(inp.subject, tuple) else inp.subject
     head: dict[str, Any] = {"config": where, "subject_rule": rule}
+    earlier = _earlier_subject(out) if resume else None
     try:
-        subject = choose_subject(found.people, inp.subject, common_point(rig), found.mask_px())
+        subject = choose_subject(found.people, earlier or inp.subject, common_point(rig),
+                                 found.mask_px())  # fmt: skip
     except ValueError as e:
         write_listing(out / PEOPLE_DIR, rig, paths, found, None, head, where)
-        pictures = out / PEOPLE_DIR / "people.png"
-        raise ConfigError(f"{where}: [input] subject = {rule!r}: {e}; the people found are "
-                          f"in {pictures}; or set subject = 'alone'") from None  # fmt: skip
+        searched = f"frames {frames[0]}-{frames[-1]}" if frames else "no frames"
+        seen = f"the people found are in {out / PEOPLE_DIR / 'people.png'}" if found.people else (
+            "the videos may show no one in two views at once")  # fmt: skip
+        raise ConfigError(f"{where}: [input] subject = {rule!r}: {e} (searched {searched}); "
+                          f"{seen}; or set subject = 'alone'") from None  # fmt: skip
     head["subject"] = subject
     listing = write_listing(out / PEOPLE_DIR, rig, paths, found, subject, head, where)
     sizes = [(cam.width, cam.height) for cam in rig]
@@ -73,3 +80,14 @@ def choose_in_recording(cfg: TrackConfig, rig: CameraRig, out: Path, where: str,
                  "people_listing": f"{PEOPLE_DIR}/people.json"}  # fmt: skip
     others = OtherPeople(found.found, found.owner, subject, sizes)
     return SubjectChoice(subject, others, described, found)
+
+
+def _earlier_subject(out: Path) -> int | None:
+    """The subject an earlier run in ``out`` tracked, from its listing (``None``: none)."""
+    import json
+
+    try:
+        subject = json.loads((out / PEOPLE_DIR / "people.json").read_text()).get("subject")
+    except (OSError, ValueError):
+        return None
+    return subject if isinstance(subject, int) and subject > 0 else None

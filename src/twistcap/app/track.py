@@ -52,7 +52,7 @@ def run_track(
     body = open_body(cfg)  # before begin(), which may clear an earlier run's preparation
     resuming = begin(out, cfg, resume, [out])
     need = frames_needed(cfg.preparation, cfg.input.has_keypoints, cfg.initial_pose.pose == "auto")
-    choice = choose_in_recording(cfg, rig, out, where, need, progress)
+    choice = choose_in_recording(cfg, rig, out, where, need, progress, resuming)
     source = open_source(cfg, rig, out, where, need, choice and choice.others)
     try:  # the videos and the detectors are closed however the run ends
         try:

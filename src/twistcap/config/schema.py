@@ -149,7 +149,8 @@ class Input(Checked):
         f"{SEARCH_EVERY}th frame, the others painted over and not matched: 'likely' (the "
         "person in the most views through the most frames, nearest the capture centre), "
         "'largest' (the largest in the images), 'centre' or [x, y] (the person nearest to the "
-        "capture centre or to that floor point in metres, when first found), an id of "
+        "capture centre or to that floor point in metres, among those placed at the first "
+        "frame anyone is), an id of "
         "`twistcap people`'s listing, or 'alone' (no search: the segmentation holds the most "
         "prominent person)",
         why="a recording with other people in it, or one without (faster)",

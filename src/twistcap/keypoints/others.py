@@ -14,10 +14,10 @@ Detections that no other view confirmed are left alone: they may be the subject'
 two.
 
 A subject far from a camera is too small in its whole image for MediaPipe's detector (the
-search finds such people in tiles). So each camera has a window: the box around the subject's
-detections at every searched frame, grown by :data:`WINDOW_MARGIN` of its height; when it
-covers less than :data:`SMALL_SHARE` of the image, the subject is segmented in that window, an
-image of its own, else in the whole image.
+search finds such people in tiles). So each camera and frame has a window: the box around the
+subject's detections at the searched frames around it, grown by :data:`WINDOW_MARGIN` of its
+height; when it covers less than :data:`SMALL_SHARE` of the image, the subject is segmented in
+that window, an image of its own, else in the whole image.
 """
 
 from __future__ import annotations
@@ -72,21 +72,25 @@ class OtherPeople:
             self._others[f] = per_camera
             self._subject[f] = own
 
+    def _around(self, frame: int) -> list[int]:
+        """The searched frames ``frame``'s regions come from: itself if searched, else the
+        last searched before it and the first after it (either, at the ends)."""
+        j = bisect.bisect_right(self.frames, frame) - 1
+        if j >= 0 and self.frames[j] == frame:
+            return [frame]
+        return [self.frames[i] for i in (j, j + 1) if 0 <= i < len(self.frames)]
+
     def region(self, c: int, frame: int) -> CroppedMask | None:
         """Camera ``c``'s region of the other people at input ``frame`` (``None``: nobody)."""
-        j = bisect.bisect_right(self.frames, frame) - 1
-        prev = self.frames[j] if j >= 0 else None
-        nxt = self.frames[j + 1] if j + 1 < len(self.frames) and prev != frame else None
-        around = [f for f in (prev, nxt) if f is not None]
-        before = self._others[prev][c] if prev is not None else {}
-        after = self._others[nxt][c] if nxt is not None else {}
-        people = sorted(set(before) | set(after))
+        around = self._around(frame)
+        per_frame = [self._others[f][c] for f in around]
+        people = sorted(set().union(*per_frame))
         if not people:
             return None
         W, H = self.image_sizes[c]
         out = np.zeros((H, W), dtype=bool)
         for p in people:
-            _sweep(out, before.get(p), after.get(p))
+            _sweep(out, *(d.get(p) for d in per_frame + [{}] * (2 - len(per_frame))))
         for f in around:  # the subject's own pixels there are the subject's, in front
             d = self._subject[f][c]
             if d is not None:
@@ -94,10 +98,11 @@ class OtherPeople:
                 out[y0:y1, x0:x1] &= ~d.mask
         return CroppedMask.from_full(out)
 
-    def window(self, c: int) -> tuple[int, int, int, int] | None:
-        """Camera ``c``'s window ``(x0, y0, x1, y1)`` to segment the subject in, or ``None``:
-        the whole image (see the module docstring)."""
-        boxes = np.array([d.box for f in self.frames if (d := self._subject[f][c]) is not None])
+    def window(self, c: int, frame: int) -> tuple[int, int, int, int] | None:
+        """Camera ``c``'s window ``(x0, y0, x1, y1)`` to segment the subject in at input
+        ``frame``, or ``None``: the whole image (see the module docstring)."""
+        subject = [self._subject[f][c] for f in self._around(frame)]
+        boxes = np.array([d.box for d in subject if d is not None])
         if not len(boxes):
             return None
         W, H = self.image_sizes[c]
@@ -109,18 +114,22 @@ class OtherPeople:
             return None
         return int(x0), int(y0), int(x1), int(y1)
 
-    def key(self, c: int) -> str:
-        """A digest of camera ``c``'s regions at every searched frame and its window (for the
-        caches of what was segmented with them); empty when there are neither, as with nobody
-        else in the recording."""
-        if self.window(c) is None and not any(self._others[f][c] for f in self.frames):
+    def key(self, c: int, frame: int) -> str:
+        """A digest of what camera ``c``'s segmentation at input ``frame`` depends on: the
+        detections its region and window come from (for the cache of that frame); empty when
+        there is neither, as with nobody else in the recording. A longer run of the same
+        recording gives the same digests to the frames both track."""
+        around = self._around(frame)
+        window = self.window(c, frame)
+        if window is None and not any(self._others[f][c] for f in around):
             return ""
-        h = hashlib.sha256(f"{self.subject}:{GROW_FRACTION}:{self.window(c)}".encode())
-        for f in self.frames:
-            for pid, d in sorted(self._others[f][c].items()):
+        h = hashlib.sha256(f"{self.subject}:{GROW_FRACTION}:{window}".encode())
+        for f in around:
+            own = self._subject[f][c]
+            for pid, d in sorted(self._others[f][c].items()) + [(0, own)] * (own is not None):
                 h.update(f"{f}:{pid}:{d.box}".encode())
                 h.update(np.packbits(d.mask).tobytes())
-        return h.hexdigest()
+        return h.hexdigest()[:16]
 
 
 def _sweep(out: Mask, a: Detection | None, b: Detection | None) -> None:

@@ -157,20 +157,31 @@ def iou(a: CroppedMask, b: CroppedMask) -> float:
     return 1.0 if union == 0 else inter / union
 
 
-def grown_iou(model: CroppedMask, observed: CroppedMask, px: float) -> float:
+def _cut(m: CroppedMask, hidden: CroppedMask | None) -> CroppedMask:
+    """``m`` without the pixels of ``hidden`` (``m`` itself when there are none)."""
+    if hidden is None or m.bits.size == 0:
+        return m
+    return CroppedMask(m.bits & ~hidden.region(m.origin, m.bits.shape), m.origin, m.image_size)
+
+
+def grown_iou(
+    model: CroppedMask, observed: CroppedMask, px: float, hidden: CroppedMask | None = None
+) -> float:
     """The IoU of ``observed`` and ``model`` grown by ``px`` pixels (shrunk if negative), for a
     fractional ``px`` the IoU of the soft mask that blends the model grown by the two whole
     radii around it (``(1 - f)`` of the nearer to zero, ``f`` of the farther, ``f`` the
     fraction): its intersection and union are those blends of the two masks', so the score
     moves smoothly with ``px`` (a mask's edge moves by whole pixels). 1.0 when both are
-    empty."""
+    empty. ``hidden`` pixels are left out of both masks, after the growing."""
     if not np.isfinite(px):
         raise ValueError(f"a mask can only grow by a finite number of pixels, got {px}")
     near = float(np.trunc(px))
     f = abs(px - near)
-    inter, union = overlap(model.grown(near), observed)
+    observed = _cut(observed, hidden)
+    inter, union = overlap(_cut(model.grown(near), hidden), observed)
     if f > 0:
-        far_i, far_u = overlap(model.grown(near + np.copysign(1.0, px)), observed)
+        far = _cut(model.grown(near + np.copysign(1.0, px)), hidden)
+        far_i, far_u = overlap(far, observed)
         inter, union = (1 - f) * inter + f * far_i, (1 - f) * union + f * far_u
     return 1.0 if union == 0 else float(inter / union)
 
@@ -186,12 +197,9 @@ class CameraView:
     hidden: CroppedMask | None = None  # where others hide the subject, grown by the margin
 
     def seen(self, body: CroppedMask) -> CroppedMask:
-        """``body`` (a rendered mask of this camera's image) without the hidden pixels: the
-        part of it the silhouette can confirm or deny."""
-        if self.hidden is None or body.bits.size == 0:
-            return body
-        return CroppedMask(body.bits & ~self.hidden.region(body.origin, body.bits.shape),
-                           body.origin, body.image_size)  # fmt: skip
+        """``body`` (a mask of this camera's image: the rendered body, or the silhouette
+        itself) without the hidden pixels: the part the image can confirm or deny."""
+        return _cut(body, self.hidden)
 
 
 def observe(

@@ -22,7 +22,9 @@ With the other people's regions (:class:`twistcap.keypoints.others.OtherPeople`,
 of the recording), each frame has them painted over before the detector sees it, so that it
 holds the subject; they are cut from the mask and are the view's hidden region, where nothing
 is matched. A subject small in a view is segmented in a window around it
-(:meth:`~twistcap.keypoints.others.OtherPeople.window`). The cache records a digest of both.
+(:meth:`~twistcap.keypoints.others.OtherPeople.window`). Each cached frame records a digest of
+both (``<frame:06d>.paint``, none when nothing was painted): a frame segmented with other
+regions is computed again, and a longer run keeps the frames it shares with a shorter one.
 """
 
 from __future__ import annotations
@@ -78,9 +80,20 @@ class DetectionCache:
     def _paths(self, frame: int) -> tuple[Path, Path]:
         return self.folder / f"{frame:06d}.png", self.folder / f"{frame:06d}.kp.npy"
 
-    def get(self, frame: int) -> tuple[Mask, Array] | None:
+    def _painted(self, frame: int) -> str:
+        """The digest of what was painted over in ``frame`` ("" when nothing was)."""
+        path = self.folder / f"{frame:06d}.paint"
+        try:
+            return path.read_text() if path.exists() else ""
+        except OSError:
+            return "unreadable"
+
+    def get(self, frame: int, painted: str = "") -> tuple[Mask, Array] | None:
+        """The cached mask and landmarks of ``frame``, segmented with ``painted`` (the digest
+        of the other people painted over, :meth:`~twistcap.keypoints.others.OtherPeople.key`);
+        ``None`` when there are none of those."""
         mpath, kpath = self._paths(frame)
-        if not (mpath.exists() and kpath.exists()):
+        if not (mpath.exists() and kpath.exists()) or self._painted(frame) != painted:
             return None
         img = cv2.imread(str(mpath), cv2.IMREAD_GRAYSCALE)
         try:
@@ -92,8 +105,14 @@ class DetectionCache:
             return None  # unreadable or foreign: computed again
         return img > 127, kp
 
-    def put(self, frame: int, mask: Mask, kp: Array) -> None:
+    def put(self, frame: int, mask: Mask, kp: Array, painted: str = "") -> None:
         mpath, kpath = self._paths(frame)
+        mpath.unlink(missing_ok=True)  # the frame counts as cached once its mask is written
+        paint = self.folder / f"{frame:06d}.paint"
+        if painted:
+            paint.write_text(painted)
+        else:
+            paint.unlink(missing_ok=True)
         tmp_m = mpath.with_name(mpath.stem + ".tmp.png")
         if not cv2.imwrite(str(tmp_m), mask.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_BILEVEL, 1]):
             raise OSError(f"{tmp_m}: cannot write the cached mask")
@@ -103,14 +122,12 @@ class DetectionCache:
         os.replace(tmp_m, mpath)  # the mask last: a frame counts as cached once both exist
 
 
-CACHE_FORMAT = 1  # bump when what is cached, or how masks are made, changes
-_OWN = re.compile(r"\d{6}\.(png|kp\.npy)")
+CACHE_FORMAT = 2  # bump when what is cached, or how masks are made, changes
+_OWN = re.compile(r"\d{6}\.(png|kp\.npy|paint)")
 _TMP = re.compile(r"\d{6}\.tmp\.(png|npy)")
 
 
-def _cache_key(
-    path: str, n_video: int, first: int, stride: int, others: str = ""
-) -> dict[str, object]:
+def _cache_key(path: str, n_video: int, first: int, stride: int) -> dict[str, object]:
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -127,7 +144,6 @@ def _cache_key(
         "frames": n_video,
         "first": first,
         "stride": stride,
-        "others": others,
         **detector_key(),
     }
 
@@ -159,9 +175,8 @@ class SegmentedVideoSource:
         self.frames = self.video.frames
         self.others = others
         self.caches = {}
-        for i, c in enumerate(rig.names):
-            digest = "" if others is None else others.key(i)
-            key = _cache_key(self.video.paths[c], self.video.n_video, first, stride, digest)
+        for c in rig.names:
+            key = _cache_key(self.video.paths[c], self.video.n_video, first, stride)
             self.caches[c] = DetectionCache(Path(cache_dir) / c, key, (rig[c].width, rig[c].height))
         self._detectors: dict[str, MediaPipePose] = {}
         self._last: dict[str, int] = {}  # the frame each camera's detector saw last
@@ -174,7 +189,7 @@ class SegmentedVideoSource:
 
     def _detect(self, c: str, k: int) -> tuple[Mask | None, Array, str]:
         frame = self.frames[k]
-        hit = self.caches[c].get(frame)
+        hit = self.caches[c].get(frame, self._painted(c, k))
         if hit is not None:
             mask, kp = hit
         else:
@@ -194,10 +209,16 @@ class SegmentedVideoSource:
                 mask, kp = self._run(c, k, img)
             finally:
                 self._detectors[c].release_stderr()  # also when Ctrl-C stops the replay
-            self.caches[c].put(frame, mask, kp)
+            self.caches[c].put(frame, mask, kp, self._painted(c, k))
         if not mask.any() and not np.any(kp[:, 2] > 0):
             return None, kp, "no person detected"
         return mask, kp, ""
+
+    def _painted(self, c: str, k: int) -> str:
+        """The digest of what camera ``c``'s frame ``k`` is segmented with ("" for nothing)."""
+        if self.others is None:
+            return ""
+        return self.others.key(self.rig.names.index(c), self.frames[k])
 
     def _hidden(self, c: str, k: int) -> CroppedMask | None:
         """Camera ``c``'s region of other people at frame ``k`` (``None``: nobody)."""
@@ -212,7 +233,9 @@ class SegmentedVideoSource:
         full = None if hidden is None else hidden.full()
         if full is not None:
             img = painted_over(img, full)
-        window = None if self.others is None else self.others.window(self.rig.names.index(c))
+        window = None
+        if self.others is not None:
+            window = self.others.window(self.rig.names.index(c), self.frames[k])
         t0 = time.perf_counter()
         if window is None:
             mask, kp = self._detectors[c].process(img)

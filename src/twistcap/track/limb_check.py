@@ -111,7 +111,7 @@ def check_limbs(model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[Ca
         if view.contour is None or mask is None:
             continue
         seen_px = view.seen(model_px)  # what another person hides, no image can deny
-        ious[c] = iou(seen_px, mask)
+        ious[c] = iou(seen_px, view.seen(mask))
         seen = seen_px.bits[model_px.bits]
         seg = face_segment[r.face[model_px.bits]][seen]
         off = ~mask.region(r.origin, r.face.shape)[model_px.bits][seen]

@@ -83,7 +83,7 @@ def mean_iou(
                 continue
             r = rasterize(cam, verts, model.mesh.faces, crop=True)
             rendered = CroppedMask(r.mask, r.origin, (cam.width, cam.height))
-            scores.append(grown_iou(view.seen(rendered), view.mask, grow_px))
+            scores.append(grown_iou(rendered, view.mask, grow_px, view.hidden))
     if not scores:
         raise ValueError("no camera view with a silhouette to fit the body to")
     return float(np.mean(scores))

@@ -47,10 +47,11 @@ def subject_ious(predicted: Sequence[CroppedMask], views: Sequence[CameraView]) 
     the body in view to judge."""
     out = np.full(len(views), np.nan)
     for c, (body, view) in enumerate(zip(predicted, views, strict=True)):
-        if view.contour is None or view.mask is None or body.area < MIN_JUDGED_PX:
+        if view.contour is None or view.mask is None:
             continue
-        body_c = CroppedMask(body.bits, body.origin, view.mask.image_size)
-        out[c] = iou(view.seen(body_c), view.mask)
+        seen = view.seen(CroppedMask(body.bits, body.origin, view.mask.image_size))
+        if seen.area >= MIN_JUDGED_PX:  # what others hide of the body is not judged
+            out[c] = iou(seen, view.seen(view.mask))
     return out
 
 
