@@ -136,3 +136,41 @@ def test_a_resumed_run_keeps_its_subject(detections, tmp_path):  # noqa: F811
     listing.write_text(json.dumps({**earlier, "subject": 2}))  # as if the run had chosen her
     assert choose_in_recording(cfg, rig, tmp_path, "example", FRAMES, resume=True).subject == 2
     assert choose_in_recording(cfg, rig, tmp_path, "example", FRAMES).subject == 1  # a new run
+
+
+def test_a_detection_that_follows_someone_else_is_made_again_with_them_painted_over(
+    detections,  # noqa: F811
+    tmp_path,
+    monkeypatch,
+):
+    from twistcap.keypoints import mediapipe_pose
+
+    rig, cache, _, _ = detections
+    choice = choose_in_recording(example_config(cache), rig, tmp_path / "run", "example", FRAMES)
+    cam01 = rig.names.index("cam01")
+    hers = choice.others.region(cam01, 0).full()
+    his = _detection_mask(choice, 0, cam01, 1).full()
+    calls, resets = [], []
+
+    def detect(self, image):  # follows her while she is in the picture
+        painted = np.ptp(image[hers], axis=0).max() == 0  # one flat colour over her
+        calls.append(painted)
+        mask = (his if painted else hers) if image.shape[:2] == hers.shape else None
+        kp = np.full((33, 3), [1.0, 2.0, 0.9])
+        return (np.zeros(image.shape[:2], bool) if mask is None else mask.copy()), kp
+
+    real_reset = mediapipe_pose.MediaPipePose.reset
+    monkeypatch.setattr(mediapipe_pose.MediaPipePose, "process", detect)
+    monkeypatch.setattr(mediapipe_pose.MediaPipePose, "reset",
+                        lambda self: (resets.append(1), real_reset(self)))  # fmt: skip
+    from twistcap.camera import CameraRig
+
+    assert cam01 == 0  # so that the rig of cam01 alone indexes the regions as the whole one
+    alone = CameraRig((rig[cam01],))
+    src = SegmentedVideoSource(alone, {"cam01": str(EXAMPLE / "cam01.mp4")}, tmp_path / "cache",
+                               end=1, others=choice.others)  # fmt: skip
+    view = src.views(0)[0]
+    assert src.frames_repainted == 1
+    src.close()
+    assert calls == [False, True] and len(resets) == 2  # the first frame's, and the new start
+    np.testing.assert_array_equal(view.mask.full(), his & ~hers)  # his, what she hides cut

@@ -19,12 +19,15 @@ A frame in which the detector finds nobody makes that camera sit the frame out (
 detected") and gives no keypoints.
 
 With the other people's regions (:class:`twistcap.keypoints.others.OtherPeople`, from a search
-of the recording), each frame has them painted over before the detector sees it, so that it
-holds the subject; they are cut from the mask and are the view's hidden region, where nothing
-is matched. A subject small in a view is segmented in a window around it
+of the recording), a frame whose mask lies more on them than off it (the detector followed
+someone else) is detected again from a reset, with them painted over, so that it finds the
+subject. Painting is kept to those frames: the detector's result depends on every pixel
+around the person it follows, and a painted patch next to the subject changes it. The regions
+are cut from the mask and are the view's hidden region, where nothing is matched. A subject
+small in a view is segmented in a window around it
 (:meth:`~twistcap.keypoints.others.OtherPeople.window`). Each cached frame records a digest of
-both (``<frame:06d>.paint``, none when nothing was painted): a frame segmented with other
-regions is computed again, and a longer run keeps the frames it shares with a shorter one.
+the regions and the window (``<frame:06d>.paint``, none without them): a frame segmented with
+others is computed again, and a longer run keeps the frames it shares with a shorter one.
 """
 
 from __future__ import annotations
@@ -122,6 +125,7 @@ class DetectionCache:
         os.replace(tmp_m, mpath)  # the mask last: a frame counts as cached once both exist
 
 
+SOMEONE_ELSE_SHARE = 0.5  # a mask more on the other people's region than off it is theirs
 CACHE_FORMAT = 2  # bump when what is cached, or how masks are made, changes
 _OWN = re.compile(r"\d{6}\.(png|kp\.npy|paint)")
 _TMP = re.compile(r"\d{6}\.tmp\.(png|npy)")
@@ -183,6 +187,7 @@ class SegmentedVideoSource:
         self._memo: tuple[int, list[CameraView], Array] | None = None
         self.seconds_detecting = 0.0
         self.frames_detected = 0
+        self.frames_repainted = 0  # detections made again with the other people painted over
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -227,29 +232,39 @@ class SegmentedVideoSource:
         return self.others.region(self.rig.names.index(c), self.frames[k])
 
     def _run(self, c: str, k: int, img: Image) -> tuple[Mask, Array]:
-        """The detector on frame ``k`` of camera ``c``, whose picture is ``img``, the other
-        people painted over and cut from the mask."""
+        """The detector on frame ``k`` of camera ``c``, whose picture is ``img``; when its mask
+        lies on another person, again from a reset on the picture with them painted over. The
+        other people are cut from the mask."""
         hidden = self._hidden(c, k)
         full = None if hidden is None else hidden.full()
-        if full is not None:
-            img = painted_over(img, full)
         window = None
         if self.others is not None:
             window = self.others.window(self.rig.names.index(c), self.frames[k])
         t0 = time.perf_counter()
-        if window is None:
-            mask, kp = self._detectors[c].process(img)
-        else:  # a subject small in the image: segmented in a window around it
-            x0, y0, x1, y1 = window
-            part, kp = self._detectors[c].process(np.ascontiguousarray(img[y0:y1, x0:x1]))
-            mask = np.zeros(img.shape[:2], dtype=bool)
-            mask[y0:y1, x0:x1] = part
-            kp[:, :2] += (x0, y0)
+        mask, kp = self._process(c, img, window)
+        on_others = 0 if full is None else int((mask & full).sum())
+        if on_others > SOMEONE_ELSE_SHARE * mask.sum():
+            self._detectors[c].reset()  # it follows someone else: start again without them
+            mask, kp = self._process(c, painted_over(img, full), window)
+            self.frames_repainted += 1
         if full is not None:
             mask = mask & ~full
         self.seconds_detecting += time.perf_counter() - t0
         self.frames_detected += 1
         self._last[c] = self.frames[k]
+        return mask, kp
+
+    def _process(
+        self, c: str, img: Image, window: tuple[int, int, int, int] | None
+    ) -> tuple[Mask, Array]:
+        """Camera ``c``'s detector on ``img``, or on its ``window`` (mapped back)."""
+        if window is None:
+            return self._detectors[c].process(img)
+        x0, y0, x1, y1 = window  # a subject small in the image: segmented around it
+        part, kp = self._detectors[c].process(np.ascontiguousarray(img[y0:y1, x0:x1]))
+        mask = np.zeros(img.shape[:2], dtype=bool)
+        mask[y0:y1, x0:x1] = part
+        kp[:, :2] += (x0, y0)
         return mask, kp
 
     def _frame(self, k: int) -> tuple[list[CameraView], Array]:
