@@ -12,8 +12,11 @@ Silhouettes only, the exact-model studio, the default tracking from the true fir
 from __future__ import annotations
 
 import argparse
+import csv
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 from twistcap.body import load_default_human
 from twistcap.camera import studio_ring
@@ -36,6 +39,12 @@ def _rows(frames: int, cameras: int, folder: Path) -> list[str]:
     two = TwoPeopleStudio(human, rig, poses, other, walk)
     chosen = TwoPeopleStudio(human, rig, poses, other, walk, chosen=True)
     shown = two.shows_other()
+    # the frames in which she hides part of the subject in some camera (from the scene alone)
+    passing = []
+    for k in range(frames):
+        cut = zip(alone.render(k), chosen.render(k), strict=True)
+        if any(whole.area > seen.area for whole, seen in cut):
+            passing.append(k)
     ratio = subject_views.SOMEONE_ELSE_RATIO
     rows = []
     for name, source, r in (("alone", alone, ratio), ("two people", two, ratio),
@@ -51,7 +60,11 @@ def _rows(frames: int, cameras: int, folder: Path) -> list[str]:
         mixed = source is not alone
         seen = source.shows_other() if mixed else shown
         used, wrong = view_counts(seen, s["cameras_sat_out"], rig.names) if mixed else ("", "")
-        rows.append(f"| {cameras} | {name} | {s['mpjpe_mm']:.2f} | {s['p99_joint_error_mm']:.1f} | "
+        with open(folder / f"{cameras}-{name}" / "diagnostics.csv") as f:
+            per_frame = np.array([float(r["mpjpe_mm"]) for r in csv.DictReader(f)])
+        while_passing = float(per_frame[passing].mean()) if passing else float("nan")
+        rows.append(f"| {cameras} | {name} | {s['mpjpe_mm']:.2f} | {while_passing:.2f} | "
+                    f"{s['p99_joint_error_mm']:.1f} | "
                     f"{s['max_joint_error_mm']:.1f} | {len(s['frames_over_100mm'])} | "
                     f"{int(seen.sum()) if mixed else ''} | {used} | {wrong} |")  # fmt: skip
         print(rows[-1], flush=True)
@@ -63,9 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=300, help="frames (default: %(default)s)")
     ap.add_argument("--cameras", default="8,4", help="camera counts (default: %(default)s)")
     args = ap.parse_args(argv)
-    rows = ["| cameras | scene | MPJPE mm | p99 mm | worst mm | frames > 100 mm | views of the "
-            "second person | of those, used | subject's views sat out |",
-            "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    rows = ["| cameras | scene | MPJPE mm | MPJPE mm while she hides him | p99 mm | worst mm | "
+            "frames > 100 mm | views of the second person | of those, used | subject's views "
+            "sat out |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(c) for c in args.cameras.split(",")):
             rows += _rows(args.frames, n, Path(tmp))
@@ -85,7 +98,9 @@ def main(argv: list[str] | None = None) -> int:
         "pose; the errors are the subject's. "
         "*No view test*: the test of each view (`track/subject_views.py`) judges no camera "
         "someone else's. A view of the second person is *used* when its camera did not sit "
-        "the frame out (the first frame of a run is not judged).", "", *rows, "",
+        "the frame out (the first frame of a run is not judged). *While she hides him*: the "
+        "mean over the frames in which she hides part of the subject in some camera, from "
+        "the scene's renders.", "", *rows, "",
     ])  # fmt: skip
     PAGE.write_text(text)
     print(f"wrote {PAGE}")
