@@ -55,13 +55,13 @@ def _picture(image: np.ndarray, d: Detection) -> np.ndarray:
     return cv2.resize(crop, (max(1, round(crop.shape[1] * scale)), PICTURE_HEIGHT_PX))
 
 
-def _sheet(best: dict[int, _Best], subject: int | None) -> np.ndarray:
-    """The people's pictures side by side, each under its id (and the likely subject's so
-    marked), each widened to its label."""
+def _sheet(best: dict[int, _Best], subject: int | None, mark: str) -> np.ndarray:
+    """The people's pictures side by side, each under its id (the subject's marked with
+    ``mark``), each widened to its label."""
     font, scale, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.6, 2
     tiles = []
     for pid in sorted(best):
-        lines = [f"person {pid}"] + (["likely subject"] if pid == subject else [])
+        lines = [f"person {pid}"] + ([mark] if pid == subject else [])
         width = max(cv2.getTextSize(t, font, scale, thick)[0][0] for t in lines) + 8
         picture = best[pid].picture
         right = max(8, width - picture.shape[1])
@@ -135,7 +135,8 @@ def write_listing(out: Path, rig: CameraRig, paths: dict[str, str], found: Searc
     for pid, b in best.items():
         cv2.imwrite(str(out / f"person_{pid}.png"), b.picture)
     if best:
-        cv2.imwrite(str(out / "people.png"), _sheet(best, subject))
+        mark = "likely subject" if "likely_subject" in head else "the subject tracked"
+        cv2.imwrite(str(out / "people.png"), _sheet(best, subject, mark))
     listing = {
         "people_format": PEOPLE_FORMAT,
         **head,
