@@ -26,6 +26,7 @@ from twistcap.camera import CameraRig
 from twistcap.config import ConfigError, load_config
 from twistcap.keypoints.people import Person, default_subject
 from twistcap.keypoints.people_detect import Detection
+from twistcap.sources.files import VideoFrames
 
 PEOPLE_FORMAT = 1
 PICTURE_HEIGHT_PX = 360
@@ -73,23 +74,16 @@ def _sheet(best: dict[int, _Best], subject: int | None, mark: str) -> np.ndarray
     return np.hstack(tiles)
 
 
-def pictures(rig: CameraRig, paths: dict[str, str], found: Search, where: str
+def pictures(rig: CameraRig, video: VideoFrames, found: Search, where: str
              ) -> dict[int, _Best]:  # fmt: skip
     """Each person's picture: their largest detection, outlined in its view."""
-    from twistcap.app.people_search import open_videos, read_frame
-
     best = {}
-    videos = open_videos(rig, paths, where)
-    try:
-        for pid, (frame, c, i) in sorted(found.largest().items(), key=lambda e: e[1]):
-            image = read_frame({rig.names[c]: videos[rig.names[c]]}, frame)[rig.names[c]]
-            if image is None:  # read when it was searched: it is there
-                raise ConfigError(f"{where}: camera {rig.names[c]}'s video has no frame {frame}")
-            d = found.found[frame][c][i]
-            best[pid] = _Best(d.pixels, rig.names[c], frame, _picture(image, d))
-    finally:
-        for v in videos.values():
-            v.release()
+    for pid, (frame, c, i) in sorted(found.largest().items(), key=lambda e: e[1]):
+        image = video.read(rig.names[c], frame)
+        if image is None:  # read when it was searched: it is there
+            raise ConfigError(f"{where}: camera {rig.names[c]}'s video has no frame {frame}")
+        d = found.found[frame][c][i]
+        best[pid] = _Best(d.pixels, rig.names[c], frame, _picture(image, d))
     return best
 
 
@@ -123,7 +117,7 @@ def _entry(rig: CameraRig, person: Person, best: _Best, centre: np.ndarray) -> d
     }  # fmt: skip
 
 
-def write_listing(out: Path, rig: CameraRig, paths: dict[str, str], found: Search,
+def write_listing(out: Path, rig: CameraRig, video: VideoFrames, found: Search,
                   subject: int | None, head: dict[str, Any], where: str) -> dict[str, Any]:  # fmt: skip
     """``people.json``, ``person_<id>.png`` and ``people.png`` in ``out``; returns the
     listing (``head``'s entries first)."""
@@ -131,7 +125,7 @@ def write_listing(out: Path, rig: CameraRig, paths: dict[str, str], found: Searc
     for old in [*out.glob("person_*.png"), out / "people.png"]:  # an earlier listing's
         old.unlink(missing_ok=True)
     centre = common_point(rig)  # the capture volume's centre
-    best = pictures(rig, paths, found, where)
+    best = pictures(rig, video, found, where)
     for pid, b in best.items():
         cv2.imwrite(str(out / f"person_{pid}.png"), b.picture)
     if best:
@@ -158,17 +152,30 @@ def list_people(config: Path, out: Path, progress: bool = False) -> dict[str, An
         raise ConfigError(f"{where}: [input] kind 'masks' has no images to find people in")
     rig, findings = open_calibration(cfg, where)
     paths = {c: cfg.input.cameras[c].video for c in rig.names}
-    videos = open_videos(rig, paths, where)
-    n_video = min(int(v.get(cv2.CAP_PROP_FRAME_COUNT)) for v in videos.values())
-    for v in videos.values():
+    for v in open_videos(rig, paths, where).values():  # names a video that cannot be read
         v.release()
+    try:
+        video = VideoFrames(rig, paths, lengths="shortest")
+    except ValueError as e:
+        raise ConfigError(f"{where}: [input]: {e}") from None
+    try:
+        return _listing(cfg, config, out, rig, findings, video, progress)
+    finally:
+        video.close()
+
+
+def _listing(cfg: Any, config: Path, out: Path, rig: CameraRig, findings: list[str],
+             video: VideoFrames, progress: bool) -> dict[str, Any]:  # fmt: skip
+    """:func:`list_people`'s search and listing, from the opened ``video``."""
+    where = str(config)
+    n_video = video.n_video
     end = min(cfg.input.end, n_video) if cfg.input.end else n_video
     if cfg.input.first >= end:
         raise ConfigError(f"{where}: [input] first = {cfg.input.first} is past the videos' "
                           f"last frame ({n_video - 1}) or the range's end")  # fmt: skip
     frames = search_frames(cfg.input.first, end - 1, n_video)
     cache = Path(cfg.input.cache) if cfg.input.cache else None
-    found = search(rig, paths, frames, cfg.input.fps, where, cache, progress)
+    found = search(rig, video, frames, cfg.input.fps, cache, progress)
     subject = default_subject(found.people, common_point(rig)) if found.people else None
     head = {"config": str(config), "likely_subject": subject, "calibration_findings": findings}
-    return write_listing(out, rig, paths, found, subject, head, where)
+    return write_listing(out, rig, video, found, subject, head, where)

@@ -24,6 +24,7 @@ from twistcap.camera import CameraRig
 from twistcap.config import ConfigError
 from twistcap.keypoints.people import SEARCH_EVERY, Person, associate, link
 from twistcap.keypoints.people_detect import Detection, PeopleDetector
+from twistcap.sources.files import VideoFrames
 
 SEARCH_FORMAT = 1  # of the cached detections; bump when what is cached changes
 SEARCH_DIR = "_people"
@@ -86,30 +87,13 @@ def open_videos(rig: CameraRig, paths: dict[str, str], where: str) -> dict[str, 
     return videos
 
 
-def read_frame(videos: dict[str, cv2.VideoCapture], at: int) -> dict[str, np.ndarray | None]:
-    """Every camera's frame ``at`` (the videos read on from where they are, or set back);
-    ``None`` for a camera that cannot read it (a container that counts a frame too many)."""
-    out: dict[str, np.ndarray | None] = {}
-    for cam, video in videos.items():
-        if int(video.get(cv2.CAP_PROP_POS_FRAMES)) > at:
-            video.set(cv2.CAP_PROP_POS_FRAMES, at)
-        ok = True
-        while ok and int(video.get(cv2.CAP_PROP_POS_FRAMES)) < at:
-            ok = video.grab()
-        image = None
-        if ok:
-            ok, image = video.read()
-        out[cam] = image if ok else None
-    return out
-
-
-def search(rig: CameraRig, paths: dict[str, str], frames: list[int], fps: float, where: str,
+def search(rig: CameraRig, video: VideoFrames, frames: list[int], fps: float,
            cache: Path | None = None, progress: bool = False) -> Search:  # fmt: skip
-    """The people of ``frames`` in the videos ``paths`` (see the module docstring)."""
+    """The people of ``frames`` in the videos of ``video`` (see the module docstring); a
+    camera whose frame cannot be read has no detections there."""
     from tqdm import tqdm
 
-    store = _Store(cache / SEARCH_DIR, _key(rig, paths)) if cache is not None else None
-    videos = open_videos(rig, paths, where)
+    store = _Store(cache / SEARCH_DIR, _key(rig, video.paths)) if cache is not None else None
     detector: PeopleDetector | None = None
     people: list[Person] = []
     found: dict[int, list[list[Detection]]] = {}
@@ -119,7 +103,7 @@ def search(rig: CameraRig, paths: dict[str, str], frames: list[int], fps: float,
         for frame in tqdm(frames, desc="people", unit="frame", disable=not progress):
             dets = store.get(frame, len(rig)) if store is not None else None
             if dets is None:
-                images = read_frame(videos, frame)
+                images = {cam: video.read(cam, frame) for cam in rig.names}
                 detector = detector or PeopleDetector()
                 t0 = time.perf_counter()
                 dets = [[] if (im := images[cam]) is None else detector.detect(im)
@@ -135,8 +119,6 @@ def search(rig: CameraRig, paths: dict[str, str], frames: list[int], fps: float,
     finally:
         if detector is not None:
             detector.close()
-        for v in videos.values():
-            v.release()
     per_frame = seconds / (searched * len(rig)) if searched else 0.0
     return Search(list(frames), found, people, owner, per_frame)
 

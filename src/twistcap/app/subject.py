@@ -20,6 +20,7 @@ from twistcap.camera import CameraRig
 from twistcap.config import ConfigError, TrackConfig
 from twistcap.keypoints.others import OtherPeople
 from twistcap.keypoints.people import choose_subject
+from twistcap.sources.files import VideoFrames
 
 PEOPLE_DIR = "people"  # in the run folder
 
@@ -45,20 +46,33 @@ def choose_in_recording(cfg: TrackConfig, rig: CameraRig, out: Path, where: str,
     inp = cfg.input
     if inp.kind != "segment" or inp.subject == "alone":
         return None
-    from twistcap.sources.files import VideoFrames
-
     paths = {c: inp.cameras[c].video for c in rig.names}
     end = source_end(cfg, at_least)
     try:  # the checks of the videos the run makes, before the search reads them
         video = VideoFrames(rig, paths, inp.first, end, inp.stride, inp.lengths)
     except ValueError as e:
         raise ConfigError(f"{where}: [input]: {e}") from None
+    try:
+        found, subject, listing = _chosen(cfg, out, rig, video, end, where, progress, resume)
+    finally:
+        video.close()
+    sizes = [(cam.width, cam.height) for cam in rig]
+    rule = listing["subject_rule"]
+    described = {"subject": subject, "subject_rule": rule,
+                 "people_found": len(listing["people"]),
+                 "people_listing": f"{PEOPLE_DIR}/people.json"}  # fmt: skip
+    others = OtherPeople(found.found, found.owner, subject, sizes)
+    return SubjectChoice(subject, others, described, found)
+
+
+def _chosen(cfg: TrackConfig, out: Path, rig: CameraRig, video: VideoFrames, end: int | None,
+            where: str, progress: bool, resume: bool) -> tuple[Search, int, dict[str, Any]]:  # fmt: skip
+    """The search of ``video``, the subject chosen and the listing written into ``out``."""
+    inp = cfg.input
     n_video = video.n_video
-    video.close()
     end = min(end or n_video, n_video)
     frames = search_frames(inp.first, end - 1, n_video)
-    found = search(rig, paths, frames, inp.fps, where, Path(inp.cache or out / "detections"),
-                   progress)  # fmt: skip
+    found = search(rig, video, frames, inp.fps, Path(inp.cache or out / "detections"), progress)
     rule = list(inp.subject) if isinstance(inp.subject, tuple) else inp.subject
     head: dict[str, Any] = {"config": where, "subject_rule": rule}
     earlier = _earlier_subject(out) if resume else None
@@ -66,20 +80,14 @@ def choose_in_recording(cfg: TrackConfig, rig: CameraRig, out: Path, where: str,
         subject = choose_subject(found.people, earlier or inp.subject, common_point(rig),
                                  found.mask_px())  # fmt: skip
     except ValueError as e:
-        write_listing(out / PEOPLE_DIR, rig, paths, found, None, head, where)
+        write_listing(out / PEOPLE_DIR, rig, video, found, None, head, where)
         searched = f"frames {frames[0]}-{frames[-1]}" if frames else "no frames"
         seen = f"the people found are in {out / PEOPLE_DIR / 'people.png'}" if found.people else (
             "the videos may show no one in two views at once")  # fmt: skip
         raise ConfigError(f"{where}: [input] subject = {rule!r}: {e} (searched {searched}); "
                           f"{seen}; or set subject = 'alone'") from None  # fmt: skip
     head["subject"] = subject
-    listing = write_listing(out / PEOPLE_DIR, rig, paths, found, subject, head, where)
-    sizes = [(cam.width, cam.height) for cam in rig]
-    described = {"subject": subject, "subject_rule": rule,
-                 "people_found": len(listing["people"]),
-                 "people_listing": f"{PEOPLE_DIR}/people.json"}  # fmt: skip
-    others = OtherPeople(found.found, found.owner, subject, sizes)
-    return SubjectChoice(subject, others, described, found)
+    return found, subject, write_listing(out / PEOPLE_DIR, rig, video, found, subject, head, where)
 
 
 def _earlier_subject(out: Path) -> int | None:

@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import bisect
 import hashlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import cv2
 import numpy as np
@@ -38,6 +39,7 @@ Mask = NDArray[np.bool_]
 GROW_FRACTION = 0.05  # of a person's mask height, around the swept region
 WINDOW_MARGIN = 0.25  # of the subject's box height, around the window it is segmented in
 SMALL_SHARE = 0.25  # a window under this share of the image is used; larger, the whole image
+MEMO_ENTRIES = 64  # regions and digests kept (a few frames' worth for every camera)
 
 
 class OtherPeople:
@@ -71,6 +73,16 @@ class OtherPeople:
                     own[c] = found[f][c][i]
             self._others[f] = per_camera
             self._subject[f] = own
+        self._memo: dict[tuple[str, int, int], Any] = {}  # a frame's region and digest are
+        # asked for by the cache, the detector and the view: made once
+
+    def _once(self, what: str, c: int, frame: int, make: Callable[[], Any]) -> Any:
+        key = (what, c, frame)
+        if key not in self._memo:
+            if len(self._memo) > MEMO_ENTRIES:
+                self._memo.clear()
+            self._memo[key] = make()
+        return self._memo[key]
 
     def _around(self, frame: int) -> list[int]:
         """The searched frames ``frame``'s regions come from: itself if searched, else the
@@ -82,6 +94,9 @@ class OtherPeople:
 
     def region(self, c: int, frame: int) -> CroppedMask | None:
         """Camera ``c``'s region of the other people at input ``frame`` (``None``: nobody)."""
+        return self._once("region", c, frame, lambda: self._region(c, frame))
+
+    def _region(self, c: int, frame: int) -> CroppedMask | None:
         around = self._around(frame)
         per_frame = [self._others[f][c] for f in around]
         people = sorted(set().union(*per_frame))
@@ -119,6 +134,9 @@ class OtherPeople:
         detections its region and window come from (for the cache of that frame); empty when
         there is neither, as with nobody else in the recording. A longer run of the same
         recording gives the same digests to the frames both track."""
+        return self._once("key", c, frame, lambda: self._key(c, frame))
+
+    def _key(self, c: int, frame: int) -> str:
         around = self._around(frame)
         window = self.window(c, frame)
         if window is None and not any(self._others[f][c] for f in around):
