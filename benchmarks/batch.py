@@ -1,7 +1,9 @@
 """``twistcap batch`` on 1 and on 2 workers: the wall time of a 4-trial session of the example
 recording (frames 0-19, 20-39, 40-59 and 60-79, each trial with its four videos, segmented from
 scratch: each batch writes to a results folder of its own), the 2-worker time against the
-1-worker time of the same run (goal: ratio <= 0.6), and each worker's peak memory.
+1-worker time of the same run (goal: ratio <= 0.6), and each worker's peak memory. Beside it,
+the trials' own mean wall time on 2 workers against 1: what two workers on the machine's cores do
+to each other (the batch's ratio is at least half of it).
 
 The batches run in the order 1, 2, 2, 1 workers and each figure is the mean of its two runs, so
 that a machine whose speed drifts during the minutes this takes (a shared host) slows both
@@ -45,6 +47,7 @@ def _session(root: Path) -> Path:
 def bench_batch(report: Callable[..., None]) -> None:
     times: dict[int, list[float]] = {1: [], 2: []}
     memory: dict[int, float] = {}
+    trial_s: dict[int, list[float]] = {1: [], 2: []}  # each trial's own wall time
     frames = 0
     with tempfile.TemporaryDirectory() as tmp:
         session = _session(Path(tmp))
@@ -57,9 +60,11 @@ def bench_batch(report: Callable[..., None]) -> None:
             if failed:
                 raise RuntimeError(f"the benchmark's trials {failed} did not complete: {rows}")
             frames = sum(r["frames"] for r in rows)
+            trial_s[workers] += [r["wall_s"] for r in rows]
             peaks = json.loads((out / "session.json").read_text())["workers_peak_rss_mib"]
             memory[workers] = max(memory.get(workers, 0.0), *peaks.values())
     mean = {w: sum(t) / len(t) for w, t in times.items()}
+    per_trial = {w: sum(t) / len(t) for w, t in trial_s.items()}
     for workers in (1, 2):
         report(f"twistcap batch, recording, {TRIALS} trials x {frames // TRIALS} frames, "
                f"{workers} worker(s)", mean[workers], mean[workers],
@@ -67,4 +72,6 @@ def bench_batch(report: Callable[..., None]) -> None:
                else "", baseline=mean[1] if workers == 2 else None,
                note=f"runs {', '.join(f'{t:.1f}' for t in times[workers])} s (order "
                f"{ORDER}), best and median their mean; peak memory per worker "
-               f"{memory[workers]:.0f} MiB")  # fmt: skip
+               f"{memory[workers]:.0f} MiB; a trial's own wall time {per_trial[workers]:.1f} s"
+               + (f" ({per_trial[2] / per_trial[1]:.2f} x its time on 1 worker: the workers "
+                  "slow each other)" if workers == 2 else ""))  # fmt: skip

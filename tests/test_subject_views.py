@@ -130,17 +130,18 @@ def test_a_view_on_someone_else_sits_those_frames_out_and_the_run_says_so(
 
 def test_a_camera_far_from_the_others_over_the_run_is_named():
     from twistcap.run.summary import _view_figures
+    from twistcap.run.table import FrameTable
 
     names = ["a", "b", "c", "d"]
     figures = {
         "iou": {"per_camera_mean": {"a": 0.82, "b": 0.85, "c": 0.17, "d": 0.85}},
         "triangulation_px": {"per_camera_median": {"a": 8.3, "b": 9.9, "c": 157.0, "d": 5.0}},
     }
-    far = _view_figures([], names, figures)["cameras_far_from_the_others"]
+    far = _view_figures(FrameTable(), names, figures)["cameras_far_from_the_others"]
     assert list(far) == ["c"] and "IoU 0.17" in far["c"] and "triangulation 157.0 px" in far["c"]
     figures["iou"]["per_camera_mean"]["c"] = 0.79
     figures["triangulation_px"]["per_camera_median"]["c"] = 9.2
-    assert _view_figures([], names, figures)["cameras_far_from_the_others"] == {}
+    assert _view_figures(FrameTable(), names, figures)["cameras_far_from_the_others"] == {}
 
 
 def test_a_subject_moving_sideways_keeps_every_view(human, tmp_path):

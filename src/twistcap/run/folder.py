@@ -59,7 +59,8 @@ from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
 from twistcap.run.clock import input_step, run_times_s
-from twistcap.run.record import FrameRecord, or_nan, shares
+from twistcap.run.record import FrameRecord, shares
+from twistcap.run.table import FrameTable
 from twistcap.textfiles import atomic_write, write_json
 from twistcap.track.limbs import limbs_of
 
@@ -125,13 +126,12 @@ class RunFolder:
         self.cameras = rig.names
         self.fps = float(fps)
         self.ground_truth = ground_truth
-        self.records: list[FrameRecord] = []
+        self.records = FrameTable()
         self.anatomy = anatomy_of(self.export_model)
         self.limbs = tuple(limb.name for limb in limbs_of(model))
         self.path.mkdir(parents=True, exist_ok=True)
         (self.path / "plots").mkdir(exist_ok=True)
         (self.path / "overlays").mkdir(exist_ok=True)
-        self._params: list[Array] = []  # flat parameter vectors, computed once per frame
         self._saved = 0  # frames poses.npz holds
         self._save_s, self._saved_at = 0.0, 0.0  # the last rewrite's duration and end
         if resume and (self.path / POSES).exists():
@@ -175,7 +175,7 @@ class RunFolder:
 
     @property
     def poses(self) -> list[Pose]:
-        return [r.pose for r in self.records]
+        return self.records.poses()
 
     def _reopen(self) -> None:
         sk = self.model.skeleton
@@ -244,9 +244,9 @@ class RunFolder:
                     cols["unexplained_share"][k],
                     str(cols["lost_limbs"][k]),
                     cols["subject_iou"][k],
-                )
+                ),
+                params=pose.to_vector(sk),
             )
-            self._params.append(pose.to_vector(sk))
         # the CSV files are rewritten from the records: whatever a killed run left half-written
         # in them is replaced by exactly what poses.npz holds
         self._write_header(JOINTS, ["frame", "joint", "x", "y", "z"])
@@ -319,8 +319,7 @@ class RunFolder:
         of the time since its last rewrite, and by :meth:`flush`."""
         self._append_csv(recs)
         for rec in recs:
-            self.records.append(rec)
-            self._params.append(rec.pose.to_vector(self.model.skeleton))
+            self.records.append(rec, params=rec.pose.to_vector(self.model.skeleton))
         if time.perf_counter() - self._saved_at >= self._save_s / SAVE_SHARE:
             self._save_poses()
 
@@ -331,65 +330,41 @@ class RunFolder:
 
     def _save_poses(self) -> None:
         t0 = time.perf_counter()
-        sk = self.model.skeleton
-        recs = self.records
-        N, J, C = len(recs), sk.n_joints, len(self.cameras)
-        Je = self.export_model.skeleton.n_joints
-
-        def stack(get, shape, dtype=np.float64):
-            return np.array([get(r) for r in recs], dtype=dtype).reshape(N, *shape)
-
+        sk, t = self.model.skeleton, self.records
+        N, C, L = len(t), len(self.cameras), len(self.limbs)
+        nan_c = np.full(C, np.nan)
+        per_frame = ("frame", "index", "notes", "joints_world", "rounds", "iterations",
+                     "residual_px", "condition", "seconds", "correspondences", "iou",
+                     "lost_limbs")  # fmt: skip
         arrays = {
-            "frame": stack(lambda r: r.frame, (), np.int64),
-            "root": stack(lambda r: r.pose.root, (4, 4)),
-            "rotations": stack(lambda r: r.pose.rotations, (J, 3, 3)),
-            "angles": stack(lambda r: r.pose.angles, (J, 2)),
-            "params": np.array(self._params).reshape(N, sk.n_dof),
-            "index": stack(lambda r: r.index, (), np.int64),
-            "notes": np.array([r.notes for r in recs], dtype=str),
+            **{name: t.column(name) for name in per_frame},
+            "root": t.column("pose.root"),
+            "rotations": t.column("pose.rotations"),
+            "angles": t.column("pose.angles"),
+            "params": t.column("params"),
             "export_joint_names": np.array(self.export_model.skeleton.names),
             "export_joint_parents": self.export_model.skeleton.parents.astype(np.int64),
-            "joints_world": stack(lambda r: r.joints_world, (Je, 3)),
-            "rounds": stack(lambda r: r.rounds, (), np.int64),
-            "iterations": stack(lambda r: r.iterations, (), np.int64),
-            "residual_px": stack(lambda r: r.residual_px, ()),
-            "condition": stack(lambda r: r.condition, ()),
-            "seconds": stack(lambda r: r.seconds, ()),
-            "correspondences": stack(lambda r: r.correspondences, (C,), np.int64),
-            "iou": stack(lambda r: r.iou, (C,)),
             "joint_names": np.array(sk.names),
             "dof_labels": np.array(sk.dof_labels()),
             "camera_names": np.array(self.cameras),
             "angle_names": np.array(self.anatomy.names),
             "limb_names": np.array(self.limbs, dtype=str),
-            "limb_outside_share": stack(
-                lambda r: or_nan(r.limb_outside, len(self.limbs)), (len(self.limbs),)
-            ),
-            "unexplained_share": stack(lambda r: or_nan(r.unexplained, C), (C,)),
-            "lost_limbs": np.array([r.lost_limbs for r in recs], dtype=str),
-            "subject_iou": stack(lambda r: or_nan(r.subject_iou, C), (C,)),
+            "limb_outside_share": t.filled("limb_outside", np.full(L, np.nan)),
+            "unexplained_share": t.filled("unexplained", nan_c),
+            "subject_iou": t.filled("subject_iou", nan_c),
             "angle_sigma": self.angle_sigma(),
             **camera_arrays(self.rig),
             "fps": np.float64(self.fps),
         }
         if self.ground_truth:
-            arrays["joint_error_mm"] = stack(lambda r: r.joint_error_mm, (Je,))
-            arrays["rotation_error_deg"] = stack(lambda r: r.rotation_error_deg, (Je,))
-            if recs and recs[0].angle_error is not None:
-                A = len(self.anatomy.names)
-                arrays["angle_error"] = stack(lambda r: r.angle_error, (A,))
+            arrays["joint_error_mm"] = t.column("joint_error_mm")
+            arrays["rotation_error_deg"] = t.column("rotation_error_deg")
+            if N and t.given("angle_error")[0]:
+                arrays["angle_error"] = t.column("angle_error")
         if self.keypoints:
-            arrays["keypoint_px"] = stack(
-                lambda r: np.full(C, np.nan) if r.keypoint_px is None else r.keypoint_px, (C,)
-            )
-            arrays["keypoint_swapped"] = stack(
-                lambda r: np.zeros(C, bool) if r.keypoint_swapped is None else r.keypoint_swapped,
-                (C,), bool,
-            )  # fmt: skip
-            arrays["triangulation_px"] = stack(
-                lambda r: np.full(C, np.nan) if r.triangulation_px is None else r.triangulation_px,
-                (C,),
-            )
+            arrays["keypoint_px"] = t.filled("keypoint_px", nan_c)
+            arrays["keypoint_swapped"] = t.filled("keypoint_swapped", np.zeros(C, bool))
+            arrays["triangulation_px"] = t.filled("triangulation_px", nan_c)
 
         def write(p: Path) -> None:
             with open(p, "wb") as f:
@@ -402,16 +377,17 @@ class RunFolder:
     def input_clock(self) -> tuple[NDArray[np.int64], int]:
         """The records' input frame numbers and the stride between them (:func:`input_step`):
         a frame's time on the input's clock is ``frame / (fps * stride)``, as in joints.trc."""
-        frames = np.array([r.frame for r in self.records], dtype=np.int64)
-        index = np.array([r.index for r in self.records], dtype=np.int64)
+        frames, index = self.records.column("frame"), self.records.column("index")
         return frames, input_step(frames, index)
 
     def angle_sigma(self) -> Array:
         """``(N, A)`` the records' angle sigmas (the cap, undetermined, where a frame has none)."""
-        A = len(self.anatomy.names)
         cap = np.where(np.array(self.anatomy.units) == "deg", SIGMA_CAP_DEG, SIGMA_CAP_M)
-        rows = [cap if r.angle_sigma is None else r.angle_sigma for r in self.records]
-        return np.array(rows, dtype=np.float64).reshape(len(rows), A)
+        return self.records.filled("angle_sigma", cap)
+
+    def export_poses(self) -> list[Pose]:
+        """Every frame's pose for the export model."""
+        return [self.to_export(p) for p in self.records.poses()]
 
     def write_motion(self) -> dict[str, str]:
         """``motion.bvh``, ``joints.trc``, ``joints.c3d``, ``motion.glb``, ``angles.csv`` and
@@ -429,11 +405,11 @@ class RunFolder:
         skipped: dict[str, str] = {}
         if not self.records:
             return skipped
-        poses = [self.to_export(r.pose) for r in self.records]
+        poses = self.export_poses()
         names = self.export_model.skeleton.names
-        joints = np.array([r.joints_world for r in self.records])
+        joints = self.records.column("joints_world")
         frames, step = self.input_clock()
-        index = np.array([r.index for r in self.records], dtype=np.int64)
+        index = self.records.column("index")
         times_s = run_times_s(index, self.fps)
         values, flags = self.anatomy.angles(poses)  # decomposed here, for the files only
         clock_s = frames / (self.fps * step)  # the input's clock, as joints.trc's and OpenSim's

@@ -44,13 +44,12 @@ def write_opensim(folder: RunFolder, run: RunOptions, summary: dict[str, Any]) -
     from twistcap.export.opensim_ik import OpenSimError, run_opensim
 
     t0 = time.perf_counter()
-    recs = folder.records
     frames, step = folder.input_clock()
     model_file, marker_set = _opensim_files(run)
     try:
         err = run_opensim(
             folder.path / OPENSIM_DIR, folder.export_model,
-            [folder.to_export(r.pose) for r in recs], frames, folder.fps,
+            folder.export_poses(), frames, folder.fps,
             mass_kg=run.subject_mass_kg, model_file=model_file, marker_set=marker_set,
             input_fps=folder.fps * step,
         )  # fmt: skip

@@ -34,21 +34,20 @@ def write_figures(
     with ``whole_frames`` (videos), squares around the person otherwise."""
     from twistcap.export.figures import plot_per_frame
 
-    recs = folder.records
-    if not recs:
+    t = folder.records
+    if not t:
         return
-    gt = recs[0].joint_error_mm is not None
-    E = np.array([r.joint_error_mm for r in recs]) if gt else None
+    E = t.column("joint_error_mm") if t.given("joint_error_mm")[0] else None
+    residual_px = t.column("residual_px")
     plot_per_frame(
-        folder.path / "plots", np.array([r.frame for r in recs]),
-        np.array([r.iterations for r in recs]), np.array([r.rounds for r in recs]),
-        np.array([r.residual_px for r in recs]), np.array([r.iou for r in recs]), rig.names,
+        folder.path / "plots", t.column("frame"), t.column("iterations"), t.column("rounds"),
+        residual_px, t.column("iou"), rig.names,
         None if E is None else E.mean(axis=1), None if E is None else E.max(axis=1), label,
     )  # fmt: skip
     _plot_angles(folder, label)
     if overlays:
         worst = int(np.argmax(E.max(axis=1))) if E is not None else int(np.nanargmax(
-            [r.residual_px if np.isfinite(r.residual_px) else -1 for r in recs]
+            np.where(np.isfinite(residual_px), residual_px, -1)
         ))  # fmt: skip
         _write_overlays(folder, model, rig, source, run, label, whole_frames, worst)
 
@@ -56,8 +55,7 @@ def write_figures(
 def _plot_angles(folder: RunFolder, label: str) -> None:
     from twistcap.export.angle_plots import plot_angles
 
-    recs = folder.records
-    values, _ = folder.anatomy.angles([folder.to_export(r.pose) for r in recs])
+    values, _ = folder.anatomy.angles(folder.export_poses())
     frames, step = folder.input_clock()
     times_s = frames / (folder.fps * step)  # as angles.csv's
     plot_angles(folder.path / "plots", folder.anatomy, times_s, values, folder.angle_sigma(), label)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from twistcap.body.angle_sigma import SIGMA_CAP_DEG
-from twistcap.run.record import FrameRecord
+from twistcap.run.table import FrameTable
 from twistcap.track import subject_views
 from twistcap.track.icp import FrameFit
 
@@ -24,35 +24,45 @@ FAR_TRIANGULATION_RATIO = 3.0
 FAR_MIN_OTHERS = 2  # cameras to take the median of
 
 
-def reference_count(records: Sequence[FrameRecord]) -> int | None:
+def reference_count(t: FrameTable) -> int | None:
     """The correspondences of the first frame that had any (the lost test compares with it)."""
-    for r in records:
-        if r.correspondences.sum() > 0:
-            return int(r.correspondences.sum())
-    return None
+    if not t:
+        return None
+    counts = t.column("correspondences").sum(axis=1)
+    return int(counts[np.argmax(counts > 0)]) if (counts > 0).any() else None
 
 
 def is_lost(fit: FrameFit, reference: int | None, lost_px: float) -> bool:
     """Lost: a fitted frame (not one without views) that fails the lost test."""
-    if fit.rounds == 0 or reference is None:
+    return _is_lost(fit.rounds, fit.residual_px, fit.correspondences, reference, lost_px)
+
+
+def _is_lost(rounds: int, residual_px: float, correspondences: np.ndarray,
+             reference: int | None, lost_px: float) -> bool:  # fmt: skip
+    if rounds == 0 or reference is None:
         return False
-    return lost_reason(fit, reference, lost_px) is not None
+    return _lost_reason(residual_px, correspondences, reference, lost_px) is not None
 
 
 def lost_reason(fit: FrameFit, reference_count: int, lost_px: float) -> str | None:
     """Why ``fit`` has lost the person, or ``None``: its mean match distance is above
     ``lost_px``, or it has fewer than ``LOST_FRACTION`` of ``reference_count`` correspondences
     (those of the first frame)."""
-    if not fit.residual_px <= lost_px:
-        return f"mean match distance {fit.residual_px:.1f} px > {lost_px} px"
-    count = int(fit.correspondences.sum())
+    return _lost_reason(fit.residual_px, fit.correspondences, reference_count, lost_px)
+
+
+def _lost_reason(residual_px: float, correspondences: np.ndarray, reference_count: int,
+                 lost_px: float) -> str | None:  # fmt: skip
+    if not residual_px <= lost_px:
+        return f"mean match distance {residual_px:.1f} px > {lost_px} px"
+    count = int(correspondences.sum())
     if count < LOST_FRACTION * reference_count:
         return f"{count} correspondences, the first frame had {reference_count}"
     return None
 
 
 def summarise(
-    records: Sequence[FrameRecord],
+    t: FrameTable,
     joint_names: Sequence[str],
     camera_names: Sequence[str],
     lost_px: float,
@@ -60,41 +70,44 @@ def summarise(
     angle_names: Sequence[str] = (),
 ) -> dict[str, Any]:
     """The run's figures from its frame records (see ``summary.json`` in docs/run-folder.md)."""
-    if not records:
+    if not t:
         return {"frames": 0}
-    iters = np.array([r.iterations for r in records])
-    rounds = np.array([r.rounds for r in records])
-    res = np.array([r.residual_px for r in records])
-    fits = [FrameFit(r.pose, r.rounds, r.iterations, r.residual_px, r.correspondences, 0.0)
-            for r in records]  # fmt: skip
-    lost = [r.frame for r, f in zip(records, fits, strict=True) if is_lost(f, reference, lost_px)]
+    frame, rounds, res = t.column("frame"), t.column("rounds"), t.column("residual_px")
+    iters, counts = t.column("iterations"), t.column("correspondences")
+    lost = [
+        int(frame[k])
+        for k in range(len(t))
+        if _is_lost(int(rounds[k]), float(res[k]), counts[k], reference, lost_px)
+    ]
     out: dict[str, Any] = {
-        "frames": len(records),
+        "frames": len(t),
         "mean_iterations": float(iters.mean()),
         "mean_rounds": float(rounds.mean()),
         "mean_residual_px": _mean(res),
         "lost_frames": lost,
-        "frames_without_views": [r.frame for r in records if r.rounds == 0],
-        "iou": _per_camera(np.array([r.iou for r in records]), camera_names, "mean", "min"),
-        **_loss_figures(records),
+        "frames_without_views": [int(f) for f in frame[rounds == 0]],
+        "iou": _per_camera(t.column("iou"), camera_names, "mean", "min"),
+        **_loss_figures(t),
     }
-    if records[0].keypoint_px is not None:
-        out.update(_keypoint_figures(records, camera_names))
-    out.update(_view_figures(records, camera_names, out))
-    if records[0].joint_error_mm is not None:
-        out.update(_truth_figures(records, joint_names))
-    if records[0].angle_error is not None:
-        out.update(_angle_figures(records, angle_names))
+    first = t[0]
+    if first.keypoint_px is not None:
+        out.update(_keypoint_figures(t, camera_names))
+    out.update(_view_figures(t, camera_names, out))
+    if first.joint_error_mm is not None:
+        out.update(_truth_figures(t, joint_names))
+    if first.angle_error is not None:
+        out.update(_angle_figures(t, angle_names))
     return out
 
 
-def _loss_figures(records: Sequence[FrameRecord]) -> dict[str, Any]:
+def _loss_figures(t: FrameTable) -> dict[str, Any]:
     """The limbs the limb check declared lost: the frames with any, and per limb how many
     frames and the longest run of consecutive ones."""
-    lost = [set(r.lost_limbs.split()) for r in records]
+    lost = [set(str(names).split()) for names in t.column("lost_limbs")]
     limbs = sorted(set().union(*lost))
+    frames = t.column("frame")
     return {
-        "frames_with_a_limb_lost": [r.frame for r, s in zip(records, lost, strict=True) if s],
+        "frames_with_a_limb_lost": [int(f) for f, s in zip(frames, lost, strict=True) if s],
         "limbs_lost": {
             n: {"frames": sum(n in s for s in lost),
                 "longest_run": longest_run(np.array([n in s for s in lost]))}
@@ -122,17 +135,17 @@ def _per_camera(
     return out
 
 
-def _keypoint_figures(records: Sequence[FrameRecord], camera_names: Sequence[str]) -> dict:
+def _keypoint_figures(t: FrameTable, camera_names: Sequence[str]) -> dict:
     """The keypoints' distances to the model, the views used swapped, and the triangulation
     check."""
     C = len(camera_names)
-    K = np.array([r.keypoint_px for r in records])  # (N, C)
-    S = np.array([r.keypoint_swapped for r in records])  # (N, C)
-    T = np.array([np.full(C, np.nan) if r.triangulation_px is None else r.triangulation_px
-                  for r in records])  # fmt: skip
+    K = t.filled("keypoint_px", np.full(C, np.nan))  # (N, C)
+    S = t.filled("keypoint_swapped", np.zeros(C, bool))  # (N, C)
+    T = t.filled("triangulation_px", np.full(C, np.nan))
+    frames = t.column("frame")
     return {
         "keypoint_views_swapped": {
-            c: [int(records[i].frame) for i in np.flatnonzero(S[:, j])]
+            c: [int(frames[i]) for i in np.flatnonzero(S[:, j])]
             for j, c in enumerate(camera_names)
             if S[:, j].any()
         },
@@ -142,13 +155,14 @@ def _keypoint_figures(records: Sequence[FrameRecord], camera_names: Sequence[str
 
 
 def _view_figures(
-    records: Sequence[FrameRecord], camera_names: Sequence[str], figures: dict[str, Any]
+    t: FrameTable, camera_names: Sequence[str], figures: dict[str, Any]
 ) -> dict[str, Any]:
     """The frames in which each camera's silhouette was someone else's (it sat them out, its
     note says so), and the cameras whose run figures (``figures``' per-camera IoU and
     triangulation) are far from the other cameras': IoU under ``SOMEONE_ELSE_RATIO`` times
     their median, or a triangulation ``FAR_TRIANGULATION_RATIO`` times worse."""
-    notes = [(r.frame, json.loads(r.notes)) for r in records if r.notes]  # parsed once
+    notes = [(int(f), json.loads(str(n)))  # parsed once
+             for f, n in zip(t.column("frame"), t.column("notes"), strict=True) if n]  # fmt: skip
     out_of = {c: [f for f, n in notes if n.get(c, "").startswith(subject_views.NOT_THE_SUBJECT)]
               for c in camera_names}  # fmt: skip
     ratio = subject_views.SOMEONE_ELSE_RATIO
@@ -178,19 +192,19 @@ def longest_run(flags: np.ndarray) -> int:
     return int((edges[1::2] - edges[::2]).max()) if edges.size else 0
 
 
-def _truth_figures(records: Sequence[FrameRecord], joint_names: Sequence[str]) -> dict:
+def _truth_figures(t: FrameTable, joint_names: Sequence[str]) -> dict:
     """Joint position and segment rotation errors against the ground truth."""
-    E = np.array([r.joint_error_mm for r in records])  # (N, J)
-    R = np.array([r.rotation_error_deg for r in records])
+    E, R = t.column("joint_error_mm"), t.column("rotation_error_deg")  # (N, J)
+    frames = t.column("frame")
     worst = E.max(axis=1)
     k, j = np.unravel_index(int(np.argmax(E)), E.shape)
     return {
         "mpjpe_mm": float(E.mean()),
         "p99_joint_error_mm": float(np.percentile(E, 99)),
         "max_joint_error_mm": float(E.max()),
-        "worst": {"frame": int(records[k].frame), "joint": joint_names[j]},
-        "frames_over_50mm": [int(records[i].frame) for i in np.flatnonzero(worst > 50)],
-        "frames_over_100mm": [int(records[i].frame) for i in np.flatnonzero(worst > 100)],
+        "worst": {"frame": int(frames[k]), "joint": joint_names[j]},
+        "frames_over_50mm": [int(f) for f in frames[worst > 50]],
+        "frames_over_100mm": [int(f) for f in frames[worst > 100]],
         "longest_run_over_100mm": longest_run(worst > 100),
         "per_joint_mpjpe_mm": {n: float(E[:, i].mean()) for i, n in enumerate(joint_names)},
         "mean_rotation_error_deg": float(R.mean()),
@@ -200,12 +214,11 @@ def _truth_figures(records: Sequence[FrameRecord], joint_names: Sequence[str]) -
     }
 
 
-def _angle_figures(records: Sequence[FrameRecord], angle_names: Sequence[str]) -> dict:
+def _angle_figures(t: FrameTable, angle_names: Sequence[str]) -> dict:
     """Per anatomical angle: the RMSE against the truth (degrees; metres for translations) and
     the fraction of (frame, angle) whose error is within two of its sigmas, over the angles a
     frame determined (a sigma at the cap says it did not)."""
-    E = np.array([r.angle_error for r in records])  # (N, A)
-    S = np.array([r.angle_sigma for r in records])
+    E, S = t.column("angle_error"), t.column("angle_sigma")  # (N, A)
     determined = S[:, 3:] < SIGMA_CAP_DEG
     within = (np.abs(E[:, 3:]) <= 2 * S[:, 3:])[determined]
     return {

@@ -429,7 +429,7 @@ class _Session:
         folder, fitter = self.folder, self.fitter
         recs = folder.records
         exports_skipped = folder.write_motion()
-        fit_s = sum(r.seconds for r in recs)
+        fit_s = float(recs.column("seconds").sum())
         out: dict[str, Any] = {
             "status": status,
             **({"error": str(failure)} if status == "failed" else {}),
@@ -442,7 +442,11 @@ class _Session:
                 folder.anatomy.names,
             ),
             "fps": len(recs) / fit_s if fit_s > 0 else None,
-            "cameras_sat_out": {str(r.frame): json.loads(r.notes) for r in recs if r.notes},
+            "cameras_sat_out": {
+                str(f): json.loads(str(n))
+                for f, n in zip(recs.column("frame"), recs.column("notes"), strict=True)
+                if n
+            },
         }
         if exports_skipped:
             out["exports_skipped"] = exports_skipped

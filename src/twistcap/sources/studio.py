@@ -129,12 +129,12 @@ class StudioSource:
     def truth(self) -> GroundTruth:
         """Joint centres, segment rotations and anatomical angles of every frame (the rendered
         model's)."""
-        kins = [self.model.kinematics(p) for p in self.poses]
-        return GroundTruth(
-            np.array([k.centres_world for k in kins]),
-            np.array([k.G_world_segment[:, :3, :3] for k in kins]),
-            anatomy_of(self.model).angles(list(self.poses))[0],
-        )
+        N, J = len(self.poses), self.model.skeleton.n_joints
+        centres, rotations = np.empty((N, J, 3)), np.empty((N, J, 3, 3))
+        for k, pose in enumerate(self.poses):  # one kinematics at a time: a long run's memory
+            kin = self.model.kinematics(pose)
+            centres[k], rotations[k] = kin.centres_world, kin.G_world_segment[:, :3, :3]
+        return GroundTruth(centres, rotations, anatomy_of(self.model).angles(self.poses)[0])
 
 
 class SimulatedDetector:
