@@ -79,6 +79,8 @@ def test_a_field_missing_in_some_records_is_masked_and_filled():
         table[2].iou[0] = 5.0
     with pytest.raises(ValueError):
         table.column("iou")[0, 0] = 5.0
+    with pytest.raises(ValueError, match="keypoint_px is None in some of the 10 records"):
+        table.column("keypoint_px")  # not zeros that would pass for values
 
 
 def test_a_record_of_another_shape_is_refused_with_its_field_and_frame():
@@ -95,3 +97,11 @@ def test_a_record_of_another_shape_is_refused_with_its_field_and_frame():
     table.append(second)
     assert len(table) == 2 and len(table.column("notes")) == 2
     _same(table[1], second)
+    # the refused row was the first with a field of its own: that field's shape is still open
+    odd = dataclasses.replace(_record(6, rng), angle_sigma=np.zeros(4),
+                              subject_iou=np.zeros(C + 1))  # fmt: skip
+    with pytest.raises(ValueError, match=r"FrameRecord\.subject_iou"):
+        table.append(odd)
+    third = dataclasses.replace(_record(7, rng), angle_sigma=np.zeros(5))
+    table.append(third)
+    _same(table[2], third)

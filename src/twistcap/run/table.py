@@ -53,6 +53,18 @@ class FrameTable(Sequence[FrameRecord]):
                 grown[: self._n] = a[: self._n]
                 group[name] = grown
 
+    def _checked(self, name: str, value: Any) -> Any:
+        """``value`` as the column ``name`` stores it; a shape unlike the earlier frames' is
+        refused."""
+        if value is None or isinstance(value, str):
+            return value
+        a = np.asarray(value, dtype=DTYPES.get(name, np.float64))
+        column = self._arrays.get(name)
+        if column is not None and a.shape != column.shape[1:]:
+            raise ValueError(f"FrameRecord.{name} of frame {self._n} has shape {a.shape}, the "
+                             f"earlier frames' {column.shape[1:]}")  # fmt: skip
+        return a
+
     def _put(self, name: str, value: Any) -> None:
         if isinstance(value, str):
             self._strings.setdefault(name, [""] * self._n).append(value)
@@ -60,44 +72,35 @@ class FrameTable(Sequence[FrameRecord]):
         if name not in self._given:
             self._given[name] = np.zeros(self._capacity, bool)
         if value is None:
-            if name in self._arrays:  # a row refused before may have set it
-                self._given[name][self._n] = False
             return
-        a = np.asarray(value, dtype=DTYPES.get(name, np.float64))
         if name not in self._arrays:
-            self._arrays[name] = np.zeros((self._capacity, *a.shape), a.dtype)
-        column = self._arrays[name]
-        if a.shape != column.shape[1:]:
-            raise ValueError(f"FrameRecord.{name} of frame {self._n} has shape {a.shape}, the "
-                             f"earlier frames' {column.shape[1:]}")  # fmt: skip
-        column[self._n] = a
+            self._arrays[name] = np.zeros((self._capacity, *value.shape), value.dtype)
+        self._arrays[name][self._n] = value
         self._given[name][self._n] = True
 
     def append(self, rec: FrameRecord, **extra: np.ndarray) -> None:
         """Add ``rec`` after the last record, and ``extra`` columns of the caller's (arrays of
-        the same shape in every record, read back by :meth:`column` only)."""
+        the same shape in every record, read back by :meth:`column` only). A record with a
+        field of another shape than the earlier records' is refused whole."""
+        values = {"pose." + name: getattr(rec.pose, name) for name in POSE_FIELDS}
+        values.update({name: getattr(rec, name) for name in FIELDS}, **extra)
+        values = {name: self._checked(name, v) for name, v in values.items()}  # before any write
         if self._n == self._capacity:
             self._grow()
-        try:
-            for name in POSE_FIELDS:
-                self._put("pose." + name, getattr(rec.pose, name))
-            for name in FIELDS:
-                self._put(name, getattr(rec, name))
-            for name, value in extra.items():
-                self._put(name, value)
-        except BaseException:  # the row is refused whole: the next one takes its place
-            for strings in self._strings.values():
-                del strings[self._n :]
-            raise
+        for name, value in values.items():
+            self._put(name, value)
         self._n += 1
 
     def column(self, name: str) -> np.ndarray:
         """``(N, ...)`` the field ``name`` (``pose.root`` etc. for the pose's) over every
-        record, read-only; zeros where a record has ``None`` (see :meth:`given`)."""
+        record, read-only; a field that some record has as ``None`` is refused (see
+        :meth:`filled`)."""
         if name in self._strings:
             return np.array(self._strings[name], dtype=str)
         if name not in self._arrays and self._n == 0:
             return np.zeros(0, DTYPES.get(name, np.float64))
+        if name not in self._arrays or not self._given[name][: self._n].all():
+            raise ValueError(f"FrameRecord.{name} is None in some of the {self._n} records")
         view = self._arrays[name][: self._n]
         view.flags.writeable = False
         return view

@@ -260,7 +260,7 @@ class _Session:
         from tqdm import tqdm
 
         n, start = len(self.source), self.folder.frames_done
-        pose = initial if start == 0 else self.folder.poses[-1]
+        pose = initial if start == 0 else self.folder.records[-1].pose
         bar = tqdm(total=n, initial=start, disable=not self.display.progress,
                    desc=label or "tracking", unit="frame", leave=False,
                    position=self.display.bar_position)  # fmt: skip
