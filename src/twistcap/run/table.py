@@ -31,10 +31,10 @@ DTYPES.update({"pose." + name: np.float64 for name in POSE_FIELDS})
 
 class FrameTable(Sequence[FrameRecord]):
     """The frame records of a run, in order: ``table[k]`` is the ``k``-th record (its arrays
-    read-only views), :meth:`column` a field's values over all frames. A field's shape and type
-    are those of the first record that has it; a field that is ``None`` in some records (e.g.
-    the keypoint errors of a frame without keypoints) is kept with a mask of where it is
-    given, and comes back as ``None`` there."""
+    read-only views), :meth:`column` a field's values over all frames. A field's shape is that
+    of the first record that has it, its type the one its annotation names (see ``DTYPES``); a
+    field that is ``None`` in some records (e.g. the keypoint errors of a frame without
+    keypoints) is kept with a mask of where it is given, and comes back as ``None`` there."""
 
     def __init__(self) -> None:
         self._n, self._capacity = 0, 0
