@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from twistcap.camera import Camera
 from twistcap.render.raster import rasterize
 from twistcap.render.shaded import draw_skeleton
-from twistcap.silhouette.views import CroppedMask
+from twistcap.silhouette.views import CroppedMask, union_box
 
 Array = NDArray[np.float64]
 Image = NDArray[np.uint8]
@@ -54,7 +54,7 @@ def overlay_view(
             out[mask] = 110
     r = rasterize(camera, vertices_world, faces, crop=True)
     model_px = CroppedMask(r.mask, r.origin, (W, H)).tight()
-    box = _union_box(model_px, None if mask is None else CroppedMask.from_full(mask))
+    box = union_box(model_px, None if mask is None else CroppedMask.from_full(mask))
     if box is not None:  # only the box around the model and the silhouette changes
         u0, v0 = max(box[0] - 1, 0), max(box[1] - 1, 0)  # a pixel of margin for the outline
         u1, v1 = min(box[2] + 1, W), min(box[3] + 1, H)
@@ -80,20 +80,6 @@ def overlay_view(
             (255, 255, 255), max(1, round(1.5 * scale)), cv2.LINE_AA,
         )  # fmt: skip
     return out
-
-
-def _union_box(*masks: CroppedMask | None) -> tuple[int, int, int, int] | None:
-    """``(u0, v0, u1, v1)`` (ends excluded) around the tight ``masks``; ``None`` when all are
-    empty."""
-    boxes = []
-    for m in masks:
-        if m is not None and m.bits.size:
-            (u, v), (h, w) = m.origin, m.bits.shape
-            boxes.append((u, v, u + w, v + h))
-    if not boxes:
-        return None
-    return (min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes),
-            max(b[3] for b in boxes))  # fmt: skip
 
 
 def _crop_square(img: Image, box: tuple[int, int, int, int], margin: float = 0.12) -> Image:

@@ -4,7 +4,7 @@ their numbers' bytes, not a Python object per frame and per array."""
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from typing import Any, overload
 
 import numpy as np
@@ -147,9 +147,6 @@ class FrameTable(Sequence[FrameRecord]):
         if not -self._n <= k < self._n:
             raise IndexError(f"record {k} of {self._n}")
         return self._record(k % self._n)
-
-    def __iter__(self) -> Iterator[FrameRecord]:
-        return (self._record(k) for k in range(self._n))
 
     def poses(self) -> list[Pose]:
         """Every record's pose."""

@@ -126,18 +126,25 @@ class CroppedMask:
         return out
 
 
+def union_box(*masks: CroppedMask | None) -> tuple[int, int, int, int] | None:
+    """``(u0, v0, u1, v1)`` (ends excluded) around the boxes of ``masks`` (``None`` and empty
+    ones left out); ``None`` when none is left."""
+    boxes = [(m.origin, m.bits.shape) for m in masks if m is not None and m.bits.size]
+    if not boxes:
+        return None
+    return (min(o[0] for o, _ in boxes), min(o[1] for o, _ in boxes),
+            max(o[0] + s[1] for o, s in boxes), max(o[1] + s[0] for o, s in boxes))  # fmt: skip
+
+
 def overlap(a: CroppedMask, b: CroppedMask) -> tuple[int, int]:
     """The pixel counts of the intersection and the union of two cropped masks of the same
     image, computed on the union of their boxes."""
     if a.image_size != b.image_size:
         raise ValueError(f"masks of different images: {a.image_size} and {b.image_size}")
-    boxes = [(m.origin, m.bits.shape) for m in (a, b) if m.bits.size]
-    if not boxes:
+    box = union_box(a, b)
+    if box is None:
         return 0, 0
-    u0 = min(o[0] for o, _ in boxes)
-    v0 = min(o[1] for o, _ in boxes)
-    u1 = max(o[0] + s[1] for o, s in boxes)
-    v1 = max(o[1] + s[0] for o, s in boxes)
+    u0, v0, u1, v1 = box
     canvas = np.zeros((2, v1 - v0, u1 - u0), dtype=bool)
     for i, m in enumerate((a, b)):
         if m.bits.size == 0:
