@@ -5,6 +5,7 @@ input. Needs the ``video`` extra (MediaPipe); skipped with that reason where it 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -104,6 +105,37 @@ def test_masks_and_landmarks_are_plausible_and_cached(detections, monkeypatch):
     )
     assert np.array_equal(src.keypoints(3), kps[3], equal_nan=True)
     assert src.frames_detected == 0
+
+
+def _threads() -> int:
+    return len(os.listdir("/proc/self/task"))
+
+
+def _detect(images: list[np.ndarray]) -> tuple[list, int]:
+    """MediaPipe's masks and landmarks on ``images`` and the threads its graph added."""
+    before = _threads()
+    detector = mediapipe_pose.MediaPipePose()
+    found = [detector.process(im) for im in images]
+    added = _threads() - before
+    detector.close()
+    return found, added
+
+
+@pytest.mark.skipif(
+    not Path("/proc/self/task").is_dir() or (os.cpu_count() or 1) < 2,
+    reason="counts threads in Linux's /proc on a machine of two cores or more",
+)
+def test_mediapipe_in_one_thread_detects_the_same(tmp_path):
+    video = cv2.VideoCapture(str(EXAMPLE / "cam01.mp4"))
+    images = [video.read()[1] for _ in range(3)]
+    video.release()
+    default, added_default = _detect(images)
+    with mediapipe_pose.graph_threads(1):  # a batch worker's setting
+        one, added_one = _detect(images)
+    assert added_one < added_default
+    for (mask_a, kp_a), (mask_b, kp_b) in zip(default, one, strict=True):
+        assert mask_a.sum() > 10_000 and np.array_equal(mask_a, mask_b)
+        assert np.allclose(kp_a, kp_b, atol=1e-3, equal_nan=True)
 
 
 @pytest.mark.parametrize("cues", ["both", "silhouettes", "keypoints"])

@@ -131,17 +131,20 @@ def _kept(out: Path, cfg: TrackConfig) -> dict[str, Any] | None:
 
 
 @contextmanager
-def _one_opencv_thread() -> Iterator[None]:
-    """One worker, one core: OpenCV's own thread pool and its video decoder in one thread (a
-    trial of the example recording otherwise keeps about 1.15 cores busy, and two workers on two
-    cores slow each other down)."""
+def _one_thread() -> Iterator[None]:
+    """One worker, one core: OpenCV's own thread pool, its video decoder and MediaPipe's graphs
+    in one thread each (otherwise a trial of the example recording keeps more than one core busy,
+    and two workers on two cores slow each other down)."""
     import cv2
+
+    from twistcap.keypoints.mediapipe_pose import graph_threads
 
     before, decoder = cv2.getNumThreads(), os.environ.get(_DECODER_OPTIONS)
     cv2.setNumThreads(1)
     os.environ[_DECODER_OPTIONS] = "threads;1"
     try:
-        yield
+        with graph_threads(1):
+            yield
     finally:
         cv2.setNumThreads(before)
         if decoder is None:
@@ -165,7 +168,7 @@ def run_trial(session: str, trial: str, out: str, resume: bool) -> dict[str, Any
         if kept is not None:
             return row(trial, kept, out, 0.0, kept=True)
         cfg = replace(cfg, tracking=replace(cfg.tracking, threads=1))  # the cameras in turn
-        with threadpool_limits(1), _one_opencv_thread():
+        with threadpool_limits(1), _one_thread():
             summary = run_track(cfg, Path(out), str(where if where.is_file() else
                                                     Path(session) / SESSION_FILE),
                                 resume=resume, progress=False,

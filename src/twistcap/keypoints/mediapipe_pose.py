@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import os
 import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import cv2
@@ -55,6 +56,49 @@ def _import_pose_solution() -> Any:
     return pose
 
 
+# MediaPipe's threads per graph: its scheduler's pool and each model's XNNPACK pool (None: its
+# default, one per core). A batch worker owns one core and sets 1 (see :func:`graph_threads`).
+_graph_threads: int | None = None
+
+
+@contextlib.contextmanager
+def graph_threads(n: int) -> Iterator[None]:
+    """The graphs made inside use ``n`` threads each, for a process that owns ``n`` cores."""
+    global _graph_threads
+    before, _graph_threads = _graph_threads, n
+    try:
+        yield
+    finally:
+        _graph_threads = before
+
+
+def _limit_threads(graph: Any, n: int) -> None:
+    """Set the default executor's and every inference node's thread count of ``graph`` (a
+    ``CalculatorGraphConfig``) to ``n``."""
+    from mediapipe.calculators.tensor.inference_calculator_pb2 import InferenceCalculatorOptions
+    from mediapipe.framework.thread_pool_executor_pb2 import ThreadPoolExecutorOptions
+
+    default = next((e for e in graph.executor if not e.name), None) or graph.executor.add()
+    default.type = "ThreadPoolExecutor"
+    default.options.Extensions[ThreadPoolExecutorOptions.ext].num_threads = n
+    for node in graph.node:
+        if node.calculator.startswith("InferenceCalculator"):
+            node.options.Extensions[InferenceCalculatorOptions.ext].delegate.xnnpack.num_threads = n
+
+
+def _pose_class(pose_module: Any) -> Any:
+    """MediaPipe's ``Pose`` with its graph's threads limited to :data:`_graph_threads`."""
+
+    class Pose(pose_module.Pose):  # type: ignore[misc, name-defined]
+        def _initialize_graph_interface(self, *args: Any, **kwargs: Any) -> Any:
+            graph = super()._initialize_graph_interface(*args, **kwargs)
+            if _graph_threads is not None:
+                _limit_threads(graph, _graph_threads)
+            return graph
+
+    return Pose
+
+
 # MediaPipe's settings besides the model: the mask's threshold, video mode (the person tracked
 # across frames) and the detection confidence, as MediaPipe recommends them.
 MASK_THRESHOLD = 0.5
@@ -80,7 +124,7 @@ class MediaPipePose:
 
     def __init__(self, still: bool = False) -> None:
         self._still = still
-        self._pose_module = _import_pose_solution()
+        self._pose_type = _pose_class(_import_pose_solution())
         self._pose: Any = None
         self._quiet = contextlib.ExitStack()
         self.reset()
@@ -94,7 +138,7 @@ class MediaPipePose:
         self._quiet = contextlib.ExitStack()
         self._quiet.enter_context(native_output_silenced(2))
         try:
-            self._pose = self._pose_module.Pose(
+            self._pose = self._pose_type(
                 static_image_mode=self._still or not SMOOTH,
                 model_complexity=MODEL_COMPLEXITY,
                 enable_segmentation=True,
