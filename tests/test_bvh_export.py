@@ -122,6 +122,17 @@ def test_flat_vectors_and_writer_match_bvh_text(human, rng, tmp_path):
     np.testing.assert_allclose(got.frames, want.frames, atol=2e-6)
 
 
+def test_a_motion_made_in_blocks_is_the_motion_made_at_once(human, rng, tmp_path, monkeypatch):
+    import twistcap.export.bvh as bvh
+
+    poses = random_poses(human, rng, 7)
+    whole = bvh_text(human, poses, fps=50.0, scale=100.0)  # one block
+    monkeypatch.setattr(bvh, "BLOCK_FRAMES", 3)  # blocks of 3, 3 and 1 frames
+    assert bvh_text(human, poses, fps=50.0, scale=100.0) == whole
+    write_bvh(tmp_path / "blocks.bvh", human, poses, fps=50.0, scale=100.0)
+    assert (tmp_path / "blocks.bvh").read_text() == whole
+
+
 def test_angles_are_unwrapped_across_frames(human):
     poses = []
     for k in range(10):  # the root turns 40 degrees a frame about the vertical

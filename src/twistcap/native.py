@@ -1,9 +1,11 @@
-"""What native libraries print: silenced where it means nothing to a user."""
+"""What native libraries print (silenced where it means nothing to a user), and the C heap's
+free memory handed back."""
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import os
 import sys
 from collections.abc import Iterator
@@ -31,3 +33,20 @@ def _flush_c_stdio() -> None:
         ctypes.CDLL(None).fflush(None)
     except (OSError, AttributeError):  # no C library to ask: nothing buffered to lose
         pass
+
+
+def release_free_memory() -> None:
+    """Hand the C heap's free pages back to the system (glibc's ``malloc_trim``). Freed numpy
+    temporaries of a few MB otherwise stay resident, and a long run's memory creeps up with the
+    copies it made once; a no-op where the C library has no ``malloc_trim``."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
+@functools.cache
+def _malloc_trim() -> ctypes._CFuncPtr | None:
+    try:
+        return ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None

@@ -159,6 +159,11 @@ def _as_poses(model: BodyModel, poses: PoseInput) -> list[Pose]:
     return out
 
 
+# poses per block of the rotations' arrays and of the text: a long run's BVH is made in blocks
+# of this many frames, so its (N, J, 3, 3) temporaries do not grow with the run
+BLOCK_FRAMES = 512
+
+
 def bvh_frames(
     model: BodyModel, poses: PoseInput, scale: float = 1.0, previous: ArrayLike | None = None
 ) -> Array:
@@ -167,12 +172,22 @@ def bvh_frames(
     ``previous`` ``(C,)`` is the row written before these, to unwrap the angles against.
     """
     _check_scale(scale)
-    sk = model.skeleton
     seq = _as_poses(model, poses)
+    rows = np.concatenate([_raw_rows(model, seq[i : i + BLOCK_FRAMES], scale)
+                           for i in range(0, len(seq), BLOCK_FRAMES)])  # fmt: skip
+    if previous is not None:
+        rows = np.concatenate([np.asarray(previous, dtype=np.float64)[None], rows])
+    rows[:, 3:] = np.unwrap(rows[:, 3:], period=360.0, axis=0)
+    return rows if previous is None else rows[1:]
+
+
+def _raw_rows(model: BodyModel, seq: list[Pose], scale: float) -> Array:
+    """``(n, C)`` channel values of the poses ``seq``, the angles not yet unwrapped."""
+    sk = model.skeleton
     order = _depth_first(sk.parents)
     C = BVH_FROM_OURS
-    R = np.stack([local_rotations(sk, p) for p in seq])  # (N, J, 3, 3)
-    roots = np.stack([p.root for p in seq])  # (N, 4, 4)
+    R = np.stack([local_rotations(sk, p) for p in seq])  # (n, J, 3, 3)
+    roots = np.stack([p.root for p in seq])  # (n, 4, 4)
     r0 = order[0]
     R[:, r0] = roots[:, :3, :3]
     R_bvh = C @ R[:, order] @ C.T
@@ -180,11 +195,7 @@ def bvh_frames(
         warnings.filterwarnings("ignore", message="Gimbal lock detected")
         eul = Rotation.from_matrix(R_bvh.reshape(-1, 3, 3)).as_euler(EULER_SEQ, degrees=True)
     position = (roots[:, :3, :3] @ sk.centres_rest[r0] + roots[:, :3, 3]) @ C.T * scale
-    rows = np.concatenate([position, eul.reshape(len(seq), -1)], axis=1)
-    if previous is not None:
-        rows = np.concatenate([np.asarray(previous, dtype=np.float64)[None], rows])
-    rows[:, 3:] = np.unwrap(rows[:, 3:], period=360.0, axis=0)
-    return rows if previous is None else rows[1:]
+    return np.concatenate([position, eul.reshape(len(seq), -1)], axis=1)
 
 
 def _frame_lines(rows: Array) -> str:
@@ -210,8 +221,12 @@ def write_bvh(
 ) -> None:
     """Write :func:`bvh_text` to ``path`` (replacing it). Cheap enough to call again with the
     whole motion at the end of a run; for frame-by-frame writing use :class:`BvhWriter`."""
-    text = bvh_text(model, poses, fps, scale)
-    Path(path).write_text(text, encoding="ascii")
+    _check_fps(fps)
+    rows = bvh_frames(model, poses, scale)
+    with Path(path).open("w", encoding="ascii") as f:  # the text in blocks: see BLOCK_FRAMES
+        f.write(bvh_hierarchy(model, scale) + _motion_header(len(rows), fps))
+        for i in range(0, len(rows), BLOCK_FRAMES):
+            f.write(_frame_lines(rows[i : i + BLOCK_FRAMES]))
 
 
 class BvhWriter:

@@ -58,6 +58,7 @@ from twistcap.body.angle_sigma import SIGMA_CAP_DEG, SIGMA_CAP_M
 from twistcap.body.model import BodyModel
 from twistcap.body.pose import Pose
 from twistcap.camera import CameraRig
+from twistcap.native import release_free_memory
 from twistcap.run.clock import input_step, run_times_s
 from twistcap.run.record import FrameRecord, shares
 from twistcap.run.table import FrameTable
@@ -330,6 +331,18 @@ class RunFolder:
 
     def _save_poses(self) -> None:
         t0 = time.perf_counter()
+
+        def write(p: Path) -> None:
+            with open(p, "wb") as f:
+                np.savez(f, **self._pose_arrays())
+
+        atomic_write(self.path / POSES, write)
+        release_free_memory()  # the copies of every column made for the file
+        self._saved, self._saved_at = len(self.records), time.perf_counter()
+        self._save_s = self._saved_at - t0
+
+    def _pose_arrays(self) -> dict[str, np.ndarray]:
+        """``poses.npz``'s arrays from the records."""
         sk, t = self.model.skeleton, self.records
         N, C, L = len(t), len(self.cameras), len(self.limbs)
         nan_c = np.full(C, np.nan)
@@ -365,14 +378,7 @@ class RunFolder:
             arrays["keypoint_px"] = t.filled("keypoint_px", nan_c)
             arrays["keypoint_swapped"] = t.filled("keypoint_swapped", np.zeros(C, bool))
             arrays["triangulation_px"] = t.filled("triangulation_px", nan_c)
-
-        def write(p: Path) -> None:
-            with open(p, "wb") as f:
-                np.savez(f, **arrays)
-
-        atomic_write(self.path / POSES, write)
-        self._saved, self._saved_at = N, time.perf_counter()
-        self._save_s = self._saved_at - t0
+        return arrays
 
     def input_clock(self) -> tuple[NDArray[np.int64], int]:
         """The records' input frame numbers and the stride between them (:func:`input_step`):
@@ -437,6 +443,7 @@ class RunFolder:
                     (self.path / name).unlink(missing_ok=True)  # not a stale file from before
                 except OSError:
                     pass  # said in the summary already
+        release_free_memory()  # the exports' whole-run temporaries
         return skipped
 
     def write_summary(self, summary: dict[str, Any]) -> None:

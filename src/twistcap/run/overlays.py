@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from twistcap.body.model import BodyModel
 from twistcap.camera import CameraRig
+from twistcap.native import release_free_memory
 from twistcap.run.folder import RunFolder
 from twistcap.run.record import FrameRecord
 from twistcap.sources.base import FrameSource
@@ -45,6 +46,7 @@ def write_figures(
         None if E is None else E.mean(axis=1), None if E is None else E.max(axis=1), label,
     )  # fmt: skip
     _plot_angles(folder, label)
+    release_free_memory()  # the plots' whole-run arrays, before the overlays' images
     if overlays:
         worst = int(np.argmax(E.max(axis=1))) if E is not None else int(np.nanargmax(
             np.where(np.isfinite(residual_px), residual_px, -1)
