@@ -107,6 +107,23 @@ def test_masks_and_landmarks_are_plausible_and_cached(detections, monkeypatch):
     assert src.frames_detected == 0
 
 
+def test_set_graph_threads_sizes_the_default_executor():
+    from mediapipe.framework.calculator_pb2 import CalculatorGraphConfig
+    from mediapipe.framework.thread_pool_executor_pb2 import ThreadPoolExecutorOptions
+
+    for executors in ([], [""], ["io", ""]):  # none, the pose graph's, and a named one beside
+        graph = CalculatorGraphConfig()
+        for name in executors:
+            graph.executor.add().name = name
+        mediapipe_pose.set_graph_threads(graph, 1)
+        default = [e for e in graph.executor if not e.name]
+        assert len(default) == 1 and len(graph.executor) == max(1, len(executors))
+        assert default[0].options.Extensions[ThreadPoolExecutorOptions.ext].num_threads == 1
+        assert all(not e.HasField("options") for e in graph.executor if e.name)
+    with pytest.raises(ValueError, match="at least 1"), mediapipe_pose.graph_threads(0):
+        pass
+
+
 def _threads() -> int:
     return len(os.listdir("/proc/self/task"))
 
@@ -129,6 +146,7 @@ def test_mediapipe_in_one_thread_detects_the_same(tmp_path):
     video = cv2.VideoCapture(str(EXAMPLE / "cam01.mp4"))
     images = [video.read()[1] for _ in range(3)]
     video.release()
+    _detect(images[:1])  # the process's own pools (OpenCV's) start here, not in what is counted
     default, added_default = _detect(images)
     with mediapipe_pose.graph_threads(1):  # a batch worker's setting
         one, added_one = _detect(images)

@@ -15,6 +15,7 @@ MediaPipe's visibility as confidence; a landmark outside the image gets confiden
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import warnings
 from collections.abc import Iterator
@@ -56,15 +57,21 @@ def _import_pose_solution() -> Any:
     return pose
 
 
-# MediaPipe's threads per graph: its scheduler's pool and each model's XNNPACK pool (None: its
-# default, one per core). A batch worker owns one core and sets 1 (see :func:`graph_threads`).
+# The threads of the pool each MediaPipe graph schedules its nodes on (None: MediaPipe's
+# default, up to one per core). A batch worker owns one core and sets 1 (:func:`graph_threads`).
+# A module global, not a context variable: the read-ahead thread makes the detectors, and
+# threads do not inherit a context; one worker process runs one trial at a time.
 _graph_threads: int | None = None
 
 
 @contextlib.contextmanager
 def graph_threads(n: int) -> Iterator[None]:
-    """The graphs made inside use ``n`` threads each, for a process that owns ``n`` cores."""
+    """The graphs made inside schedule their nodes on ``n`` threads, for a process that owns
+    ``n`` cores. (Their models' XNNPACK pools are one thread already, MediaPipe's default off
+    mobile platforms.)"""
     global _graph_threads
+    if n < 1:
+        raise ValueError(f"graph_threads: n must be at least 1, got {n}")
     before, _graph_threads = _graph_threads, n
     try:
         yield
@@ -72,28 +79,25 @@ def graph_threads(n: int) -> Iterator[None]:
         _graph_threads = before
 
 
-def _limit_threads(graph: Any, n: int) -> None:
-    """Set the default executor's and every inference node's thread count of ``graph`` (a
-    ``CalculatorGraphConfig``) to ``n``."""
-    from mediapipe.calculators.tensor.inference_calculator_pb2 import InferenceCalculatorOptions
+def set_graph_threads(graph: Any, n: int) -> None:
+    """Give the default executor of ``graph`` (a ``CalculatorGraphConfig``) ``n`` threads."""
     from mediapipe.framework.thread_pool_executor_pb2 import ThreadPoolExecutorOptions
 
     default = next((e for e in graph.executor if not e.name), None) or graph.executor.add()
-    default.type = "ThreadPoolExecutor"
     default.options.Extensions[ThreadPoolExecutorOptions.ext].num_threads = n
-    for node in graph.node:
-        if node.calculator.startswith("InferenceCalculator"):
-            node.options.Extensions[InferenceCalculatorOptions.ext].delegate.xnnpack.num_threads = n
 
 
-def _pose_class(pose_module: Any) -> Any:
-    """MediaPipe's ``Pose`` with its graph's threads limited to :data:`_graph_threads`."""
+@functools.cache
+def _pose_class() -> type[Any]:
+    """MediaPipe's ``Pose`` with its graph's threads set to :data:`_graph_threads` (MediaPipe
+    has no public setting for them: the graph's configuration is edited before it is built)."""
+    pose_module = _import_pose_solution()
 
     class Pose(pose_module.Pose):  # type: ignore[misc, name-defined]
         def _initialize_graph_interface(self, *args: Any, **kwargs: Any) -> Any:
             graph = super()._initialize_graph_interface(*args, **kwargs)
             if _graph_threads is not None:
-                _limit_threads(graph, _graph_threads)
+                set_graph_threads(graph, _graph_threads)
             return graph
 
     return Pose
@@ -124,7 +128,7 @@ class MediaPipePose:
 
     def __init__(self, still: bool = False) -> None:
         self._still = still
-        self._pose_type = _pose_class(_import_pose_solution())
+        self._pose_type = _pose_class()
         self._pose: Any = None
         self._quiet = contextlib.ExitStack()
         self.reset()

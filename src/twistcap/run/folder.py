@@ -71,6 +71,9 @@ SUMMARY = "summary.json"
 JOINTS = "joints.csv"
 POSES = "poses.npz"
 SAVE_SHARE = 0.1  # of a run's time, at most, spent rewriting poses.npz
+# seconds between two hand-backs of the C heap's free memory after a rewrite: each rewrite copies
+# every column, and a hand-back after every one costs the tracking its reused pages
+TRIM_EVERY_S = 10.0
 DIAGNOSTICS = "diagnostics.csv"
 MOTION = "motion.bvh"
 MARKERS = "joints.trc"
@@ -135,6 +138,7 @@ class RunFolder:
         (self.path / "overlays").mkdir(exist_ok=True)
         self._saved = 0  # frames poses.npz holds
         self._save_s, self._saved_at = 0.0, 0.0  # the last rewrite's duration and end
+        self._trimmed_at = 0.0  # when the free memory was last handed back
         if resume and (self.path / POSES).exists():
             self._reopen()
         else:
@@ -333,11 +337,14 @@ class RunFolder:
         t0 = time.perf_counter()
 
         def write(p: Path) -> None:
+            arrays = self._pose_arrays()  # before the file is opened: no empty file if it fails
             with open(p, "wb") as f:
-                np.savez(f, **self._pose_arrays())
+                np.savez(f, **arrays)
 
         atomic_write(self.path / POSES, write)
-        release_free_memory()  # the copies of every column made for the file
+        if t0 - self._trimmed_at >= TRIM_EVERY_S:  # the copies of every column made for the file
+            release_free_memory()
+            self._trimmed_at = t0
         self._saved, self._saved_at = len(self.records), time.perf_counter()
         self._save_s = self._saved_at - t0
 
@@ -443,7 +450,6 @@ class RunFolder:
                     (self.path / name).unlink(missing_ok=True)  # not a stale file from before
                 except OSError:
                     pass  # said in the summary already
-        release_free_memory()  # the exports' whole-run temporaries
         return skipped
 
     def write_summary(self, summary: dict[str, Any]) -> None:

@@ -38,6 +38,7 @@ from twistcap.body.skinning import skin_vertices
 from twistcap.camera import CameraRig
 from twistcap.keypoints.sets import KeypointSet, resolve_sides
 from twistcap.keypoints.triangulate import triangulate
+from twistcap.native import release_free_memory
 from twistcap.provenance import versions
 from twistcap.run.ahead import FramesAhead, Loaded
 from twistcap.run.folder import RUN_FORMAT, RunFolder
@@ -429,6 +430,7 @@ class _Session:
         folder, fitter = self.folder, self.fitter
         recs = folder.records
         exports_skipped = folder.write_motion()
+        release_free_memory()  # the exports' whole-run arrays
         fit_s = float(recs.column("seconds").sum())
         out: dict[str, Any] = {
             "status": status,
