@@ -39,7 +39,7 @@ call (the ``Frames:`` count is rewritten in place).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
@@ -211,9 +211,17 @@ def _motion_header(n_frames: int, fps: float) -> str:
 def bvh_text(model: BodyModel, poses: PoseInput, fps: float, scale: float = 1.0) -> str:
     """The whole BVH file for ``poses`` (a list of :class:`Pose` or flat vectors
     ``(N, n_dof)``) at ``fps`` frames per second, lengths in metres times ``scale``."""
+    return "".join(_bvh_parts(model, poses, fps, scale))
+
+
+def _bvh_parts(model: BodyModel, poses: PoseInput, fps: float, scale: float) -> Iterator[str]:
+    """The BVH text in pieces: the hierarchy and header, then the frames in blocks of
+    :data:`BLOCK_FRAMES`."""
     _check_fps(fps)
     rows = bvh_frames(model, poses, scale)
-    return bvh_hierarchy(model, scale) + _motion_header(len(rows), fps) + _frame_lines(rows)
+    yield bvh_hierarchy(model, scale) + _motion_header(len(rows), fps)
+    for i in range(0, len(rows), BLOCK_FRAMES):
+        yield _frame_lines(rows[i : i + BLOCK_FRAMES])
 
 
 def write_bvh(
@@ -221,12 +229,11 @@ def write_bvh(
 ) -> None:
     """Write :func:`bvh_text` to ``path`` (replacing it). Cheap enough to call again with the
     whole motion at the end of a run; for frame-by-frame writing use :class:`BvhWriter`."""
-    _check_fps(fps)
-    rows = bvh_frames(model, poses, scale)
+    parts = _bvh_parts(model, poses, fps, scale)
+    head = next(parts)  # bad input is refused here, before the file is opened
     with Path(path).open("w", encoding="ascii") as f:  # the text in blocks: see BLOCK_FRAMES
-        f.write(bvh_hierarchy(model, scale) + _motion_header(len(rows), fps))
-        for i in range(0, len(rows), BLOCK_FRAMES):
-            f.write(_frame_lines(rows[i : i + BLOCK_FRAMES]))
+        f.write(head)
+        f.writelines(parts)
 
 
 class BvhWriter:
