@@ -103,6 +103,7 @@ def _write_overlays(
             if i in stills:
                 name = f"frame_{r.frame:05d}{'_worst' if i == worst else ''}.png"
                 cv2.imwrite(str(overlays / name), picture)
+                release_free_memory()  # a still's images are freed into a heap that keeps them
     finally:
         if video is not None:
             video.close()
