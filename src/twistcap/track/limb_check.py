@@ -1,7 +1,7 @@
 """Whether a limb is lost, from the images alone: after a frame's fit, one render per camera of
 the fitted body (with each pixel's face, hence its segment) against the observed silhouette.
 
-Three things show a lost limb, and all are measured:
+Two things show a lost limb, and both are measured:
 
 * a limb the images do not hold: the share of its rendered pixels outside the silhouettes,
   summed over the cameras; above :data:`OUTSIDE_SHARE` the limb is declared lost;
@@ -13,9 +13,7 @@ Three things show a lost limb, and all are measured:
   in a camera, the uncovered region is given to the limb whose root joint (shoulder or hip)
   projects nearest to any of its pixels (a missing limb's region begins at its root); a limb
   given the regions of :data:`MIN_CAMERAS` cameras or more is declared lost (an arm the model
-  folded in front of the body while the images show it out to the side);
-* limbs inside each other (:mod:`twistcap.track.limb_overlap`): both are declared lost, since
-  no body takes that pose and the silhouettes cannot say which of the two went astray.
+  folded in front of the body while the images show it out to the side).
 
 The shares were chosen before measuring any loss, from the default human in the studio: a
 quarter of a limb outside the silhouettes is far more than the 1-2 px of a well-tracked outline,
@@ -42,7 +40,6 @@ from twistcap.body.skinning import skin_vertices
 from twistcap.camera import Camera, CameraRig
 from twistcap.render.raster import rasterize
 from twistcap.silhouette.views import CameraView, CroppedMask, distance_to_zeros, iou
-from twistcap.track.limb_overlap import overlapping_limbs
 from twistcap.track.limbs import Limb
 
 Array = NDArray[np.float64]
@@ -145,7 +142,6 @@ def check_limbs(model: BodyModel, rig: CameraRig, pose: Pose, views: Sequence[Ca
         if L and uncovered is not None and unexplained[c] > UNEXPLAINED_SHARE:
             votes[_nearest_root(cam.project(roots)[0], uncovered)] += 1
     share = np.divide(outside, total, out=np.zeros_like(outside), where=total > 0)
-    inside = overlapping_limbs(model, limbs, kin.centres_world, verts)
     lost = tuple(limb.name for i, limb in enumerate(limbs)
-                 if share[i] > OUTSIDE_SHARE or votes[i] >= MIN_CAMERAS or limb.name in inside)  # fmt: skip
+                 if share[i] > OUTSIDE_SHARE or votes[i] >= MIN_CAMERAS)  # fmt: skip
     return LimbCheck(ious, share, unexplained, lost, tuple(rendered))
